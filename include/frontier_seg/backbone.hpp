@@ -1,0 +1,56 @@
+#pragma once
+/// @file backbone.hpp
+/// Dense feature extractors (paper step 2) behind one interface.
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "frontier_seg/image.hpp"
+
+namespace frontier_seg {
+
+/// A dense feature map on a grid plus optional global tokens.
+/// The grid covers the top-left `extent_w x extent_h` pixels of the input image (for ViTs whose
+/// patch size does not divide the image, the uncovered right/bottom border is pooled onto the
+/// last column/row of patches); cell (gy, gx) is centred at ((gx+0.5)*extent_w/w, (gy+0.5)*extent_h/h).
+struct FeatureMap {
+  int h = 0, w = 0, dim = 0;
+  int extent_w = 0, extent_h = 0;   ///< pixels covered by the grid, from the top-left corner
+  std::vector<float> data;          ///< h * w * dim, row-major (cell-major: data[(y*w+x)*dim + c])
+  std::vector<float> cls;           ///< dim floats, or empty when the backbone has no global token
+  std::vector<float> registers;     ///< n_registers * dim floats (may be empty)
+  int n_registers() const { return dim ? static_cast<int>(registers.size()) / dim : 0; }
+};
+
+/// Thread safety: one Backbone instance must not run extract() from two threads at once.
+class Backbone {
+ public:
+  virtual ~Backbone() = default;
+  /// Short name as used on the command line ("color", "mobilenetv2", "dinov2").
+  virtual std::string name() const = 0;
+  /// Human-readable description for run.json (architecture, weights file).
+  virtual std::string describe() const = 0;
+  /// Feature dimension D of FeatureMap::data.
+  virtual int dim() const = 0;
+  /// Smallest width/height the backbone accepts.
+  virtual int min_input_size() const = 0;
+  /// Features of an RGB8 image of any size >= min_input_size().
+  virtual FeatureMap extract(const ImageView& rgb) = 0;
+};
+
+struct BackboneOptions {
+  std::string name = "color";  ///< color | mobilenetv2 | dinov2
+  std::string weights;         ///< safetensors file or folder holding model.safetensors
+  /// mobilenetv2: -1 = hypercolumn (default), else the output of features[layer].
+  /// dinov2: -1 = last layer, else the output of encoder block `layer` (0-based) after the final LayerNorm.
+  int layer = -1;
+};
+
+/// Creates a backbone; throws Error(Weights) when weights are missing or do not match.
+std::unique_ptr<Backbone> make_backbone(const BackboneOptions& options);
+
+/// Where dinov2 weights are looked for when BackboneOptions::weights is empty; the first existing
+/// path wins. Exposed for error messages and docs.
+std::vector<std::string> dinov2_weight_candidates();
+
+}  // namespace frontier_seg

@@ -1,0 +1,61 @@
+#pragma once
+/// @file params.hpp
+/// Every tunable of the pipeline as plain structs with defaults. All of them are written into
+/// run.json so a run can be reproduced from it.
+#include <cstdint>
+#include <string>
+
+namespace frontier_seg {
+
+/// Preprocessing and SLICO superpixels (paper step 1).
+struct SuperpixelParams {
+  int size = 512;            ///< frames are resized to size x size pixels before anything else
+  int region_size = 30;      ///< SLICO region size in pixels (~ (size/region_size)^2 superpixels)
+  float blur_sigma = 0.7f;   ///< Gaussian blur of the CIELAB image, pixels
+  int iterations = 10;       ///< SLICO iterations
+  float ruler = 10.0f;       ///< SLIC compactness (ignored by SLICO's adaptive compactness)
+  int min_element_percent = 25;  ///< connectivity enforcement: merge pieces smaller than this % of region_size^2
+};
+
+/// k-means (paper steps 4 and 5).
+struct KMeansParams {
+  int k = 50;                ///< clusters; capped at the number of points (with a warning)
+  int n_init = 3;            ///< restarts with different k-means++ seeds; the lowest inertia wins
+  int max_iter = 50;         ///< Lloyd iterations per restart
+  float tol = 1e-4f;         ///< stop when the relative inertia change falls below this
+  std::uint64_t seed = 0;    ///< with the thread count, fixes the result
+};
+
+/// Region descriptors (paper step 3).
+struct DescriptorParams {
+  /// Weight of the register-attention read-out in the final descriptor (DINOv2 with registers).
+  float register_weight = 0.25f;
+  /// Weight of the CLS token in the final descriptor (backbones with a global token).
+  float cls_weight = 0.1f;
+  /// Softmax temperature of the register attention, as a multiple of sqrt(D).
+  float attention_temperature = 1.0f;
+  /// L2-normalise pooled features before blending and the final descriptor after, so k-means
+  /// works on directions (cosine geometry), as is usual for self-supervised features.
+  /// -1 = by backbone: on for learned backbones (dinov2, mobilenetv2), off for colour features whose
+  /// magnitude (brightness, texture energy) carries meaning.
+  int l2_normalize = -1;
+};
+
+/// The temporal pipeline (paper steps 4-5) and run-wide settings.
+struct PipelineParams {
+  SuperpixelParams superpixels;
+  DescriptorParams descriptors;
+  int window = 100;          ///< frames per local-clustering window
+  int k_local = 100;         ///< local k-means clusters per window
+  int k_global = 50;         ///< global k-means clusters (also K of --per-frame)
+  bool per_frame = false;    ///< cluster each frame alone into k_global clusters (non-temporal baseline)
+  int n_init = 3;            ///< k-means restarts (local and global)
+  int max_iter = 50;         ///< k-means iterations
+  std::uint64_t seed = 0;    ///< random seed of every k-means
+  int threads = 0;           ///< threads for BLAS, OpenMP and OpenCV; 0 = all cores
+};
+
+/// Throws frontier_seg::Error(InvalidArgument) naming the first parameter out of range.
+void validate(const PipelineParams& p);
+
+}  // namespace frontier_seg

@@ -1,0 +1,89 @@
+#pragma once
+/// @file segmenter.hpp
+/// The offline temporal segmenter (paper steps 1-5) and the whole `segment` job.
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "frontier_seg/backbone.hpp"
+#include "frontier_seg/image.hpp"
+#include "frontier_seg/params.hpp"
+
+namespace frontier_seg {
+
+enum class LogLevel { Debug, Info, Warning };
+
+/// The library never prints: it reports through these. All are optional and are called from the
+/// thread that called into the library.
+struct Callbacks {
+  std::function<void(LogLevel, const std::string&)> log;
+  /// stage ("frames", "global", "paint"), units done, units total (0 when unknown)
+  std::function<void(const std::string& stage, std::size_t done, std::size_t total)> progress;
+  /// Polled at safe points; returning true stops with Error(Interrupted).
+  std::function<bool()> should_abort;
+};
+
+/// Seconds spent per stage, summed over the run.
+struct StageTimes {
+  double decode = 0, superpixels = 0, features = 0, pooling = 0, local_clustering = 0,
+         global_clustering = 0, paint = 0;
+};
+
+/// Offline segmenter: add frames in order, call finish(), then read each frame's labels.
+/// Memory: per-window state plus merged descriptors; superpixel maps are spilled to cache_dir.
+/// Thread safety: not thread-safe; uses params.threads internally.
+class Segmenter {
+ public:
+  /// `cache_dir` is created if needed and holds superpixel maps and per-window results.
+  Segmenter(const PipelineParams& params, Backbone& backbone, const std::string& cache_dir,
+            Callbacks callbacks = {});
+  ~Segmenter();
+  Segmenter(const Segmenter&) = delete;
+  Segmenter& operator=(const Segmenter&) = delete;
+
+  /// Adds the next frame (any size; it is resized to params.superpixels.size).
+  void add_frame(const ImageView& image);
+  /// Runs the last window and the global stage. Call once after the last add_frame().
+  void finish();
+  /// Frames added so far.
+  std::size_t frames() const;
+  /// Global cluster ids of frame i at its original resolution (after finish()).
+  LabelMap labels(std::size_t i) const;
+  /// Global clusters in use (after finish()).
+  int clusters() const;
+  /// Pixels (at working resolution) per global cluster (after finish()).
+  std::vector<std::uint64_t> cluster_sizes() const;
+  const StageTimes& times() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+/// Options of the whole `frontier-seg segment` job.
+struct SegmentJob {
+  std::string input;           ///< video file, folder of frames or list file
+  std::string outdir;
+  BackboneOptions backbone;
+  PipelineParams params;
+  int stride = 1;              ///< keep every stride-th frame of the input
+  bool overlay = false;        ///< also write overlay/<name>.jpg
+  bool skip_bad = false;       ///< skip undecodable frames instead of failing (recorded in run.json)
+  bool keep_cache = false;     ///< keep OUTDIR/cache (superpixel maps, window results) after success
+  std::string command_line;    ///< recorded in run.json
+};
+
+struct SegmentSummary {
+  std::size_t frames = 0;
+  std::vector<std::string> skipped;  ///< inputs that could not be decoded (with skip_bad)
+  int clusters = 0;
+  double seconds = 0;
+};
+
+/// Runs the job end to end: reads frames lazily, segments, writes OUTDIR/labels/*.png (16-bit,
+/// original resolution), optional overlays and run.json, every file written atomically.
+SegmentSummary run_segment(const SegmentJob& job, const Callbacks& callbacks = {});
+
+}  // namespace frontier_seg

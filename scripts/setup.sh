@@ -1,0 +1,22 @@
+#!/usr/bin/env bash
+# Installs every Debian package Frontier-Seg needs to build and test. Idempotent, non-interactive.
+# Usage: sudo bash scripts/setup.sh [--dev]   (--dev adds the PyTorch/sklearn references used by scripts/ and bench/)
+set -euo pipefail
+pkgs=(build-essential cmake pkg-config
+      libopencv-dev libopencv-contrib-dev
+      libopenblas-dev libfaiss-dev libeigen3-dev
+      nlohmann-json3-dev libcli11-dev
+      libgtest-dev libgmock-dev libbenchmark-dev)
+if [[ "${1:-}" == "--dev" ]]; then
+  pkgs+=(python3-numpy python3-torch python3-torchvision python3-sklearn)
+fi
+missing=()
+for p in "${pkgs[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if ((${#missing[@]})); then
+  SUDO=""; [[ $(id -u) -ne 0 ]] && SUDO="sudo"
+  export DEBIAN_FRONTEND=noninteractive
+  $SUDO apt-get update -qq
+  $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi

@@ -1,0 +1,223 @@
+#include "frontier_seg/kmeans.hpp"
+
+#include <cblas.h>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <random>
+
+#include "frontier_seg/error.hpp"
+
+namespace frontier_seg {
+
+namespace {
+
+// Rows of points per sgemm block: keeps the distance block (rows x k floats) in cache-friendly size.
+constexpr std::size_t kBlock = 2048;
+
+double uniform01(std::mt19937_64& rng) {
+  return static_cast<double>(rng() >> 11) * (1.0 / 9007199254740992.0);
+}
+
+void row_norms(std::size_t n, std::size_t d, const float* x, float* out) {
+#pragma omp parallel for schedule(static)
+  for (long long i = 0; i < static_cast<long long>(n); ++i) {
+    const float* r = x + static_cast<std::size_t>(i) * d;
+    float s = 0;
+    for (std::size_t c = 0; c < d; ++c) s += r[c] * r[c];
+    out[i] = s;
+  }
+}
+
+// Squared distances of a block of `rows` points to `m` centres: dist[i*m + j].
+void block_distances(std::size_t rows, std::size_t d, const float* x, const float* xn, std::size_t m,
+                     const float* c, const float* cn, float* dist) {
+  cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasTrans, static_cast<int>(rows), static_cast<int>(m),
+              static_cast<int>(d), -2.0f, x, static_cast<int>(d), c, static_cast<int>(d), 0.0f, dist,
+              static_cast<int>(m));
+#pragma omp parallel for schedule(static)
+  for (long long i = 0; i < static_cast<long long>(rows); ++i) {
+    float* r = dist + static_cast<std::size_t>(i) * m;
+    for (std::size_t j = 0; j < m; ++j) r[j] = std::max(0.0f, r[j] + xn[i] + cn[j]);
+  }
+}
+
+// Greedy k-means++ (as scikit-learn): each new centre is the best of 2 + log(k) candidates drawn
+// proportionally to D^2, judged by the potential it leaves.
+void seed_kmeanspp(std::size_t n, std::size_t d, const float* x, const float* xn, int k,
+                   std::mt19937_64& rng, float* centroids) {
+  const int trials = 2 + static_cast<int>(std::log(static_cast<double>(k)));
+  std::vector<float> closest(n);
+  std::vector<float> cand_dist(n * static_cast<std::size_t>(trials));
+  std::vector<float> cand(static_cast<std::size_t>(trials) * d), cand_n(static_cast<std::size_t>(trials));
+  std::size_t first = static_cast<std::size_t>(uniform01(rng) * n);
+  if (first >= n) first = n - 1;
+  std::copy(x + first * d, x + first * d + d, centroids);
+  float cn0 = xn[first];
+  for (std::size_t b = 0; b < n; b += kBlock) {
+    std::size_t rows = std::min(kBlock, n - b);
+    block_distances(rows, d, x + b * d, xn + b, 1, centroids, &cn0, closest.data() + b);
+  }
+  double pot = 0;
+  for (std::size_t i = 0; i < n; ++i) pot += closest[i];
+  std::vector<double> cum(n);
+  for (int c = 1; c < k; ++c) {
+    double acc = 0;
+    for (std::size_t i = 0; i < n; ++i) cum[i] = (acc += closest[i]);
+    std::vector<std::size_t> ids(static_cast<std::size_t>(trials));
+    for (int t = 0; t < trials; ++t) {
+      std::size_t id;
+      if (acc <= 0) {
+        id = static_cast<std::size_t>(uniform01(rng) * n);
+      } else {
+        double r = uniform01(rng) * acc;
+        id = static_cast<std::size_t>(std::upper_bound(cum.begin(), cum.end(), r) - cum.begin());
+      }
+      if (id >= n) id = n - 1;
+      ids[static_cast<std::size_t>(t)] = id;
+      std::copy(x + id * d, x + id * d + d, cand.data() + static_cast<std::size_t>(t) * d);
+      cand_n[static_cast<std::size_t>(t)] = xn[id];
+    }
+    for (std::size_t b = 0; b < n; b += kBlock) {
+      std::size_t rows = std::min(kBlock, n - b);
+      block_distances(rows, d, x + b * d, xn + b, static_cast<std::size_t>(trials), cand.data(), cand_n.data(),
+                      cand_dist.data() + b * static_cast<std::size_t>(trials));
+    }
+    int best = 0;
+    double best_pot = std::numeric_limits<double>::infinity();
+    for (int t = 0; t < trials; ++t) {
+      double p = 0;
+      for (std::size_t i = 0; i < n; ++i)
+        p += std::min(closest[i], cand_dist[i * static_cast<std::size_t>(trials) + static_cast<std::size_t>(t)]);
+      if (p < best_pot) {
+        best_pot = p;
+        best = t;
+      }
+    }
+    for (std::size_t i = 0; i < n; ++i)
+      closest[i] = std::min(closest[i], cand_dist[i * static_cast<std::size_t>(trials) + static_cast<std::size_t>(best)]);
+    pot = best_pot;
+    std::copy(cand.data() + static_cast<std::size_t>(best) * d, cand.data() + static_cast<std::size_t>(best + 1) * d,
+              centroids + static_cast<std::size_t>(c) * d);
+  }
+  (void)pot;
+}
+
+double assign(std::size_t n, std::size_t d, const float* x, const float* xn, int k, const float* c,
+              std::int32_t* labels, float* mind, std::vector<float>& scratch) {
+  std::vector<float> cn(static_cast<std::size_t>(k));
+  row_norms(static_cast<std::size_t>(k), d, c, cn.data());
+  const std::size_t ku = static_cast<std::size_t>(k);
+  scratch.resize(std::min(kBlock, n) * ku);
+  double inertia = 0;
+  for (std::size_t b = 0; b < n; b += kBlock) {
+    const std::size_t rows = std::min(kBlock, n - b);
+    block_distances(rows, d, x + b * d, xn + b, ku, c, cn.data(), scratch.data());
+#pragma omp parallel for schedule(static)
+    for (long long ii = 0; ii < static_cast<long long>(rows); ++ii) {
+      const std::size_t i = static_cast<std::size_t>(ii);
+      const float* r = scratch.data() + i * ku;
+      std::size_t best = 0;
+      for (std::size_t j = 1; j < ku; ++j)
+        if (r[j] < r[best]) best = j;
+      labels[b + i] = static_cast<std::int32_t>(best);
+      mind[b + i] = r[best];
+    }
+    for (std::size_t i = 0; i < rows; ++i) inertia += mind[b + i];
+  }
+  return inertia;
+}
+
+// Centroids as means of their points; an empty cluster takes the point farthest from its centre
+// (each such point used once), the usual re-seeding.
+void update(std::size_t n, std::size_t d, const float* x, int k, std::int32_t* labels, float* mind,
+            float* c) {
+  const std::size_t ku = static_cast<std::size_t>(k);
+  std::vector<double> sum(ku * d, 0.0);
+  std::vector<std::size_t> count(ku, 0);
+  for (std::size_t i = 0; i < n; ++i) {
+    const std::size_t l = static_cast<std::size_t>(labels[i]);
+    ++count[l];
+    const float* r = x + i * d;
+    double* s = sum.data() + l * d;
+    for (std::size_t j = 0; j < d; ++j) s[j] += r[j];
+  }
+  for (std::size_t l = 0; l < ku; ++l) {
+    if (count[l] > 0) continue;
+    std::size_t far = 0;
+    for (std::size_t i = 1; i < n; ++i)
+      if (mind[i] > mind[far]) far = i;
+    const std::size_t old = static_cast<std::size_t>(labels[far]);
+    const float* r = x + far * d;
+    for (std::size_t j = 0; j < d; ++j) {
+      sum[old * d + j] -= r[j];
+      sum[l * d + j] = r[j];
+    }
+    --count[old];
+    count[l] = 1;
+    labels[far] = static_cast<std::int32_t>(l);
+    mind[far] = 0;
+  }
+  for (std::size_t l = 0; l < ku; ++l) {
+    if (count[l] == 0) continue;  // the donor emptied by re-seeding keeps its old centre
+    for (std::size_t j = 0; j < d; ++j) c[l * d + j] = static_cast<float>(sum[l * d + j] / static_cast<double>(count[l]));
+  }
+}
+
+}  // namespace
+
+void assign_nearest(std::size_t n, std::size_t d, const float* x, int k, const float* centroids,
+                    std::int32_t* labels, float* dist) {
+  std::vector<float> xn(n), md(n), scratch;
+  row_norms(n, d, x, xn.data());
+  assign(n, d, x, xn.data(), k, centroids, labels, dist ? dist : md.data(), scratch);
+}
+
+KMeansResult kmeans(std::size_t n, std::size_t d, const float* x, const KMeansParams& p) {
+  if (n == 0) throw Error(ErrorKind::InvalidArgument, "", "k-means needs at least one point");
+  if (d == 0) throw Error(ErrorKind::InvalidArgument, "", "k-means needs points of dimension >= 1");
+  if (p.k <= 0) throw Error(ErrorKind::InvalidArgument, "", "k-means needs k >= 1");
+  KMeansResult best;
+  best.d = d;
+  best.k = p.k;
+  if (static_cast<std::size_t>(p.k) > n) {
+    best.k = static_cast<int>(n);
+    best.k_capped = true;
+  }
+  const int k = best.k;
+  const std::size_t ku = static_cast<std::size_t>(k);
+  std::vector<float> xn(n);
+  row_norms(n, d, x, xn.data());
+  std::mt19937_64 master(p.seed);
+  best.inertia = std::numeric_limits<double>::infinity();
+  std::vector<float> c(ku * d), mind(n), scratch;
+  std::vector<std::int32_t> labels(n), prev(n);
+  for (int run = 0; run < std::max(1, p.n_init); ++run) {
+    std::mt19937_64 rng(master());
+    seed_kmeanspp(n, d, x, xn.data(), k, rng, c.data());
+    double inertia = assign(n, d, x, xn.data(), k, c.data(), labels.data(), mind.data(), scratch);
+    int it = 0;
+    for (; it < p.max_iter; ++it) {
+      prev = labels;
+      update(n, d, x, k, labels.data(), mind.data(), c.data());
+      const double next = assign(n, d, x, xn.data(), k, c.data(), labels.data(), mind.data(), scratch);
+      const bool same = prev == labels;
+      const double change = std::abs(inertia - next) / std::max(next, 1e-30);
+      inertia = next;
+      if (same || change < p.tol) {
+        ++it;
+        break;
+      }
+    }
+    if (inertia < best.inertia) {
+      best.inertia = inertia;
+      best.iterations = it;
+      best.centroids = c;
+      best.labels = labels;
+    }
+  }
+  return best;
+}
+
+}  // namespace frontier_seg

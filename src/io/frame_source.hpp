@@ -1,0 +1,37 @@
+#pragma once
+// Lazy frame sources: a folder of images, a list file or a video. Nothing holds more than the
+// frame being decoded.
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+namespace frontier_seg {
+
+struct FrameRef {
+  std::size_t index = 0;   ///< position in the (strided) sequence
+  std::string input;       ///< path as read; "video.mp4#123" for the 123rd decoded video frame
+  std::string name;        ///< unique output stem
+};
+
+class FrameSource {
+ public:
+  virtual ~FrameSource() = default;
+  /// Decodes the next frame (BGR8). Returns false at the end. A frame that does not decode throws
+  /// Error(Input) naming it, after which next() continues with the following frame.
+  virtual bool next(cv::Mat& bgr, FrameRef& ref) = 0;
+  /// Number of frames if known up front, else 0.
+  virtual std::size_t size_hint() const = 0;
+  /// Opens a folder, list file (.txt/.lst/.list), single image or video. Throws Error(Input).
+  static std::unique_ptr<FrameSource> open(const std::string& input, int stride = 1);
+};
+
+/// True when a < b in natural order ("f2" < "f10").
+bool natural_less(const std::string& a, const std::string& b);
+/// Unique output stems for paths: the file stem, or, where stems collide, the path relative to
+/// the deepest common folder with separators turned into '_'.
+std::vector<std::string> unique_names(const std::vector<std::string>& paths);
+bool is_image_path(const std::string& path);
+
+}  // namespace frontier_seg

@@ -1,0 +1,30 @@
+#include "io/label_io.hpp"
+
+#include <opencv2/imgcodecs.hpp>
+
+#include "frontier_seg/error.hpp"
+#include "io/atomic_file.hpp"
+
+namespace frontier_seg {
+
+void write_label_png(const std::string& path, const cv::Mat& labels16) {
+  CV_Assert(labels16.type() == CV_16UC1);
+  // Level 1: label maps compress well even at the fastest setting.
+  write_image_atomic(path, labels16, {cv::IMWRITE_PNG_COMPRESSION, 1});
+}
+
+cv::Mat read_label_png(const std::string& path) {
+  cv::Mat m;
+  try {
+    m = cv::imread(path, cv::IMREAD_UNCHANGED);
+  } catch (const cv::Exception&) {
+    m.release();
+  }
+  if (m.empty()) throw Error(ErrorKind::Input, path, "cannot read label image");
+  if (m.channels() != 1) throw Error(ErrorKind::Input, path, "label image must have one channel, got " + std::to_string(m.channels()));
+  if (m.depth() == CV_8U) m.convertTo(m, CV_16U);
+  if (m.depth() != CV_16U) throw Error(ErrorKind::Input, path, "label image must be 8- or 16-bit");
+  return m;
+}
+
+}  // namespace frontier_seg

@@ -1,0 +1,63 @@
+#include "io/run_json.hpp"
+
+#include <filesystem>
+
+#include "frontier_seg/error.hpp"
+#include "io/atomic_file.hpp"
+
+namespace fs = std::filesystem;
+
+namespace frontier_seg {
+
+nlohmann::json params_to_json(const PipelineParams& p) {
+  nlohmann::json j;
+  j["size"] = p.superpixels.size;
+  j["region_size"] = p.superpixels.region_size;
+  j["blur_sigma"] = p.superpixels.blur_sigma;
+  j["slic_iterations"] = p.superpixels.iterations;
+  j["slic_algorithm"] = "SLICO";
+  j["min_element_percent"] = p.superpixels.min_element_percent;
+  j["register_weight"] = p.descriptors.register_weight;
+  j["cls_weight"] = p.descriptors.cls_weight;
+  j["attention_temperature"] = p.descriptors.attention_temperature;
+  j["l2_normalize"] = p.descriptors.l2_normalize;
+  j["window"] = p.window;
+  j["k_local"] = p.k_local;
+  j["k_global"] = p.k_global;
+  j["per_frame"] = p.per_frame;
+  j["n_init"] = p.n_init;
+  j["max_iter"] = p.max_iter;
+  j["seed"] = p.seed;
+  j["threads"] = p.threads;
+  return j;
+}
+
+std::vector<RunFrame> parse_run_frames(const std::string& text, const std::string& outdir, const std::string& path) {
+  nlohmann::json j = nlohmann::json::parse(text, nullptr, false);
+  if (j.is_discarded() || !j.is_object()) throw Error(ErrorKind::Input, path, "not a JSON object");
+  auto it = j.find("frames");
+  if (it == j.end() || !it->is_array()) throw Error(ErrorKind::Input, path, "no \"frames\" array");
+  std::vector<RunFrame> out;
+  for (const auto& f : *it) {
+    if (!f.is_object() || !f.contains("index") || !f.contains("input") || !f.contains("labels") ||
+        !f["index"].is_number_unsigned() || !f["input"].is_string() || !f["labels"].is_string())
+      throw Error(ErrorKind::Input, path, "frame entry " + std::to_string(out.size()) + " lacks index/input/labels");
+    RunFrame r;
+    r.index = f["index"].get<std::size_t>();
+    r.input = f["input"].get<std::string>();
+    r.labels = (fs::path(outdir) / f["labels"].get<std::string>()).string();
+    out.push_back(std::move(r));
+  }
+  if (out.empty()) throw Error(ErrorKind::Input, path, "frame list is empty");
+  return out;
+}
+
+std::vector<RunFrame> read_run_frames(const std::string& outdir) {
+  const std::string path = (fs::path(outdir) / "run.json").string();
+  std::error_code ec;
+  if (!fs::exists(path, ec))
+    throw Error(ErrorKind::Input, path, "missing: --pred must be an output folder of 'frontier-seg segment'");
+  return parse_run_frames(read_file(path), outdir, path);
+}
+
+}  // namespace frontier_seg

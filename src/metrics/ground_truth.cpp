@@ -1,0 +1,253 @@
+#include "metrics/ground_truth.hpp"
+
+#include <filesystem>
+#include <mutex>
+#include <opencv2/imgcodecs.hpp>
+#include <sstream>
+
+#include "frontier_seg/error.hpp"
+#include "io/atomic_file.hpp"
+#include "viz/palette.hpp"
+
+namespace fs = std::filesystem;
+
+namespace frontier_seg {
+
+namespace {
+
+const char* const kCamVidNames[] = {"Sky", "Building", "Pole", "Road", "Pavement", "Tree",
+                                    "SignSymbol", "Fence", "Car", "Pedestrian", "Bicyclist"};
+const int kCamVidRgb[][3] = {{128, 128, 128}, {128, 0, 0},   {192, 192, 128}, {128, 64, 128},
+                             {60, 40, 222},   {128, 128, 0}, {192, 128, 128}, {64, 64, 128},
+                             {64, 0, 128},    {64, 64, 0},   {0, 128, 192}};
+
+std::uint32_t pack(int r, int g, int b) {
+  return (static_cast<std::uint32_t>(r) << 16) | (static_cast<std::uint32_t>(g) << 8) | static_cast<std::uint32_t>(b);
+}
+
+// Looks for `file` in the folders above `start` (up to 5 levels).
+std::string find_upwards(const std::string& start, const std::vector<std::string>& files) {
+  fs::path p = fs::absolute(fs::path(start)).parent_path();
+  for (int i = 0; i < 6 && !p.empty(); ++i) {
+    for (const auto& f : files) {
+      std::error_code ec;
+      if (fs::is_regular_file(p / f, ec)) return (p / f).string();
+    }
+    if (p == p.parent_path()) break;
+    p = p.parent_path();
+  }
+  return "";
+}
+
+}  // namespace
+
+GtFormat parse_gt_format(const std::string& s) {
+  if (s == "camvid") return GtFormat::CamVid;
+  if (s == "rugd") return GtFormat::Rugd;
+  if (s == "rellis") return GtFormat::Rellis;
+  if (s == "ids") return GtFormat::Ids;
+  if (s == "color") return GtFormat::Color;
+  throw Error(ErrorKind::InvalidArgument, "", "unknown --format '" + s + "' (camvid, rugd, rellis, ids or color)");
+}
+
+std::vector<ColormapEntry> parse_colormap(const std::string& text, const std::string& path) {
+  std::istringstream in(text);
+  std::string line;
+  std::vector<ColormapEntry> out;
+  int lineno = 0;
+  while (std::getline(in, line)) {
+    ++lineno;
+    const std::size_t a = line.find_first_not_of(" \t\r");
+    if (a == std::string::npos || line[a] == '#') continue;
+    std::istringstream ls(line);
+    ColormapEntry e;
+    std::string rest;
+    if (!(ls >> e.id >> e.name >> e.rgb[0] >> e.rgb[1] >> e.rgb[2]))
+      throw Error(ErrorKind::Input, path, "line " + std::to_string(lineno) + ": expected 'id name R G B'");
+    if (e.id < 0 || e.id > 255)
+      throw Error(ErrorKind::Input, path, "line " + std::to_string(lineno) + ": id must be 0..255");
+    for (int c : e.rgb)
+      if (c < 0 || c > 255) throw Error(ErrorKind::Input, path, "line " + std::to_string(lineno) + ": colour values must be 0..255");
+    for (const auto& o : out)
+      if (o.id == e.id) throw Error(ErrorKind::Input, path, "line " + std::to_string(lineno) + ": duplicate id " + std::to_string(e.id));
+    out.push_back(e);
+  }
+  if (out.empty()) throw Error(ErrorKind::Input, path, "colour map has no entries");
+  return out;
+}
+
+std::vector<ColormapEntry> read_colormap(const std::string& path) { return parse_colormap(read_file(path), path); }
+
+GroundTruth::GroundTruth(GtFormat format, const std::string& colormap, int void_id, const std::string& first_gt)
+    : format_(format) {
+  id_to_class_.fill(-2);
+  auto from_colormap = [&](const std::string& path, int void_of_map) {
+    for (const auto& e : read_colormap(path)) {
+      if (e.id == void_of_map) {
+        id_to_class_[static_cast<std::size_t>(e.id)] = -1;
+        colour_to_class_[pack(e.rgb[0], e.rgb[1], e.rgb[2])] = -1;
+        continue;
+      }
+      const auto c = static_cast<std::int32_t>(names_.size());
+      names_.push_back(e.name);
+      rgb_.push_back(e.rgb);
+      id_to_class_[static_cast<std::size_t>(e.id)] = c;
+      const std::uint32_t key = pack(e.rgb[0], e.rgb[1], e.rgb[2]);
+      if (colour_to_class_.count(key))
+        throw Error(ErrorKind::Input, path, "two classes share the colour " + std::to_string(e.rgb[0]) + " " +
+                                                std::to_string(e.rgb[1]) + " " + std::to_string(e.rgb[2]));
+      colour_to_class_[key] = c;
+    }
+  };
+  switch (format) {
+    case GtFormat::CamVid:
+      if (!colormap.empty()) {
+        from_colormap(colormap, 11);
+      } else {
+        for (int c = 0; c < 11; ++c) {
+          names_.push_back(kCamVidNames[c]);
+          rgb_.push_back({kCamVidRgb[c][0], kCamVidRgb[c][1], kCamVidRgb[c][2]});
+          id_to_class_[static_cast<std::size_t>(c)] = c;
+        }
+        id_to_class_[11] = -1;
+      }
+      break;
+    case GtFormat::Rugd:
+    case GtFormat::Rellis: {
+      std::string cm = colormap;
+      const bool rugd = format == GtFormat::Rugd;
+      if (cm.empty())
+        cm = find_upwards(first_gt, rugd ? std::vector<std::string>{"RUGD_annotation-colormap.txt"}
+                                         : std::vector<std::string>{"classes.txt", "ontology.txt"});
+      if (cm.empty())
+        throw Error(ErrorKind::InvalidArgument, first_gt,
+                    std::string("cannot find the ") + (rugd ? "RUGD_annotation-colormap.txt" : "RELLIS-3D ontology (classes.txt)") +
+                        " above the annotations; pass it with --colormap");
+      from_colormap(cm, 0);
+      break;
+    }
+    case GtFormat::Color:
+      if (colormap.empty()) throw Error(ErrorKind::InvalidArgument, "", "--format color needs --colormap FILE");
+      from_colormap(colormap, void_id);
+      break;
+    case GtFormat::Ids:
+      if (!colormap.empty()) {
+        from_colormap(colormap, void_id);
+      } else {
+        for (int id = 0; id < 256; ++id) {
+          if (id == void_id) {
+            id_to_class_[static_cast<std::size_t>(id)] = -1;
+            continue;
+          }
+          id_to_class_[static_cast<std::size_t>(id)] = static_cast<std::int32_t>(names_.size());
+          names_.push_back(std::to_string(id));
+          const cv::Vec3b c = palette_color(id);
+          rgb_.push_back({c[2], c[1], c[0]});
+        }
+      }
+      break;
+  }
+}
+
+std::array<int, 3> GroundTruth::class_rgb(int c) const {
+  if (c >= 0 && c < static_cast<int>(rgb_.size())) return rgb_[static_cast<std::size_t>(c)];
+  return {0, 0, 0};
+}
+
+std::vector<std::int32_t> GroundTruth::read(const std::string& path, int& width, int& height) const {
+  const bool colour = format_ == GtFormat::Color || format_ == GtFormat::Rugd;
+  cv::Mat m;
+  try {
+    m = cv::imread(path, colour ? cv::IMREAD_COLOR : cv::IMREAD_UNCHANGED);
+  } catch (const cv::Exception&) {
+    m.release();
+  }
+  if (m.empty()) throw Error(ErrorKind::Input, path, "cannot read annotation image");
+  width = m.cols;
+  height = m.rows;
+  std::vector<std::int32_t> out(static_cast<std::size_t>(m.rows) * m.cols);
+  if (colour) {
+    std::uint32_t last_key = 0xffffffff;
+    std::int32_t last = -2;
+    for (int y = 0; y < m.rows; ++y) {
+      const cv::Vec3b* r = m.ptr<cv::Vec3b>(y);
+      for (int x = 0; x < m.cols; ++x) {
+        const std::uint32_t key = pack(r[x][2], r[x][1], r[x][0]);
+        if (key != last_key) {
+          auto it = colour_to_class_.find(key);
+          if (it == colour_to_class_.end())
+            throw Error(ErrorKind::Input, path,
+                        "unknown label colour " + std::to_string(r[x][2]) + " " + std::to_string(r[x][1]) + " " +
+                            std::to_string(r[x][0]) + " (RGB) at x=" + std::to_string(x) + " y=" + std::to_string(y) +
+                            "; it is not in the colour map");
+          last_key = key;
+          last = it->second;
+        }
+        out[static_cast<std::size_t>(y) * m.cols + x] = last;
+      }
+    }
+    return out;
+  }
+  if (m.channels() != 1 || m.depth() != CV_8U)
+    throw Error(ErrorKind::Input, path, "expected an 8-bit single-channel id image");
+  for (int y = 0; y < m.rows; ++y) {
+    const std::uint8_t* r = m.ptr<std::uint8_t>(y);
+    for (int x = 0; x < m.cols; ++x) {
+      const std::int32_t c = id_to_class_[r[x]];
+      if (c == -2)
+        throw Error(ErrorKind::Input, path, "unknown class id " + std::to_string(r[x]) + " at x=" + std::to_string(x) +
+                                                " y=" + std::to_string(y));
+      out[static_cast<std::size_t>(y) * m.cols + x] = c;
+    }
+  }
+  return out;
+}
+
+std::string find_ground_truth(GtFormat format, const std::string& input, const std::string& name,
+                              const std::string& gt_dir) {
+  std::error_code ec;
+  if (!gt_dir.empty()) {
+    // Index gt_dir once per folder: stem -> path.
+    static std::mutex mu;
+    static std::map<std::string, std::map<std::string, std::string>> cache;
+    std::lock_guard<std::mutex> lock(mu);
+    auto& index = cache[gt_dir];
+    if (index.empty()) {
+      for (fs::recursive_directory_iterator it(gt_dir, ec), end; !ec && it != end; it.increment(ec))
+        if (it->is_regular_file(ec)) index.emplace(it->path().stem().string(), it->path().string());
+    }
+    const std::string stem = fs::path(input.substr(0, input.find('#'))).stem().string();
+    for (const std::string& key : {stem, name}) {
+      auto f = index.find(key);
+      if (f != index.end()) return f->second;
+    }
+    return "";
+  }
+  const fs::path in(input);
+  const fs::path dir = in.parent_path();
+  const std::string file = in.filename().string();
+  const std::string png = in.stem().string() + ".png";
+  std::vector<fs::path> cands;
+  switch (format) {
+    case GtFormat::CamVid:
+      cands.push_back(dir.parent_path() / (dir.filename().string() + "annot") / file);
+      break;
+    case GtFormat::Rugd: {
+      cands.push_back(dir.parent_path() / "annotations" / png);
+      // Release layout: RUGD_frames-with-annotations/<seq>/<f> -> RUGD_annotations/<seq>/<f>
+      const fs::path root = dir.parent_path();
+      cands.push_back(root.parent_path() / "RUGD_annotations" / dir.filename() / png);
+      break;
+    }
+    case GtFormat::Rellis:
+      cands.push_back(dir.parent_path() / "pylon_camera_node_label_id" / png);
+      break;
+    default:
+      break;
+  }
+  for (const auto& c : cands)
+    if (fs::is_regular_file(c, ec)) return c.string();
+  return "";
+}
+
+}  // namespace frontier_seg

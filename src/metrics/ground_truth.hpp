@@ -1,0 +1,54 @@
+#pragma once
+// Ground-truth readers for the dataset layouts users have, and pairing of frames with their
+// annotation files. Used only for scoring.
+#include <array>
+#include <cstdint>
+#include <map>
+#include <string>
+#include <vector>
+
+namespace frontier_seg {
+
+enum class GtFormat { CamVid, Rugd, Rellis, Ids, Color };
+
+/// Parses "camvid|rugd|rellis|ids|color"; throws Error(InvalidArgument).
+GtFormat parse_gt_format(const std::string& s);
+
+struct ColormapEntry {
+  int id = 0;
+  std::string name;
+  std::array<int, 3> rgb{};
+};
+/// Reads lines "id name R G B" ('#' comments and blank lines allowed). Throws Error(Input) naming
+/// the file and line.
+std::vector<ColormapEntry> read_colormap(const std::string& path);
+std::vector<ColormapEntry> parse_colormap(const std::string& text, const std::string& path);
+
+/// Decodes annotation files into dense class indices [0, C) with -1 for void.
+class GroundTruth {
+ public:
+  /// `colormap` may be empty for camvid (built-in classes) and for rugd/rellis when the file can
+  /// be found beside the data (searched upwards from `first_gt`). `void_id` is used by ids (-1: none).
+  GroundTruth(GtFormat format, const std::string& colormap, int void_id, const std::string& first_gt);
+  const std::vector<std::string>& class_names() const { return names_; }
+  /// Reads one annotation; throws Error(Input) naming the file for unknown ids or colours.
+  std::vector<std::int32_t> read(const std::string& path, int& width, int& height) const;
+  GtFormat format() const { return format_; }
+  /// The colour used to draw class index c (from the colormap, or the palette).
+  std::array<int, 3> class_rgb(int c) const;
+
+ private:
+  GtFormat format_;
+  std::vector<std::string> names_;
+  std::vector<std::array<int, 3>> rgb_;
+  std::array<std::int32_t, 256> id_to_class_{};  // for id formats; -1 void, -2 unknown
+  std::map<std::uint32_t, std::int32_t> colour_to_class_;
+};
+
+/// The annotation of `input` (a frame path as recorded in run.json) for known layouts, or, with
+/// gt_dir, the file in gt_dir (searched recursively) whose stem equals the input's or `name`'s.
+/// Returns "" when none exists.
+std::string find_ground_truth(GtFormat format, const std::string& input, const std::string& name,
+                              const std::string& gt_dir);
+
+}  // namespace frontier_seg

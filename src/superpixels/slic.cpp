@@ -1,0 +1,41 @@
+#include "superpixels/slic.hpp"
+
+#include <opencv2/imgproc.hpp>
+#include <opencv2/ximgproc/slic.hpp>
+#include <vector>
+
+namespace frontier_seg {
+
+int compact_labels(cv::Mat& labels) {
+  CV_Assert(labels.type() == CV_32S);
+  double mx = 0;
+  cv::minMaxLoc(labels, nullptr, &mx);
+  std::vector<int> remap(static_cast<std::size_t>(mx) + 1, -1);
+  int n = 0;
+  for (int y = 0; y < labels.rows; ++y) {
+    int* row = labels.ptr<int>(y);
+    for (int x = 0; x < labels.cols; ++x) {
+      int& r = remap[static_cast<std::size_t>(row[x])];
+      if (r < 0) r = n++;
+      row[x] = r;
+    }
+  }
+  return n;
+}
+
+Superpixels compute_superpixels(const cv::Mat& bgr, const SuperpixelParams& params) {
+  CV_Assert(bgr.type() == CV_8UC3);
+  cv::Mat lab;
+  cv::cvtColor(bgr, lab, cv::COLOR_BGR2Lab);
+  if (params.blur_sigma > 0) cv::GaussianBlur(lab, lab, cv::Size(0, 0), params.blur_sigma);
+  cv::Ptr<cv::ximgproc::SuperpixelSLIC> slic =
+      cv::ximgproc::createSuperpixelSLIC(lab, cv::ximgproc::SLICO, params.region_size, params.ruler);
+  slic->iterate(params.iterations);
+  if (params.min_element_percent > 0) slic->enforceLabelConnectivity(params.min_element_percent);
+  Superpixels sp;
+  slic->getLabels(sp.labels);
+  sp.count = compact_labels(sp.labels);
+  return sp;
+}
+
+}  // namespace frontier_seg

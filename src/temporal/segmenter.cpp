@@ -1,0 +1,325 @@
+#include "frontier_seg/segmenter.hpp"
+
+#include <chrono>
+#include <filesystem>
+#include <opencv2/imgproc.hpp>
+
+#include "descriptors/pooling.hpp"
+#include "descriptors/region_descriptor.hpp"
+#include "frontier_seg/error.hpp"
+#include "frontier_seg/kmeans.hpp"
+#include "io/atomic_file.hpp"
+#include "io/image_convert.hpp"
+#include "io/label_io.hpp"
+#include "superpixels/slic.hpp"
+#include "temporal/window.hpp"
+
+namespace fs = std::filesystem;
+
+namespace frontier_seg {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+
+// Seeds of the individual k-means runs, derived from the user's seed so that windows and the
+// global stage draw independent but reproducible streams.
+std::uint64_t window_seed(std::uint64_t seed, std::uint64_t w) { return seed * 0x9E3779B97F4A7C15ull + 2 * w + 1; }
+std::uint64_t global_seed(std::uint64_t seed) { return seed * 0x9E3779B97F4A7C15ull; }
+
+}  // namespace
+
+void validate(const PipelineParams& p) {
+  auto bad = [](const std::string& what) { throw Error(ErrorKind::InvalidArgument, "", what); };
+  if (p.superpixels.size <= 0) bad("--size must be > 0");
+  if (p.superpixels.region_size <= 0) bad("--region-size must be > 0");
+  if (p.superpixels.region_size > p.superpixels.size) bad("--region-size must not exceed --size");
+  if (static_cast<long long>(p.superpixels.size) * p.superpixels.size /
+          (static_cast<long long>(p.superpixels.region_size) * p.superpixels.region_size) > 60000)
+    bad("--region-size too small for --size: more than 60000 superpixels per frame");
+  if (p.superpixels.iterations <= 0) bad("SLICO iterations must be > 0");
+  if (p.superpixels.blur_sigma < 0) bad("blur sigma must be >= 0");
+  if (p.window <= 0) bad("--window must be > 0");
+  if (p.k_local <= 0) bad("--k-local must be > 0");
+  if (p.k_global <= 0) bad("--k-global must be > 0");
+  if (p.k_global > 65535 || p.k_local > 65535) bad("K must be <= 65535 (labels are 16-bit)");
+  if (p.n_init <= 0) bad("k-means restarts must be > 0");
+  if (p.max_iter <= 0) bad("k-means iterations must be > 0");
+  if (p.threads < 0) bad("--threads must be >= 0");
+  const auto& d = p.descriptors;
+  if (d.register_weight < 0 || d.cls_weight < 0 || d.register_weight + d.cls_weight > 1)
+    bad("descriptor weights must be >= 0 and sum to at most 1");
+}
+
+struct Segmenter::Impl {
+  PipelineParams p;
+  Backbone& bb;
+  std::string cache;
+  Callbacks cb;
+  bool normalize;
+  StageTimes t;
+  // Current window.
+  std::vector<FrameRecord> cur;
+  std::vector<float> cur_pooled;                 // raw pooled rows of every superpixel
+  std::vector<std::vector<float>> cur_cls, cur_reg;
+  int dim = 0;
+  // Finished windows (descriptors are dropped after the global stage).
+  std::vector<WindowResult> windows;
+  std::size_t n_frames = 0;
+  bool finished = false;
+  // After finish(): per frame its window/frame position and first global segment.
+  std::vector<std::pair<std::size_t, std::size_t>> where;
+  std::vector<std::size_t> frame_seg_offset;
+  std::vector<std::int32_t> seg_cluster;
+  int n_clusters = 0;
+  std::vector<std::uint64_t> sizes;
+
+  Impl(const PipelineParams& params, Backbone& backbone, const std::string& dir, Callbacks c)
+      : p(params), bb(backbone), cache(dir), cb(std::move(c)) {
+    normalize = p.descriptors.l2_normalize < 0 ? bb.name() != "color" : p.descriptors.l2_normalize != 0;
+  }
+
+  void log(LogLevel l, const std::string& m) const {
+    if (cb.log) cb.log(l, m);
+  }
+  void check_abort() const {
+    if (cb.should_abort && cb.should_abort())
+      throw Error(ErrorKind::Interrupted, "", "interrupted");
+  }
+  std::string sp_path(std::uint64_t index) const { return cache + "/sp/" + std::to_string(index) + ".png"; }
+
+  KMeansResult cluster(std::size_t n, const float* x, int k, std::uint64_t seed, const std::string& what) const {
+    KMeansParams kp;
+    kp.k = k;
+    kp.n_init = p.n_init;
+    kp.max_iter = p.max_iter;
+    kp.seed = seed;
+    KMeansResult r = kmeans(n, static_cast<std::size_t>(dim), x, kp);
+    if (r.k_capped)
+      log(LogLevel::Warning, what + ": K=" + std::to_string(k) + " exceeds the " + std::to_string(n) +
+                                 " descriptors; using K=" + std::to_string(r.k));
+    return r;
+  }
+
+  // Final descriptors of the rows [row0, row0+n) of `pooled` belonging to window frame f.
+  void finalize_frame(std::size_t f, std::size_t n, const float* pooled, float* out) const {
+    GlobalTokens tok;
+    if (!cur_cls[f].empty()) tok.cls = cur_cls[f].data();
+    if (!cur_reg[f].empty()) {
+      tok.registers = cur_reg[f].data();
+      tok.n_registers = static_cast<int>(cur_reg[f].size() / static_cast<std::size_t>(dim));
+    }
+    finalize_descriptors(n, dim, pooled, tok, p.descriptors, normalize, out);
+  }
+
+  void add(const ImageView& view) {
+    check_abort();
+    auto t0 = Clock::now();
+    cv::Mat bgr = to_bgr_mat(view);
+    FrameRecord rec;
+    rec.index = n_frames;
+    rec.width = bgr.cols;
+    rec.height = bgr.rows;
+    cv::Mat work = resize_square(bgr, p.superpixels.size);
+    t.decode += since(t0);
+
+    t0 = Clock::now();
+    Superpixels sp = compute_superpixels(work, p.superpixels);
+    if (sp.count > 65535) throw Error(ErrorKind::InvalidArgument, "", "more than 65535 superpixels in a frame; raise --region-size");
+    cv::Mat sp16;
+    sp.labels.convertTo(sp16, CV_16U);
+    fs::create_directories(cache + "/sp");
+    write_label_png(sp_path(rec.index), sp16);
+    t.superpixels += since(t0);
+
+    t0 = Clock::now();
+    FeatureMap fm = bb.extract(view_of(work, PixelFormat::BGR8));
+    t.features += since(t0);
+    if (dim == 0) dim = fm.dim;
+    CV_Assert(fm.dim == dim && fm.h > 0 && fm.w > 0 && fm.data.size() == static_cast<std::size_t>(fm.h) * fm.w * fm.dim);
+
+    t0 = Clock::now();
+    SegmentWeights sw = segment_grid_weights(work.rows, work.cols, sp.labels.ptr<std::int32_t>(), sp.count, fm.h, fm.w,
+                                             fm.extent_w, fm.extent_h);
+    const std::size_t row0 = cur_pooled.size();
+    cur_pooled.resize(row0 + static_cast<std::size_t>(sp.count) * static_cast<std::size_t>(dim));
+    pool_features(sw, dim, fm.data.data(), cur_pooled.data() + row0);
+    rec.sp_pixels = sw.pixels;
+    t.pooling += since(t0);
+    cur_cls.push_back(std::move(fm.cls));
+    cur_reg.push_back(std::move(fm.registers));
+    cur.push_back(std::move(rec));
+    ++n_frames;
+    if (p.per_frame || cur.size() == static_cast<std::size_t>(p.window)) close_window();
+  }
+
+  void close_window() {
+    if (cur.empty()) return;
+    auto t0 = Clock::now();
+    const std::size_t d = static_cast<std::size_t>(dim);
+    std::size_t n = 0;
+    std::vector<std::size_t> off;
+    for (const auto& f : cur) {
+      off.push_back(n);
+      n += f.sp_pixels.size();
+    }
+    std::vector<float> x(n * d);
+    for (std::size_t f = 0; f < cur.size(); ++f)
+      finalize_frame(f, cur[f].sp_pixels.size(), cur_pooled.data() + off[f] * d, x.data() + off[f] * d);
+    WindowResult w;
+    w.window = static_cast<int>(windows.size());
+    w.dim = dim;
+    if (p.per_frame) {
+      // The non-temporal baseline: every superpixel is its own segment, clustered within its frame.
+      KMeansResult km = cluster(n, x.data(), p.k_global, window_seed(p.seed, cur[0].index),
+                                "frame " + std::to_string(cur[0].index));
+      FrameRecord& f = cur[0];
+      f.n_segments = static_cast<int>(n);
+      f.sp_segment.resize(n);
+      for (std::size_t i = 0; i < n; ++i) f.sp_segment[i] = static_cast<std::int32_t>(i);
+      w.local_k = km.k;
+      w.seg_pixels = f.sp_pixels;
+      w.seg_label = km.labels;
+      w.descriptors = std::move(x);
+    } else {
+      KMeansResult km = cluster(n, x.data(), p.k_local, window_seed(p.seed, static_cast<std::uint64_t>(w.window)),
+                                "window " + std::to_string(w.window));
+      w.local_k = km.k;
+      for (std::size_t f = 0; f < cur.size(); ++f) {
+        FrameRecord& rec = cur[f];
+        const std::size_t m = rec.sp_pixels.size();
+        // Superpixels of this frame that share a local label become one merged segment.
+        std::vector<std::int32_t> seg_of_label(static_cast<std::size_t>(km.k), -1);
+        rec.sp_segment.resize(m);
+        int segs = 0;
+        for (std::size_t i = 0; i < m; ++i) {
+          std::int32_t& s = seg_of_label[static_cast<std::size_t>(km.labels[off[f] + i])];
+          if (s < 0) s = segs++;
+          rec.sp_segment[i] = s;
+        }
+        rec.n_segments = segs;
+        std::vector<float> merged(static_cast<std::size_t>(segs) * d);
+        merge_pooled(m, dim, cur_pooled.data() + off[f] * d, rec.sp_pixels.data(), rec.sp_segment.data(), segs,
+                     merged.data());
+        finalize_frame(f, static_cast<std::size_t>(segs), merged.data(), merged.data());
+        w.descriptors.insert(w.descriptors.end(), merged.begin(), merged.end());
+        std::vector<std::uint32_t> px(static_cast<std::size_t>(segs), 0);
+        for (std::size_t i = 0; i < m; ++i) px[static_cast<std::size_t>(rec.sp_segment[i])] += rec.sp_pixels[i];
+        w.seg_pixels.insert(w.seg_pixels.end(), px.begin(), px.end());
+      }
+    }
+    w.frames = std::move(cur);
+    cur.clear();
+    cur_pooled.clear();
+    cur_cls.clear();
+    cur_reg.clear();
+    t.local_clustering += since(t0);
+    if (!p.per_frame) {
+      fs::create_directories(cache + "/windows");
+      char name[64];
+      std::snprintf(name, sizeof name, "/windows/window_%06d.bin", w.window);
+      const std::string bytes = serialize(w);
+      write_file_atomic(cache + name, bytes.data(), bytes.size());
+    }
+    windows.push_back(std::move(w));
+  }
+
+  void finish() {
+    if (finished) throw Error(ErrorKind::InvalidArgument, "", "Segmenter::finish() called twice");
+    if (n_frames == 0) throw Error(ErrorKind::InvalidArgument, "", "no frames were added");
+    check_abort();
+    close_window();
+    auto t0 = Clock::now();
+    std::size_t total = 0;
+    for (const auto& w : windows) total += w.segments();
+    seg_cluster.assign(total, 0);
+    if (p.per_frame) {
+      std::size_t o = 0;
+      for (const auto& w : windows) {
+        std::copy(w.seg_label.begin(), w.seg_label.end(), seg_cluster.begin() + static_cast<std::ptrdiff_t>(o));
+        o += w.segments();
+      }
+    } else {
+      if (cb.progress) cb.progress("global", 0, 1);
+      const std::size_t d = static_cast<std::size_t>(dim);
+      std::vector<float> x(total * d);
+      std::size_t o = 0;
+      for (const auto& w : windows) {
+        std::copy(w.descriptors.begin(), w.descriptors.end(), x.begin() + static_cast<std::ptrdiff_t>(o * d));
+        o += w.segments();
+      }
+      KMeansResult km = cluster(total, x.data(), p.k_global, global_seed(p.seed), "global clustering");
+      seg_cluster = km.labels;
+      if (cb.progress) cb.progress("global", 1, 1);
+    }
+    n_clusters = 0;
+    for (auto c : seg_cluster) n_clusters = std::max(n_clusters, c + 1);
+    sizes.assign(static_cast<std::size_t>(n_clusters), 0);
+    std::size_t o = 0;
+    for (std::size_t wi = 0; wi < windows.size(); ++wi) {
+      WindowResult& w = windows[wi];
+      for (std::size_t s = 0; s < w.segments(); ++s) sizes[static_cast<std::size_t>(seg_cluster[o + s])] += w.seg_pixels[s];
+      std::size_t fo = o;
+      for (std::size_t f = 0; f < w.frames.size(); ++f) {
+        where.emplace_back(wi, f);
+        frame_seg_offset.push_back(fo);
+        fo += static_cast<std::size_t>(w.frames[f].n_segments);
+      }
+      o += w.segments();
+      std::vector<float>().swap(w.descriptors);  // the reduce is done: drop the descriptor store
+    }
+    t.global_clustering += since(t0);
+    finished = true;
+  }
+
+  LabelMap labels(std::size_t i) {
+    if (!finished) throw Error(ErrorKind::InvalidArgument, "", "labels() before finish()");
+    if (i >= where.size()) throw Error(ErrorKind::InvalidArgument, "", "frame index out of range");
+    auto t0 = Clock::now();
+    const FrameRecord& rec = windows[where[i].first].frames[where[i].second];
+    cv::Mat sp = read_label_png(sp_path(rec.index));
+    std::vector<std::uint16_t> lut(rec.sp_segment.size());
+    for (std::size_t s = 0; s < lut.size(); ++s)
+      lut[s] = static_cast<std::uint16_t>(seg_cluster[frame_seg_offset[i] + static_cast<std::size_t>(rec.sp_segment[s])]);
+    cv::Mat lab(sp.size(), CV_16U);
+    for (int y = 0; y < sp.rows; ++y) {
+      const std::uint16_t* a = sp.ptr<std::uint16_t>(y);
+      std::uint16_t* b = lab.ptr<std::uint16_t>(y);
+      for (int x = 0; x < sp.cols; ++x) {
+        if (a[x] >= lut.size()) throw Error(ErrorKind::Input, sp_path(rec.index), "superpixel cache does not match this run");
+        b[x] = lut[a[x]];
+      }
+    }
+    cv::Mat full;
+    if (lab.cols == rec.width && lab.rows == rec.height) full = lab;
+    else cv::resize(lab, full, cv::Size(rec.width, rec.height), 0, 0, cv::INTER_NEAREST_EXACT);
+    LabelMap out;
+    out.width = full.cols;
+    out.height = full.rows;
+    out.labels.resize(static_cast<std::size_t>(full.cols) * full.rows);
+    for (int y = 0; y < full.rows; ++y)
+      std::copy(full.ptr<std::uint16_t>(y), full.ptr<std::uint16_t>(y) + full.cols,
+                out.labels.begin() + static_cast<std::ptrdiff_t>(y) * full.cols);
+    t.paint += since(t0);
+    return out;
+  }
+};
+
+Segmenter::Segmenter(const PipelineParams& params, Backbone& backbone, const std::string& cache_dir, Callbacks callbacks) {
+  validate(params);
+  impl_ = std::make_unique<Impl>(params, backbone, cache_dir, std::move(callbacks));
+  std::error_code ec;
+  fs::create_directories(cache_dir, ec);
+  if (ec) throw Error(ErrorKind::Output, cache_dir, "cannot create cache folder: " + ec.message());
+}
+Segmenter::~Segmenter() = default;
+void Segmenter::add_frame(const ImageView& image) { impl_->add(image); }
+void Segmenter::finish() { impl_->finish(); }
+std::size_t Segmenter::frames() const { return impl_->n_frames; }
+LabelMap Segmenter::labels(std::size_t i) const { return impl_->labels(i); }
+int Segmenter::clusters() const { return impl_->n_clusters; }
+std::vector<std::uint64_t> Segmenter::cluster_sizes() const { return impl_->sizes; }
+const StageTimes& Segmenter::times() const { return impl_->t; }
+
+}  // namespace frontier_seg

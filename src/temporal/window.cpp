@@ -1,0 +1,129 @@
+#include "temporal/window.hpp"
+
+#include <cstring>
+
+#include "frontier_seg/error.hpp"
+
+namespace frontier_seg {
+
+namespace {
+
+constexpr char kMagic[8] = {'F', 'S', 'W', 'I', 'N', 'D', '0', '1'};
+
+class Writer {
+ public:
+  template <class T>
+  void pod(T v) { out.append(reinterpret_cast<const char*>(&v), sizeof v); }
+  void str(const std::string& s) {
+    pod<std::uint64_t>(s.size());
+    out += s;
+  }
+  template <class T>
+  void vec(const std::vector<T>& v) {
+    pod<std::uint64_t>(v.size());
+    out.append(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(T));
+  }
+  std::string out;
+};
+
+class Reader {
+ public:
+  Reader(const std::string& b, const std::string& p) : bytes(b), path(p) {}
+  template <class T>
+  T pod() {
+    need(sizeof(T));
+    T v;
+    std::memcpy(&v, bytes.data() + pos, sizeof v);
+    pos += sizeof v;
+    return v;
+  }
+  std::string str() {
+    const auto n = pod<std::uint64_t>();
+    need(n);
+    std::string s = bytes.substr(pos, n);
+    pos += n;
+    return s;
+  }
+  template <class T>
+  std::vector<T> vec() {
+    const auto n = pod<std::uint64_t>();
+    if (n > (bytes.size() - pos) / sizeof(T)) fail("array length past the end");
+    std::vector<T> v(n);
+    if (n) std::memcpy(v.data(), bytes.data() + pos, n * sizeof(T));
+    pos += n * sizeof(T);
+    return v;
+  }
+  void need(std::size_t n) {
+    if (n > bytes.size() - pos) fail("truncated");
+  }
+  [[noreturn]] void fail(const std::string& why) {
+    throw Error(ErrorKind::Input, path, "corrupt window cache file (" + why + "); delete it to recompute");
+  }
+  const std::string& bytes;
+  const std::string& path;
+  std::size_t pos = 0;
+};
+
+}  // namespace
+
+std::string serialize(const WindowResult& w) {
+  Writer o;
+  o.out.append(kMagic, 8);
+  o.pod<std::int32_t>(w.window);
+  o.pod<std::int32_t>(w.dim);
+  o.pod<std::int32_t>(w.local_k);
+  o.pod<std::uint64_t>(w.frames.size());
+  for (const auto& f : w.frames) {
+    o.pod<std::uint64_t>(f.index);
+    o.str(f.input);
+    o.str(f.name);
+    o.pod<std::int32_t>(f.width);
+    o.pod<std::int32_t>(f.height);
+    o.vec(f.sp_pixels);
+    o.vec(f.sp_segment);
+    o.pod<std::int32_t>(f.n_segments);
+  }
+  o.vec(w.descriptors);
+  o.vec(w.seg_pixels);
+  o.vec(w.seg_label);
+  return o.out;
+}
+
+WindowResult deserialize_window(const std::string& bytes, const std::string& path) {
+  Reader r(bytes, path);
+  r.need(8);
+  if (std::memcmp(bytes.data(), kMagic, 8) != 0) r.fail("bad magic");
+  r.pos = 8;
+  WindowResult w;
+  w.window = r.pod<std::int32_t>();
+  w.dim = r.pod<std::int32_t>();
+  w.local_k = r.pod<std::int32_t>();
+  const auto nf = r.pod<std::uint64_t>();
+  if (nf > bytes.size()) r.fail("frame count");
+  std::size_t total = 0;
+  for (std::uint64_t i = 0; i < nf; ++i) {
+    FrameRecord f;
+    f.index = r.pod<std::uint64_t>();
+    f.input = r.str();
+    f.name = r.str();
+    f.width = r.pod<std::int32_t>();
+    f.height = r.pod<std::int32_t>();
+    f.sp_pixels = r.vec<std::uint32_t>();
+    f.sp_segment = r.vec<std::int32_t>();
+    f.n_segments = r.pod<std::int32_t>();
+    if (f.sp_pixels.size() != f.sp_segment.size() || f.n_segments < 0) r.fail("frame record");
+    for (auto s : f.sp_segment)
+      if (s < 0 || s >= f.n_segments) r.fail("segment index");
+    total += static_cast<std::size_t>(f.n_segments);
+    w.frames.push_back(std::move(f));
+  }
+  w.descriptors = r.vec<float>();
+  w.seg_pixels = r.vec<std::uint32_t>();
+  w.seg_label = r.vec<std::int32_t>();
+  if (w.dim <= 0 || w.seg_pixels.size() != total || w.descriptors.size() != total * static_cast<std::size_t>(w.dim) ||
+      (!w.seg_label.empty() && w.seg_label.size() != total) || r.pos != bytes.size())
+    r.fail("sizes do not agree");
+  return w;
+}
+
+}  // namespace frontier_seg

@@ -1,0 +1,241 @@
+// frontier-seg: the command-line tool. Owns stderr (messages, progress bar) and maps
+// frontier_seg::Error kinds to exit codes.
+#include <CLI/CLI.hpp>
+#include <atomic>
+#include <csignal>
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+#include "common/threads.hpp"
+#include "demo/synthetic.hpp"
+#include "frontier_seg/backbone.hpp"
+#include "frontier_seg/error.hpp"
+#include "frontier_seg/segmenter.hpp"
+#include "io/image_convert.hpp"
+#include "io/npy.hpp"
+#include "metrics/eval_job.hpp"
+#include "progress.hpp"
+
+namespace fs = std::filesystem;
+using namespace frontier_seg;
+
+namespace {
+
+std::atomic<int> g_signal{0};
+extern "C" void on_signal(int sig) { g_signal = sig; }
+
+void install_signal_handlers() {
+  struct sigaction sa{};
+  sa.sa_handler = on_signal;
+  sigemptyset(&sa.sa_mask);
+  sigaction(SIGINT, &sa, nullptr);
+  sigaction(SIGTERM, &sa, nullptr);
+}
+
+struct Cli {
+  bool quiet = false;
+  ProgressBar* bar = nullptr;
+  Callbacks callbacks() {
+    Callbacks cb;
+    cb.log = [this](LogLevel l, const std::string& m) {
+      if (l == LogLevel::Debug || (quiet && l == LogLevel::Info)) return;
+      if (bar) bar->finish_line();
+      std::fprintf(stderr, "frontier-seg: %s%s\n", l == LogLevel::Warning ? "warning: " : "", m.c_str());
+    };
+    cb.progress = [this](const std::string& stage, std::size_t done, std::size_t total) {
+      if (bar) bar->update(stage, done, total);
+    };
+    cb.should_abort = [] { return g_signal.load() != 0; };
+    return cb;
+  }
+};
+
+void add_pipeline_options(CLI::App* c, SegmentJob& job) {
+  auto& p = job.params;
+  c->add_option("--backbone", job.backbone.name, "color | mobilenetv2 | dinov2")->capture_default_str();
+  c->add_option("--weights", job.backbone.weights, "safetensors file or folder holding model.safetensors");
+  c->add_option("--layer", job.backbone.layer, "backbone layer (-1: default)")->capture_default_str();
+  c->add_option("--size", p.superpixels.size, "frames are resized to SIZE x SIZE")->capture_default_str();
+  c->add_option("--region-size", p.superpixels.region_size, "SLICO region size, pixels")->capture_default_str();
+  c->add_option("--window", p.window, "frames per local-clustering window")->capture_default_str();
+  c->add_option("--k-local", p.k_local, "local k-means clusters per window")->capture_default_str();
+  c->add_option("--k-global", p.k_global, "global k-means clusters")->capture_default_str();
+  c->add_option("--seed", p.seed, "random seed")->capture_default_str();
+  c->add_option("--threads", p.threads, "threads for BLAS/OpenMP/OpenCV (0: all cores)")->capture_default_str();
+  c->add_option("--n-init", p.n_init, "k-means restarts")->capture_default_str();
+  c->add_option("--max-iter", p.max_iter, "k-means iterations")->capture_default_str();
+  c->add_option("--register-weight", p.descriptors.register_weight, "weight of the register read-out")->capture_default_str();
+  c->add_option("--cls-weight", p.descriptors.cls_weight, "weight of the CLS token")->capture_default_str();
+  c->add_option("--l2-normalize", p.descriptors.l2_normalize, "-1 by backbone, 0 off, 1 on")->capture_default_str();
+  c->add_flag("--per-frame", p.per_frame, "cluster each frame alone (non-temporal baseline)");
+  c->add_option("--stride", job.stride, "keep every N-th input frame")->capture_default_str();
+  c->add_flag("--overlay", job.overlay, "also write overlay/<name>.jpg");
+  c->add_flag("--skip-bad", job.skip_bad, "skip frames that do not decode (recorded in run.json)");
+  c->add_flag("--keep-cache", job.keep_cache, "keep OUTDIR/cache after success");
+}
+
+std::string joined_args(int argc, char** argv) {
+  std::string s;
+  for (int i = 0; i < argc; ++i) {
+    if (i) s += ' ';
+    s += argv[i];
+  }
+  return s;
+}
+
+void print_summary(const EvalResult& r, bool temporal, bool zeroshot) {
+  std::printf("Evaluated %zu frames (%zu without ground truth skipped)\n\n", r.frames, r.missing.size());
+  if (temporal) std::printf("%s\n", markdown_table(r.temporal, "Temporal (one mapping for the sequence)").c_str());
+  if (zeroshot) std::printf("%s\n", markdown_table(r.zeroshot, "Zero-shot (one mapping per frame)").c_str());
+  std::printf("metrics: %s\n", r.json_path.c_str());
+}
+
+int features_command(const std::string& image, const BackboneOptions& bo, int size, const std::string& out, int threads) {
+  set_threads(threads);
+  cv::Mat bgr;
+  try {
+    bgr = cv::imread(image, cv::IMREAD_COLOR);
+  } catch (const cv::Exception&) {
+  }
+  if (bgr.empty()) throw Error(ErrorKind::Input, image, "cannot read or decode image");
+  if (size > 0) bgr = resize_square(bgr, size);
+  std::unique_ptr<Backbone> bb = make_backbone(bo);
+  if (bgr.cols < bb->min_input_size() || bgr.rows < bb->min_input_size())
+    throw Error(ErrorKind::InvalidArgument, image, "image smaller than the backbone's minimum " + std::to_string(bb->min_input_size()));
+  FeatureMap fm = bb->extract(view_of(bgr, PixelFormat::BGR8));
+  // Token sequence in HF order: CLS, registers, patches (row-major); other backbones: the grid.
+  std::vector<float> seq;
+  const std::size_t D = static_cast<std::size_t>(fm.dim);
+  seq.insert(seq.end(), fm.cls.begin(), fm.cls.end());
+  seq.insert(seq.end(), fm.registers.begin(), fm.registers.end());
+  seq.insert(seq.end(), fm.data.begin(), fm.data.end());
+  write_npy(out, {seq.size() / D, D}, seq.data());
+  std::fprintf(stderr, "frontier-seg: wrote %s [%zu, %zu] (grid %dx%d)\n", out.c_str(), seq.size() / D, D, fm.h, fm.w);
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"Frontier-Seg: temporally consistent unsupervised terrain segmentation of robot video"};
+  app.require_subcommand(1);
+  Cli cli;
+
+  SegmentJob seg;
+  std::string seg_input;
+  auto* c_seg = app.add_subcommand("segment", "segment a video, a folder of frames or a list file");
+  c_seg->add_option("INPUT", seg.input, "video file, folder of frames or list file")->required();
+  c_seg->add_option("-o,--output", seg.outdir, "output folder")->required();
+  add_pipeline_options(c_seg, seg);
+  c_seg->add_flag("-q,--quiet", cli.quiet, "no progress bar");
+
+  SegmentJob demo;
+  std::string demo_out;
+  int demo_frames = 48;
+  auto* c_demo = app.add_subcommand("demo", "render a synthetic off-road video, segment it and score it");
+  c_demo->add_option("-o,--output", demo_out, "output folder")->required();
+  c_demo->add_option("--frames", demo_frames, "frames to render")->capture_default_str();
+  add_pipeline_options(c_demo, demo);
+  c_demo->add_flag("-q,--quiet", cli.quiet, "no progress bar");
+
+  EvalJob ev;
+  std::string ev_format = "camvid", ev_mode = "both", ev_matching = "majority";
+  auto* c_eval = app.add_subcommand("eval", "score a segment output against ground truth");
+  c_eval->add_option("--pred", ev.pred_dir, "output folder of 'frontier-seg segment'")->required();
+  c_eval->add_option("--gt", ev.gt_dir, "folder of annotations matched by file stem");
+  c_eval->add_option("--format", ev_format, "camvid | rugd | rellis | ids | color")->capture_default_str();
+  c_eval->add_option("--colormap", ev.colormap, "'id name R G B' file");
+  c_eval->add_option("--void", ev.void_id, "void id for --format ids/color")->capture_default_str();
+  c_eval->add_option("--mode", ev_mode, "temporal | zeroshot | both")->capture_default_str();
+  c_eval->add_option("--matching", ev_matching, "majority | hungarian")->capture_default_str();
+  c_eval->add_option("-o,--output", ev.out_json, "metrics.json path (default PRED/metrics.json)");
+  c_eval->add_flag("--allow-missing", ev.allow_missing, "skip frames without ground truth");
+
+  std::string f_image, f_out;
+  BackboneOptions f_bo;
+  int f_size = 0, f_threads = 0;
+  auto* c_feat = app.add_subcommand("features", "export a backbone's features of one image as .npy");
+  c_feat->add_option("IMAGE", f_image, "image file")->required();
+  c_feat->add_option("--backbone", f_bo.name, "color | mobilenetv2 | dinov2")->capture_default_str();
+  c_feat->add_option("--weights", f_bo.weights, "safetensors file or folder");
+  c_feat->add_option("--size", f_size, "resize to N x N when the image differs (0: as is)");
+  c_feat->add_option("--layer", f_bo.layer, "layer (-1: default)")->capture_default_str();
+  c_feat->add_option("--threads", f_threads, "threads (0: all cores)");
+  c_feat->add_option("-o,--output", f_out, "output .npy")->required();
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+  install_signal_handlers();
+  ProgressBar bar(!cli.quiet);
+  cli.bar = &bar;
+  try {
+    if (c_seg->parsed()) {
+      seg.command_line = joined_args(argc, argv);
+      SegmentSummary s = run_segment(seg, cli.callbacks());
+      bar.finish_line();
+      if (!cli.quiet)
+        std::fprintf(stderr, "frontier-seg: %zu frames, %d clusters, %.1f s -> %s\n", s.frames, s.clusters, s.seconds,
+                     seg.outdir.c_str());
+      return 0;
+    }
+    if (c_demo->parsed()) {
+      demo.command_line = joined_args(argc, argv);
+      const std::string data = (fs::path(demo_out) / "demo-input").string();
+      if (!cli.quiet) std::fprintf(stderr, "frontier-seg: rendering %d synthetic frames into %s\n", demo_frames, data.c_str());
+      DemoVideo v = render_demo_video(data, demo_frames, 480, 360, 7);
+      demo.input = v.frames_dir;
+      demo.outdir = demo_out;
+      demo.overlay = true;
+      SegmentSummary s = run_segment(demo, cli.callbacks());
+      bar.finish_line();
+      EvalJob dj;
+      dj.pred_dir = demo_out;
+      dj.gt_dir = v.gt_dir;
+      dj.format = GtFormat::Ids;
+      dj.colormap = v.colormap;
+      EvalResult r = run_eval(dj);
+      std::printf("Segmented %zu frames in %.1f s (%.1f frames/s) into %d clusters: %s/labels, %s/overlay\n", s.frames,
+                  s.seconds, s.frames / std::max(s.seconds, 1e-9), s.clusters, demo_out.c_str(), demo_out.c_str());
+      print_summary(r, true, true);
+      return 0;
+    }
+    if (c_eval->parsed()) {
+      ev.format = parse_gt_format(ev_format);
+      if (ev_mode != "temporal" && ev_mode != "zeroshot" && ev_mode != "both")
+        throw Error(ErrorKind::InvalidArgument, "", "--mode must be temporal, zeroshot or both");
+      ev.temporal = ev_mode != "zeroshot";
+      ev.zeroshot = ev_mode != "temporal";
+      if (ev_matching == "majority") ev.matching = Matching::Majority;
+      else if (ev_matching == "hungarian") ev.matching = Matching::Hungarian;
+      else throw Error(ErrorKind::InvalidArgument, "", "--matching must be majority or hungarian");
+      EvalResult r = run_eval(ev);
+      for (const auto& m : r.missing) std::fprintf(stderr, "frontier-seg: warning: no ground truth for %s\n", m.c_str());
+      print_summary(r, ev.temporal, ev.zeroshot);
+      return 0;
+    }
+    if (c_feat->parsed()) return features_command(f_image, f_bo, f_size, f_out, f_threads);
+  } catch (const Error& e) {
+    bar.finish_line();
+    if (e.kind() == ErrorKind::Interrupted) {
+      std::fprintf(stderr, "frontier-seg: interrupted; finished windows are cached in OUTDIR/cache\n");
+      return 130;
+    }
+    std::fprintf(stderr, "frontier-seg: error: %s\n", e.what());
+    return static_cast<int>(e.kind());
+  } catch (const cv::Exception& e) {
+    bar.finish_line();
+    std::fprintf(stderr, "frontier-seg: error: OpenCV: %s\n", e.what());
+    return 1;
+  } catch (const std::exception& e) {
+    bar.finish_line();
+    std::fprintf(stderr, "frontier-seg: error: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}
