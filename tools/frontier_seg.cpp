@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <iostream>
 #include <nlohmann/json.hpp>
+#include <opencv2/core/utils/logger.hpp>
 #include <opencv2/imgcodecs.hpp>
 
 #include "common/threads.hpp"
@@ -172,6 +173,10 @@ int main(int argc, char** argv) {
     return app.exit(e);
   }
   install_signal_handlers();
+  // Our own messages name the file and the problem; OpenCV's and FFmpeg's probing chatter only
+  // confuses them.
+  cv::utils::logging::setLogLevel(cv::utils::logging::LOG_LEVEL_SILENT);
+  ::setenv("OPENCV_FFMPEG_LOGLEVEL", "-8", 0);
   ProgressBar bar(!cli.quiet);
   cli.bar = &bar;
   try {

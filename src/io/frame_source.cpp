@@ -135,7 +135,6 @@ class VideoSource : public FrameSource {
  public:
   VideoSource(const std::string& path, int stride) : path_(path), stride_(stride) {
     cap_.open(path, cv::CAP_FFMPEG);
-    if (!cap_.isOpened()) cap_.open(path, cv::CAP_ANY);
     if (!cap_.isOpened())
       throw Error(ErrorKind::Input, path, "cannot open as a video (not a folder, list file, image or video OpenCV/FFmpeg can decode)");
     double n = cap_.get(cv::CAP_PROP_FRAME_COUNT);

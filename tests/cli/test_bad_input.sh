@@ -1,0 +1,50 @@
+# The bad-input matrix of `segment` and `eval`: every case exits non-zero with a message naming
+# the file or parameter, never crashes, and leaves no half-written output.
+source "$(dirname "$0")/lib.sh"
+"$FS" demo -o "$TMP/d" --frames 3 --quiet >/dev/null || fail "demo for fixtures"
+frames="$TMP/d/demo-input/frames"
+
+expect_fail 3 "$TMP/nope" -- "$FS" segment "$TMP/nope" -o "$TMP/o1" -q
+mkdir -p "$TMP/empty"
+expect_fail 3 "holds no images" -- "$FS" segment "$TMP/empty" -o "$TMP/o2" -q
+mkdir -p "$TMP/corrupt" && cp "$frames/0000.png" "$TMP/corrupt/1.png" && echo garbage > "$TMP/corrupt/2.png" && cp "$frames/0001.png" "$TMP/corrupt/3.png"
+expect_fail 3 "2.png" -- "$FS" segment "$TMP/corrupt" -o "$TMP/o3" -q --size 128 --region-size 16
+[[ ! -e "$TMP/o3/run.json" ]] && pass "no run.json after a failed run" || fail "run.json written by a failed run"
+if "$FS" segment "$TMP/corrupt" -o "$TMP/o4" -q --skip-bad --size 128 --region-size 16 --k-local 10 --k-global 5 2>/dev/null; then
+  grep -q "2.png" "$TMP/o4/run.json" && pass "--skip-bad records the bad frame" || fail "skipped frame not in run.json"
+else fail "--skip-bad run failed"; fi
+echo "not a video" > "$TMP/clip.mp4"
+expect_fail 3 "cannot open as a video" -- "$FS" segment "$TMP/clip.mp4" -o "$TMP/o5" -q
+head -c 3000 /dev/urandom > "$TMP/trunc.avi"
+expect_fail 3 "trunc.avi" -- "$FS" segment "$TMP/trunc.avi" -o "$TMP/o6" -q
+touch "$TMP/afile"
+expect_fail 4 "$TMP/afile/out" -- "$FS" segment "$frames" -o "$TMP/afile/out" -q
+expect_fail 2 "--k-local" -- "$FS" segment "$frames" -o "$TMP/o7" --k-local 0 -q
+expect_fail 2 "--k-global" -- "$FS" segment "$frames" -o "$TMP/o7" --k-global -3 -q
+expect_fail 2 "--window" -- "$FS" segment "$frames" -o "$TMP/o7" --window 0 -q
+expect_fail 2 "--size" -- "$FS" segment "$frames" -o "$TMP/o7" --size 0 -q
+expect_fail 2 "--region-size" -- "$FS" segment "$frames" -o "$TMP/o7" --region-size 0 -q
+expect_fail 2 "too small for the color backbone" -- "$FS" segment "$frames" -o "$TMP/o7" --size 8 --region-size 4 -q
+expect_fail 2 "unknown backbone" -- "$FS" segment "$frames" -o "$TMP/o7" --backbone resnet -q
+# K larger than the data is not an error: it is capped with a warning.
+if err=$("$FS" segment "$frames/0000.png" -o "$TMP/o8" -q --size 64 --region-size 16 --k-local 500 --k-global 300 2>&1); then
+  grep -q "warning" <<<"$err" && pass "K capped with a warning" || fail "no warning when K exceeds the data: $err"
+else fail "K > points failed: $err"; fi
+
+# eval
+expect_fail 3 "run.json" -- "$FS" eval --pred "$TMP/empty" --format camvid
+expect_fail 3 "no ground truth" -- "$FS" eval --pred "$TMP/d" --format ids --gt "$TMP/empty"
+expect_fail 2 "unknown --format" -- "$FS" eval --pred "$TMP/d" --format foo
+printf '0 sky 1 2 3\n' > "$TMP/cm.txt"
+expect_fail 3 "unknown label colour" -- "$FS" eval --pred "$TMP/d" --format color --colormap "$TMP/cm.txt" --gt "$TMP/d/demo-input/frames"
+mkdir -p "$TMP/gtsmall" && for f in "$TMP"/d/demo-input/gt/*.png; do python3 - "$f" "$TMP/gtsmall/$(basename "$f")" <<'PY'
+import sys, struct, zlib
+# A 2x2 8-bit grey PNG written by hand: the right name, the wrong size.
+def chunk(t, d): return struct.pack(">I", len(d)) + t + d + struct.pack(">I", zlib.crc32(t + d) & 0xffffffff)
+raw = b"\x00\x00\x00" * 2
+png = b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", 2, 2, 8, 0, 0, 0, 0)) + chunk(b"IDAT", zlib.compress(raw)) + chunk(b"IEND", b"")
+open(sys.argv[2], "wb").write(png)
+PY
+done
+expect_fail 3 "is 2x2" -- "$FS" eval --pred "$TMP/d" --format ids --gt "$TMP/gtsmall"
+finish

@@ -1,0 +1,121 @@
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/videoio.hpp>
+
+#include "frontier_seg/error.hpp"
+#include "io/frame_source.hpp"
+#include "test_util.hpp"
+
+using namespace frontier_seg;
+namespace fs = std::filesystem;
+
+namespace {
+void write_png(const std::string& path, int w, int h, int value) {
+  fs::create_directories(fs::path(path).parent_path());
+  cv::imwrite(path, cv::Mat(h, w, CV_8UC3, cv::Scalar(value, value, value)));
+}
+std::vector<FrameRef> drain(FrameSource& s) {
+  std::vector<FrameRef> out;
+  cv::Mat m;
+  FrameRef r;
+  while (s.next(m, r)) out.push_back(r);
+  return out;
+}
+}  // namespace
+
+TEST(FrameSource, NaturalOrder) {
+  EXPECT_TRUE(natural_less("f2.png", "f10.png"));
+  EXPECT_FALSE(natural_less("f10.png", "f2.png"));
+  EXPECT_TRUE(natural_less("a_9_b", "a_10_a"));
+  EXPECT_TRUE(natural_less("frame", "frame1"));
+  EXPECT_FALSE(natural_less("x", "x"));
+}
+
+TEST(FrameSource, FolderInNaturalOrderSkippingNonImages) {
+  fst::TempDir t;
+  for (int i : {10, 2, 1}) write_png(t / ("in/f" + std::to_string(i) + ".png"), 8, 8, i);
+  std::ofstream(t / "in/notes.txt") << "x";
+  auto src = FrameSource::open(t / "in");
+  auto refs = drain(*src);
+  ASSERT_EQ(refs.size(), 3u);
+  EXPECT_EQ(refs[0].name, "f1");
+  EXPECT_EQ(refs[1].name, "f2");
+  EXPECT_EQ(refs[2].name, "f10");
+  EXPECT_EQ(src->size_hint(), 3u);
+}
+
+TEST(FrameSource, ListFileRelativePathsStrideAndCollidingStems) {
+  fst::TempDir t;
+  write_png(t / "data/a/rgb.jpg", 8, 8, 1);
+  write_png(t / "data/b/rgb.jpg", 12, 6, 2);
+  write_png(t / "data/c/rgb.jpg", 8, 8, 3);
+  std::ofstream(t / "data/list.txt") << "# frames\na/rgb.jpg\n\nb/rgb.jpg\r\n" << (t / "data/c/rgb.jpg") << "\n";
+  auto refs = drain(*FrameSource::open(t / "data/list.txt"));
+  ASSERT_EQ(refs.size(), 3u);
+  EXPECT_EQ(refs[0].name, "a_rgb");
+  EXPECT_EQ(refs[1].name, "b_rgb");
+  EXPECT_EQ(refs[2].name, "c_rgb");
+  auto strided = drain(*FrameSource::open(t / "data/list.txt", 2));
+  ASSERT_EQ(strided.size(), 2u);
+  EXPECT_EQ(strided[1].name, "c_rgb");  // names are derived from the frames kept
+}
+
+TEST(FrameSource, UniqueNamesHandleSameStemDifferentExtension) {
+  auto n = unique_names({"/x/a.png", "/x/a.jpg", "/x/b.png"});
+  EXPECT_EQ(n.size(), 3u);
+  EXPECT_NE(n[0], n[1]);
+  EXPECT_EQ(n[2], "b");
+}
+
+TEST(FrameSource, CorruptFrameIsNamedAndSkippable) {
+  fst::TempDir t;
+  write_png(t / "in/1.png", 8, 8, 1);
+  std::ofstream(t / "in/2.png") << "not a png";
+  write_png(t / "in/3.png", 8, 8, 3);
+  auto src = FrameSource::open(t / "in");
+  cv::Mat m;
+  FrameRef r;
+  ASSERT_TRUE(src->next(m, r));
+  try {
+    src->next(m, r);
+    FAIL() << "expected an error";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::Input);
+    EXPECT_NE(e.file().find("2.png"), std::string::npos);
+  }
+  ASSERT_TRUE(src->next(m, r));
+  EXPECT_EQ(r.name, "3");
+}
+
+TEST(FrameSource, BadInputsThrowNamingThePath) {
+  fst::TempDir t;
+  fs::create_directories(t / "empty");
+  for (const std::string& p : {t / "missing", t / "empty"}) {
+    try {
+      FrameSource::open(p);
+      FAIL() << p;
+    } catch (const Error& e) {
+      EXPECT_EQ(e.file(), p);
+    }
+  }
+  std::ofstream(t / "junk.mp4") << "not a video";
+  EXPECT_THROW(FrameSource::open(t / "junk.mp4"), Error);
+  std::ofstream(t / "empty.txt") << "\n# nothing\n";
+  EXPECT_THROW(FrameSource::open(t / "empty.txt"), Error);
+}
+
+TEST(FrameSource, VideoFileWithStride) {
+  fst::TempDir t;
+  const std::string path = t / "clip.avi";
+  cv::VideoWriter vw(path, cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 10, cv::Size(64, 48));
+  ASSERT_TRUE(vw.isOpened());
+  for (int i = 0; i < 9; ++i) vw.write(cv::Mat(48, 64, CV_8UC3, cv::Scalar(i * 20, 0, 0)));
+  vw.release();
+  auto src = FrameSource::open(path, 3);
+  auto refs = drain(*src);
+  ASSERT_EQ(refs.size(), 3u);
+  EXPECT_EQ(refs[1].input, path + "#3");
+  EXPECT_EQ(refs[2].name, "clip_000006");
+}

@@ -1,0 +1,128 @@
+#include <gtest/gtest.h>
+
+#include <set>
+
+#include "frontier_seg/error.hpp"
+#include "frontier_seg/kmeans.hpp"
+#include "test_util.hpp"
+
+using namespace frontier_seg;
+
+namespace {
+
+// n points around k well-separated centres; returns the true assignment.
+std::vector<float> blobs(std::size_t n, std::size_t d, int k, unsigned seed, std::vector<int>& truth) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<float> g(0.f, 0.05f);
+  std::vector<float> centres = fst::random_floats(static_cast<std::size_t>(k) * d, seed + 1, -5, 5);
+  std::vector<float> x(n * d);
+  truth.resize(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const int c = static_cast<int>(i % static_cast<std::size_t>(k));
+    truth[i] = c;
+    for (std::size_t j = 0; j < d; ++j) x[i * d + j] = centres[static_cast<std::size_t>(c) * d + j] + g(rng);
+  }
+  return x;
+}
+
+double naive_inertia(std::size_t n, std::size_t d, const float* x, const KMeansResult& r) {
+  double s = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    const float* c = r.centroids.data() + static_cast<std::size_t>(r.labels[i]) * d;
+    for (std::size_t j = 0; j < d; ++j) s += (x[i * d + j] - c[j]) * (x[i * d + j] - c[j]);
+  }
+  return s;
+}
+
+}  // namespace
+
+TEST(KMeans, RecoversSeparatedBlobs) {
+  std::vector<int> truth;
+  const std::size_t n = 3000, d = 16;
+  std::vector<float> x = blobs(n, d, 8, 1, truth);
+  KMeansParams p;
+  p.k = 8;
+  KMeansResult r = kmeans(n, d, x.data(), p);
+  ASSERT_EQ(r.labels.size(), n);
+  // Each true blob maps to exactly one cluster and vice versa.
+  std::vector<std::set<int>> seen(8);
+  for (std::size_t i = 0; i < n; ++i) seen[static_cast<std::size_t>(truth[i])].insert(r.labels[i]);
+  std::set<int> all;
+  for (const auto& s : seen) {
+    EXPECT_EQ(s.size(), 1u);
+    all.insert(*s.begin());
+  }
+  EXPECT_EQ(all.size(), 8u);
+  EXPECT_NEAR(r.inertia, naive_inertia(n, d, x.data(), r), 1e-3 * r.inertia + 1e-3);
+}
+
+TEST(KMeans, DeterministicForSeedAndLabelsInRange) {
+  std::vector<float> x = fst::random_floats(2000 * 8, 3);
+  KMeansParams p;
+  p.k = 13;
+  p.seed = 42;
+  KMeansResult a = kmeans(2000, 8, x.data(), p), b = kmeans(2000, 8, x.data(), p);
+  EXPECT_EQ(a.labels, b.labels);
+  EXPECT_EQ(a.centroids, b.centroids);
+  for (auto l : a.labels) {
+    EXPECT_GE(l, 0);
+    EXPECT_LT(l, 13);
+  }
+  p.seed = 43;
+  KMeansResult c = kmeans(2000, 8, x.data(), p);
+  EXPECT_NE(a.labels, c.labels);
+}
+
+TEST(KMeans, KCappedAtPointCount) {
+  std::vector<float> x = fst::random_floats(5 * 3, 9);
+  KMeansParams p;
+  p.k = 10;
+  KMeansResult r = kmeans(5, 3, x.data(), p);
+  EXPECT_TRUE(r.k_capped);
+  EXPECT_EQ(r.k, 5);
+  std::set<int> used(r.labels.begin(), r.labels.end());
+  EXPECT_EQ(used.size(), 5u);  // five distinct points, five clusters
+  EXPECT_NEAR(r.inertia, 0.0, 1e-6);
+}
+
+TEST(KMeans, DuplicatePointsDoNotLeaveNaNs) {
+  // 100 copies of two points, asked for 5 clusters: empty clusters must be re-seeded without NaNs.
+  std::vector<float> x;
+  for (int i = 0; i < 100; ++i) x.insert(x.end(), {i % 2 ? 1.f : -1.f, 0.f});
+  KMeansParams p;
+  p.k = 5;
+  KMeansResult r = kmeans(100, 2, x.data(), p);
+  for (float v : r.centroids) EXPECT_FALSE(std::isnan(v));
+  for (auto l : r.labels) EXPECT_LT(l, r.k);
+  EXPECT_NEAR(r.inertia, 0.0, 1e-6);
+}
+
+TEST(KMeans, BadArgumentsThrow) {
+  std::vector<float> x(4, 0.f);
+  KMeansParams p;
+  p.k = 0;
+  EXPECT_THROW(kmeans(2, 2, x.data(), p), Error);
+  p.k = 2;
+  EXPECT_THROW(kmeans(0, 2, x.data(), p), Error);
+}
+
+TEST(KMeans, AssignNearestAgreesWithBruteForce) {
+  std::vector<float> x = fst::random_floats(500 * 6, 1), c = fst::random_floats(7 * 6, 2);
+  std::vector<std::int32_t> lab(500);
+  std::vector<float> dist(500);
+  assign_nearest(500, 6, x.data(), 7, c.data(), lab.data(), dist.data());
+  for (std::size_t i = 0; i < 500; ++i) {
+    int best = 0;
+    double bd = 1e30;
+    for (int k = 0; k < 7; ++k) {
+      double s = 0;
+      for (int j = 0; j < 6; ++j) s += std::pow(x[i * 6 + static_cast<std::size_t>(j)] - c[static_cast<std::size_t>(k) * 6 + static_cast<std::size_t>(j)], 2);
+      if (s < bd) {
+        bd = s;
+        best = k;
+      }
+    }
+    EXPECT_EQ(lab[i], best);
+    EXPECT_NEAR(dist[i], bd, 1e-4);
+  }
+}

@@ -1,0 +1,36 @@
+#pragma once
+// Helpers shared by the tests: temporary folders, the shared data location, random data.
+#include <cstdlib>
+#include <filesystem>
+#include <random>
+#include <string>
+#include <vector>
+
+namespace fst {
+
+/// A fresh folder under the system temp dir, removed at scope exit.
+class TempDir {
+ public:
+  TempDir();
+  ~TempDir();
+  const std::string& path() const { return path_; }
+  std::string operator/(const std::string& rel) const { return path_ + "/" + rel; }
+
+ private:
+  std::string path_;
+};
+
+/// ../shared next to the repository (or $FRONTIER_SEG_SHARED); "" when absent.
+std::string shared_dir();
+
+std::vector<float> random_floats(std::size_t n, unsigned seed, float lo = -1.f, float hi = 1.f);
+
+/// Normalised mean squared error sum((a-b)^2) / sum(b^2).
+double nmse(const float* a, const float* b, std::size_t n);
+
+}  // namespace fst
+
+#define FS_REQUIRE_SHARED(rel)                                                                     \
+  const std::string shared_path = fst::shared_dir().empty() ? "" : fst::shared_dir() + "/" + rel; \
+  if (shared_path.empty() || !std::filesystem::exists(shared_path))                                \
+  GTEST_SKIP() << "skipped: shared data " << rel << " not found (expected ../shared next to the repository)"
