@@ -31,7 +31,10 @@ add_library(frontier_seg
   src/superpixels/slic.cpp
   src/backbones/backbone.cpp
   src/backbones/color.cpp
-  src/backbones/pending.cpp
+  src/backbones/safetensors.cpp
+  src/backbones/image_tensor.cpp
+  src/backbones/mobilenetv2.cpp
+  src/backbones/dinov2.cpp
   src/io/image_convert.cpp
   src/descriptors/pooling.cpp
   src/descriptors/region_descriptor.cpp

@@ -110,8 +110,10 @@ int features_command(const std::string& image, const BackboneOptions& bo, int si
   // Token sequence in HF order: CLS, registers, patches (row-major); other backbones: the grid.
   std::vector<float> seq;
   const std::size_t D = static_cast<std::size_t>(fm.dim);
-  seq.insert(seq.end(), fm.cls.begin(), fm.cls.end());
-  seq.insert(seq.end(), fm.registers.begin(), fm.registers.end());
+  if (bb->name() == "dinov2") {
+    seq.insert(seq.end(), fm.cls.begin(), fm.cls.end());
+    seq.insert(seq.end(), fm.registers.begin(), fm.registers.end());
+  }
   seq.insert(seq.end(), fm.data.begin(), fm.data.end());
   write_npy(out, {seq.size() / D, D}, seq.data());
   std::fprintf(stderr, "frontier-seg: wrote %s [%zu, %zu] (grid %dx%d)\n", out.c_str(), seq.size() / D, D, fm.h, fm.w);

@@ -1,0 +1,46 @@
+#pragma once
+#include <string>
+#include <vector>
+
+#include "frontier_seg/backbone.hpp"
+
+namespace frontier_seg {
+
+/// DINOv2 ViT (Hugging Face Dinov2Model / Dinov2WithRegistersModel) on sgemm. Size, depth, heads
+/// (hidden / 64), register count and the position-embedding grid come from the tensor shapes.
+/// extract() returns the patch tokens as a (H/14) x (W/14) grid, the CLS token and the registers,
+/// all after the final LayerNorm (or HF hidden_states[layer] when layer >= 0, without it).
+/// Pixels right of / below the last full patch are not seen by the model; pooling maps them onto
+/// the last patch column / row (FeatureMap::extent is 14 * grid).
+class DinoV2 : public Backbone {
+ public:
+  DinoV2(const std::string& weights_path, int layer);
+  std::string name() const override { return "dinov2"; }
+  std::string describe() const override;
+  int dim() const override { return D_; }
+  int min_input_size() const override { return kPatch; }
+  FeatureMap extract(const ImageView& rgb) override;
+
+  static constexpr int kPatch = 14;
+  int depth() const { return static_cast<int>(layers_.size()); }
+  int registers() const { return R_; }
+  /// The forward GEMM FLOPs for an image of h x w patches (for the roofline in bench/).
+  double gemm_flops(int gh, int gw) const;
+
+  struct Layer {
+    std::vector<float> n1w, n1b, wqkv, bqkv, wo, bo, ls1, n2w, n2b, w1, b1, w2, b2, ls2;
+  };
+
+ private:
+  std::string path_;
+  int layer_;
+  int D_ = 0, heads_ = 0, R_ = 0, mlp_ = 0, pos_grid_ = 0;
+  std::vector<float> cls_, reg_, pos_, patch_w_, patch_b_, lnw_, lnb_;
+  std::vector<Layer> layers_;
+};
+
+/// PyTorch interpolate(mode="bicubic", align_corners=False, antialias=True) of a row-major
+/// in_h x in_w grid of `dim`-vectors to out_h x out_w (separable, Keys a = -0.5, normalised taps).
+std::vector<float> resize_bicubic_aa(const float* in, int in_h, int in_w, int dim, int out_h, int out_w);
+
+}  // namespace frontier_seg

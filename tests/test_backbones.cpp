@@ -1,0 +1,246 @@
+// Parity of the C++ backbones with the PyTorch references in scripts/make_fixtures.py, and strict
+// weight loading.
+#include <gtest/gtest.h>
+
+#include <cstring>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "backbones/dinov2.hpp"
+#include "backbones/mobilenetv2.hpp"
+#include "backbones/safetensors.hpp"
+#include "frontier_seg/error.hpp"
+#include "io/image_convert.hpp"
+#include "io/npy.hpp"
+#include "test_util.hpp"
+
+using namespace frontier_seg;
+
+namespace {
+
+const std::string kFix = std::string(FS_SOURCE_DIR) + "/tests/fixtures/";
+
+std::vector<float> npy(const std::string& name, std::vector<std::size_t>& shape) { return read_npy(kFix + name, shape); }
+
+// RGB8 image stored as float32 [H, W, 3] by the fixture script.
+cv::Mat fixture_image(const std::string& name) {
+  std::vector<std::size_t> s;
+  std::vector<float> v = npy(name, s);
+  cv::Mat m(static_cast<int>(s[0]), static_cast<int>(s[1]), CV_8UC3);
+  for (std::size_t i = 0; i < v.size(); ++i) m.data[i] = static_cast<std::uint8_t>(v[i]);
+  return m;
+}
+
+std::vector<float> token_sequence(const FeatureMap& fm) {
+  std::vector<float> seq(fm.cls);
+  seq.insert(seq.end(), fm.registers.begin(), fm.registers.end());
+  seq.insert(seq.end(), fm.data.begin(), fm.data.end());
+  return seq;
+}
+
+void expect_close(const std::vector<float>& got, const std::string& expected_file, double bound) {
+  std::vector<std::size_t> s;
+  std::vector<float> want = npy(expected_file, s);
+  ASSERT_EQ(got.size(), want.size()) << expected_file;
+  const double e = fst::nmse(got.data(), want.data(), want.size());
+  EXPECT_LE(e, bound) << expected_file;
+  std::printf("[parity] %s: NMSE %.3g\n", expected_file.c_str(), e);
+}
+
+std::string bytes_of(const nlohmann::json& header, const std::string& data) {
+  std::string h = header.dump();
+  std::string out(8, '\0');
+  const std::uint64_t n = h.size();
+  std::memcpy(&out[0], &n, 8);
+  return out + h + data;
+}
+
+void expect_bad(const std::string& bytes, const std::string& needle) {
+  try {
+    SafeTensors st(reinterpret_cast<const std::uint8_t*>(bytes.data()), bytes.size(), "x.safetensors");
+    FAIL() << "accepted; expected an error mentioning '" << needle << "'";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::Weights);
+    EXPECT_EQ(e.file(), "x.safetensors");
+    EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+  }
+}
+
+}  // namespace
+
+TEST(DinoV2, ParityWithRegistersNativeGrid) {
+  DinoV2 m(kFix + "dinov2_reg4.safetensors", -1);
+  EXPECT_EQ(m.dim(), 128);
+  EXPECT_EQ(m.registers(), 4);
+  EXPECT_EQ(m.depth(), 2);
+  cv::Mat img = fixture_image("image_56x56.npy");
+  FeatureMap fm = m.extract(view_of(img, PixelFormat::RGB8));
+  EXPECT_EQ(fm.h, 4);
+  EXPECT_EQ(fm.w, 4);
+  EXPECT_EQ(fm.n_registers(), 4);
+  expect_close(token_sequence(fm), "dinov2_reg4_56x56.npy", 1e-6);
+}
+
+TEST(DinoV2, ParityWithInterpolatedPositionsAndUncoveredBorder) {
+  DinoV2 m(kFix + "dinov2_reg4.safetensors", -1);
+  cv::Mat img = fixture_image("image_75x90.npy");
+  FeatureMap fm = m.extract(view_of(img, PixelFormat::RGB8));
+  EXPECT_EQ(fm.h, 5);
+  EXPECT_EQ(fm.w, 6);
+  EXPECT_EQ(fm.extent_h, 70);
+  EXPECT_EQ(fm.extent_w, 84);
+  expect_close(token_sequence(fm), "dinov2_reg4_75x90.npy", 1e-6);
+  DinoV2 h1(kFix + "dinov2_reg4.safetensors", 1);
+  expect_close(token_sequence(h1.extract(view_of(img, PixelFormat::RGB8))), "dinov2_reg4_75x90_hidden1.npy", 1e-6);
+}
+
+TEST(DinoV2, ParityF16WeightsWithoutRegistersAndPrefix) {
+  DinoV2 m(kFix + "dinov2_noreg_f16.safetensors", -1);
+  EXPECT_EQ(m.registers(), 0);
+  for (const char* size : {"56x56", "75x90"}) {
+    cv::Mat img = fixture_image(std::string("image_") + size + ".npy");
+    FeatureMap fm = m.extract(view_of(img, PixelFormat::RGB8));
+    EXPECT_TRUE(fm.registers.empty());
+    expect_close(token_sequence(fm), std::string("dinov2_noreg_f16_") + size + ".npy", 1e-6);
+  }
+}
+
+TEST(DinoV2, BgrAndRgbViewsAgree) {
+  DinoV2 m(kFix + "dinov2_reg4.safetensors", -1);
+  cv::Mat rgb = fixture_image("image_56x56.npy"), bgr;
+  cv::cvtColor(rgb, bgr, cv::COLOR_RGB2BGR);
+  EXPECT_EQ(m.extract(view_of(rgb, PixelFormat::RGB8)).data, m.extract(view_of(bgr, PixelFormat::BGR8)).data);
+}
+
+TEST(MobileNetV2, ParityHypercolumnAndLayers) {
+  cv::Mat img = fixture_image("image_72x88.npy");
+  MobileNetV2 hyper(kFix + "mnv2_w035.safetensors", -1);
+  FeatureMap fm = hyper.extract(view_of(img, PixelFormat::RGB8));
+  EXPECT_EQ(fm.h, 9);
+  EXPECT_EQ(fm.w, 11);
+  expect_close(fm.data, "mnv2_w035_hyper.npy", 1e-5);
+  for (int l : {3, 18}) {
+    MobileNetV2 m(kFix + "mnv2_w035.safetensors", l);
+    expect_close(m.extract(view_of(img, PixelFormat::RGB8)).data, "mnv2_w035_layer" + std::to_string(l) + ".npy", 1e-5);
+  }
+}
+
+TEST(MobileNetV2, RealImageNetWeightsOnRealFrame) {
+  FS_REQUIRE_SHARED("weights/mobilenet_v2_imagenet.safetensors");
+  const std::string frame = fst::shared_dir() + "/data/camvid/CamVid/val/0016E5_07959.png";
+  if (!std::filesystem::exists(frame)) GTEST_SKIP() << "skipped: CamVid frame absent";
+  cv::Mat bgr = cv::imread(frame)(cv::Rect(0, 0, 224, 224)).clone();
+  MobileNetV2 m(shared_path, 18);  // normalisation (0.5/0.5) comes from the file's metadata
+  FeatureMap fm = m.extract(view_of(bgr, PixelFormat::BGR8));
+  EXPECT_EQ(fm.h, 7);
+  EXPECT_EQ(fm.dim, 1280);
+  expect_close(fm.data, "mnv2_imagenet_camvid_layer18.npy", 1e-5);
+}
+
+TEST(SafeTensors, F16AndBF16Conversion) {
+  EXPECT_EQ(half_to_float(0x3c00), 1.0f);
+  EXPECT_EQ(half_to_float(0xc000), -2.0f);
+  EXPECT_EQ(half_to_float(0x0001), std::ldexp(1.0f, -24));  // smallest subnormal
+  EXPECT_EQ(half_to_float(0x7bff), 65504.0f);
+  EXPECT_TRUE(std::isinf(half_to_float(0x7c00)));
+  const std::string data("\x80\x3f\x00\xc0", 4);  // BF16 1.0, -2.0
+  nlohmann::json h = {{"t", {{"dtype", "BF16"}, {"shape", {2}}, {"data_offsets", {0, 4}}}}};
+  const std::string b = bytes_of(h, data);
+  SafeTensors st(reinterpret_cast<const std::uint8_t*>(b.data()), b.size(), "x");
+  EXPECT_EQ(st.load("t", {2}), (std::vector<float>{1.0f, -2.0f}));
+}
+
+TEST(SafeTensors, MalformedFilesAreRefusedWithTheReason) {
+  const std::string data(16, '\0');
+  auto t = [](const char* dt, std::vector<int> shape, std::vector<std::uint64_t> off) {
+    return nlohmann::json{{"dtype", dt}, {"shape", shape}, {"data_offsets", off}};
+  };
+  expect_bad(std::string("\x05\x00\x00", 3), "truncated");
+  {
+    std::string b(8, '\0');
+    const std::uint64_t n = 1000;
+    std::memcpy(&b[0], &n, 8);
+    expect_bad(b + "{}", "past the end");
+  }
+  {
+    std::string b(8, '\0');
+    const std::uint64_t n = 5;
+    std::memcpy(&b[0], &n, 8);
+    expect_bad(b + "{nope", "not valid JSON");
+  }
+  expect_bad(bytes_of(nlohmann::json::array({1, 2}), data), "not a JSON object");
+  expect_bad(bytes_of({{"a", t("F32", {4}, {8, 24})}}, data), "outside");
+  expect_bad(bytes_of({{"a", t("F32", {2}, {0, 12})}}, data), "needs 8");
+  expect_bad(bytes_of({{"a", t("F32", {2}, {0, 8})}, {"b", t("F32", {2}, {4, 12})}}, data), "overlap");
+  expect_bad(bytes_of({{"a", t("Q4", {2}, {0, 8})}}, data), "unsupported dtype");
+  expect_bad(bytes_of({{"a", {{"dtype", "F32"}}}}, data), "lacks");
+  expect_bad(bytes_of({{"a", t("F32", {-2}, {0, 8})}}, data), "negative");
+  // Valid file, strict loading errors.
+  const std::string good = bytes_of({{"a", t("F32", {2, 2}, {0, 16})}}, data);
+  SafeTensors st(reinterpret_cast<const std::uint8_t*>(good.data()), good.size(), "x.safetensors");
+  try {
+    st.load("a", {4});
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("shape [2, 2], expected [4]"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(st.load("missing", {1}), Error);
+}
+
+TEST(SafeTensors, WrongArchitectureAndTruncatedFilesAreRefused) {
+  EXPECT_THROW(DinoV2(kFix + "mnv2_w035.safetensors", -1), Error);
+  EXPECT_THROW(MobileNetV2(kFix + "dinov2_reg4.safetensors", -1), Error);
+  fst::TempDir t;
+  std::string bytes;
+  {
+    std::ifstream in(kFix + "dinov2_reg4.safetensors", std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  std::ofstream(t / "cut.safetensors", std::ios::binary).write(bytes.data(), static_cast<std::streamsize>(bytes.size() / 2));
+  try {
+    DinoV2 m(t / "cut.safetensors", -1);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_EQ(e.file(), t / "cut.safetensors");
+    EXPECT_EQ(e.kind(), ErrorKind::Weights);
+  }
+  try {
+    make_backbone(BackboneOptions{"dinov2", t / "none.safetensors", -1});
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("dinov2-with-registers-base"), std::string::npos) << e.what();
+  }
+}
+
+TEST(SafeTensors, UnknownExtraTensorsAreReported) {
+  // A DINOv2 checkpoint with one tensor too many.
+  fst::TempDir t;
+  std::string bytes;
+  {
+    std::ifstream in(kFix + "dinov2_reg4.safetensors", std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  std::uint64_t n;
+  std::memcpy(&n, bytes.data(), 8);
+  nlohmann::json h = nlohmann::json::parse(bytes.substr(8, n));
+  std::string data = bytes.substr(8 + n);
+  h["pooler.dense.weight"] = {{"dtype", "F32"}, {"shape", {1}}, {"data_offsets", {data.size(), data.size() + 4}}};
+  data.append(4, '\0');
+  const std::string b = bytes_of(h, data);
+  std::ofstream(t / "extra.safetensors", std::ios::binary).write(b.data(), static_cast<std::streamsize>(b.size()));
+  try {
+    DinoV2 m(t / "extra.safetensors", -1);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("pooler.dense.weight"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Bicubic, AntialiasIdentityAndConstant) {
+  std::vector<float> g = fst::random_floats(4 * 4 * 3, 1);
+  EXPECT_EQ(resize_bicubic_aa(g.data(), 4, 4, 3, 4, 4), g);  // same size: exact identity
+  std::vector<float> c(16, 2.5f);
+  for (float v : resize_bicubic_aa(c.data(), 4, 4, 1, 7, 3)) EXPECT_NEAR(v, 2.5f, 1e-6);  // taps sum to 1
+}
