@@ -47,6 +47,7 @@ add_library(frontier_seg
   src/metrics/eval_job.cpp
   src/io/run_json.cpp
   src/viz/palette.cpp
+  src/viz/report.cpp
   src/demo/synthetic.cpp
 )
 target_include_directories(frontier_seg

@@ -156,6 +156,11 @@ int main(int argc, char** argv) {
   c_eval->add_option("--matching", ev_matching, "majority | hungarian")->capture_default_str();
   c_eval->add_option("-o,--output", ev.out_json, "metrics.json path (default PRED/metrics.json)");
   c_eval->add_flag("--allow-missing", ev.allow_missing, "skip frames without ground truth");
+  c_eval->add_flag("--report", ev.report, "also write report.html (sampled frames, tables, confusion)");
+
+  std::string r_dir;
+  auto* c_report = app.add_subcommand("report", "write report.html for an evaluated output folder");
+  c_report->add_option("OUTDIR", r_dir, "folder holding metrics.json from 'frontier-seg eval'")->required();
 
   std::string f_image, f_out;
   BackboneOptions f_bo;
@@ -206,10 +211,12 @@ int main(int argc, char** argv) {
       dj.gt_dir = v.gt_dir;
       dj.format = GtFormat::Ids;
       dj.colormap = v.colormap;
+      dj.report = true;
       EvalResult r = run_eval(dj);
       std::printf("Segmented %zu frames in %.1f s (%.1f frames/s) into %d clusters: %s/labels, %s/overlay\n", s.frames,
                   s.seconds, s.frames / std::max(s.seconds, 1e-9), s.clusters, demo_out.c_str(), demo_out.c_str());
       print_summary(r, true, true);
+      std::printf("report: %s\n", r.report_path.c_str());
       return 0;
     }
     if (c_eval->parsed()) {
@@ -224,6 +231,12 @@ int main(int argc, char** argv) {
       EvalResult r = run_eval(ev);
       for (const auto& m : r.missing) std::fprintf(stderr, "frontier-seg: warning: no ground truth for %s\n", m.c_str());
       print_summary(r, ev.temporal, ev.zeroshot);
+      if (!r.report_path.empty()) std::printf("report: %s\n", r.report_path.c_str());
+      return 0;
+    }
+    if (c_report->parsed()) {
+      EvalResult r = run_report(r_dir);
+      std::printf("report: %s\n", r.report_path.c_str());
       return 0;
     }
     if (c_feat->parsed()) return features_command(f_image, f_bo, f_size, f_out, f_threads);

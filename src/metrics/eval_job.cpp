@@ -9,6 +9,7 @@
 #include "io/atomic_file.hpp"
 #include "io/label_io.hpp"
 #include "io/run_json.hpp"
+#include "viz/report.hpp"
 
 namespace fs = std::filesystem;
 
@@ -107,6 +108,7 @@ EvalResult run_eval(const EvalJob& job) {
   EvalResult res;
   std::unique_ptr<GroundTruth> gt;
   std::unique_ptr<Evaluator> ev;
+  std::vector<ReportFrame> evaluated;
   for (const auto& f : frames) {
     const std::string name = fs::path(f.labels).stem().string();
     const std::string gpath = find_ground_truth(job.format, f.input, name, job.gt_dir);
@@ -130,6 +132,7 @@ EvalResult run_eval(const EvalJob& job) {
                                                   " but its ground truth " + gpath + " is " + std::to_string(gw) + "x" + std::to_string(gh));
     if (!pred.isContinuous()) pred = pred.clone();
     ev->add_frame(g.size(), pred.ptr<std::uint16_t>(), g.data());
+    evaluated.push_back({f.input, f.labels, gpath});
   }
   if (!ev) throw Error(ErrorKind::Input, job.pred_dir, "no frame has ground truth");
   res.frames = ev->frames();
@@ -145,6 +148,11 @@ EvalResult run_eval(const EvalJob& job) {
   if (job.temporal) j["temporal"] = block_json(res.temporal);
   if (job.zeroshot) j["zeroshot"] = block_json(res.zeroshot);
   j["missing_ground_truth"] = res.missing;
+  // How this evaluation was made, so `frontier-seg report` can redo it.
+  j["eval"] = {{"pred", fs::absolute(job.pred_dir).string()},
+               {"gt", job.gt_dir.empty() ? "" : fs::absolute(job.gt_dir).string()},
+               {"format", format_name(job.format)}, {"colormap", job.colormap.empty() ? "" : fs::absolute(job.colormap).string()},
+               {"void", job.void_id}, {"allow_missing", job.allow_missing}};
   res.json_path = job.out_json.empty() ? (fs::path(job.pred_dir) / "metrics.json").string() : job.out_json;
   const fs::path out_dir = fs::absolute(res.json_path).parent_path();
   ensure_writable_dir(out_dir.string());
@@ -152,7 +160,31 @@ EvalResult run_eval(const EvalJob& job) {
   const MetricsBlock& main_block = job.temporal ? res.temporal : res.zeroshot;
   write_text_atomic((out_dir / "confusion.csv").string(), confusion_csv(main_block, res.class_names));
   write_image_atomic((out_dir / "confusion.png").string(), confusion_image(main_block, res.class_names));
+  if (job.report) res.report_path = write_report(out_dir.string(), res, *gt, evaluated);
   return res;
+}
+
+EvalResult run_report(const std::string& outdir) {
+  const std::string path = (fs::path(outdir) / "metrics.json").string();
+  nlohmann::json j = nlohmann::json::parse(read_file(path), nullptr, false);
+  if (j.is_discarded() || !j.is_object() || !j.contains("eval") || !j["eval"].is_object())
+    throw Error(ErrorKind::Input, path, "not a metrics.json written by 'frontier-seg eval' (run eval first)");
+  const auto& e = j["eval"];
+  EvalJob job;
+  try {
+    job.pred_dir = e.at("pred").get<std::string>();
+    job.gt_dir = e.at("gt").get<std::string>();
+    job.format = parse_gt_format(e.at("format").get<std::string>());
+    job.colormap = e.at("colormap").get<std::string>();
+    job.void_id = e.at("void").get<int>();
+    job.allow_missing = e.at("allow_missing").get<bool>();
+  } catch (const nlohmann::json::exception&) {
+    throw Error(ErrorKind::Input, path, "its \"eval\" record is incomplete");
+  }
+  job.out_json = path;
+  job.matching = j.value("matching", std::string("majority")) == "hungarian" ? Matching::Hungarian : Matching::Majority;
+  job.report = true;
+  return run_eval(job);
 }
 
 }  // namespace frontier_seg

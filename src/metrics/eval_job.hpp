@@ -21,6 +21,7 @@ struct EvalJob {
   Matching matching = Matching::Majority;
   std::string out_json;     ///< "" = OUTDIR/metrics.json
   bool allow_missing = false;
+  bool report = false;      ///< also write report.html beside the JSON
 };
 
 struct EvalResult {
@@ -31,9 +32,12 @@ struct EvalResult {
   std::vector<int> temporal_mapping;
   std::vector<std::array<int, 3>> class_rgb;
   std::string json_path;
+  std::string report_path;  ///< "" unless EvalJob::report
 };
 
 EvalResult run_eval(const EvalJob& job);
+/// Re-runs the evaluation recorded in OUTDIR/metrics.json with a report (`frontier-seg report`).
+EvalResult run_report(const std::string& outdir);
 /// mmsegmentation-style per-class table (markdown) for one block.
 std::string markdown_table(const MetricsBlock& b, const std::string& title);
 

@@ -50,6 +50,17 @@ GtFormat parse_gt_format(const std::string& s) {
   throw Error(ErrorKind::InvalidArgument, "", "unknown --format '" + s + "' (camvid, rugd, rellis, ids or color)");
 }
 
+const char* format_name(GtFormat f) {
+  switch (f) {
+    case GtFormat::CamVid: return "camvid";
+    case GtFormat::Rugd: return "rugd";
+    case GtFormat::Rellis: return "rellis";
+    case GtFormat::Ids: return "ids";
+    case GtFormat::Color: return "color";
+  }
+  return "?";
+}
+
 std::vector<ColormapEntry> parse_colormap(const std::string& text, const std::string& path) {
   std::istringstream in(text);
   std::string line;

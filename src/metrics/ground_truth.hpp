@@ -13,6 +13,7 @@ enum class GtFormat { CamVid, Rugd, Rellis, Ids, Color };
 
 /// Parses "camvid|rugd|rellis|ids|color"; throws Error(InvalidArgument).
 GtFormat parse_gt_format(const std::string& s);
+const char* format_name(GtFormat f);
 
 struct ColormapEntry {
   int id = 0;

@@ -3,10 +3,15 @@ source "$(dirname "$0")/lib.sh"
 out="$TMP/demo"
 if "$FS" demo -o "$out" --frames 12 --quiet > "$TMP/stdout"; then pass "demo ran"; else fail "demo exit code $?"; fi
 grep -q "mIoU" "$TMP/stdout" && pass "metrics printed" || fail "no metrics table on stdout"
-for f in run.json metrics.json confusion.csv confusion.png labels/0000.png overlay/0011.jpg; do
+for f in run.json metrics.json confusion.csv confusion.png labels/0000.png overlay/0011.jpg report.html report/0_overlay.jpg; do
   [[ -s "$out/$f" ]] && pass "$f written" || fail "$f missing"
 done
 miou=$(python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['temporal']['mIoU'])" "$out/metrics.json")
 python3 -c "import sys; sys.exit(0 if float(sys.argv[1]) > 60 else 1)" "$miou" && pass "demo mIoU $miou > 60" || fail "demo mIoU $miou too low"
+# `report` redoes the evaluation recorded in metrics.json and rewrites the HTML.
+rm -f "$out/report.html"
+if "$FS" report "$out" > /dev/null; then pass "report ran"; else fail "report exit code $?"; fi
+grep -q '<img id=confusion' "$out/report.html" && [[ $(grep -o '<img src="report/' "$out/report.html" | wc -l) -ge 8 ]] \
+  && pass "report.html has the frame strip and the confusion image" || fail "report.html incomplete"
 no_temp_files "$out"
 finish
