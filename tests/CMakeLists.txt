@@ -12,6 +12,7 @@ add_executable(frontier_seg_tests
   test_pipeline.cpp
   test_camvid.cpp
   test_backbones.cpp
+  test_resume.cpp
 )
 target_include_directories(frontier_seg_tests PRIVATE ${PROJECT_SOURCE_DIR}/src ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_options(frontier_seg_tests PRIVATE ${FS_WARNINGS})

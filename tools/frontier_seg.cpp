@@ -76,6 +76,7 @@ void add_pipeline_options(CLI::App* c, SegmentJob& job) {
   c->add_flag("--overlay", job.overlay, "also write overlay/<name>.jpg");
   c->add_flag("--skip-bad", job.skip_bad, "skip frames that do not decode (recorded in run.json)");
   c->add_flag("--keep-cache", job.keep_cache, "keep OUTDIR/cache after success");
+  c->add_flag("--resume", job.resume, "continue an interrupted run from the windows cached in OUTDIR");
 }
 
 std::string joined_args(int argc, char** argv) {
@@ -243,7 +244,7 @@ int main(int argc, char** argv) {
   } catch (const Error& e) {
     bar.finish_line();
     if (e.kind() == ErrorKind::Interrupted) {
-      std::fprintf(stderr, "frontier-seg: interrupted; finished windows are cached in OUTDIR/cache\n");
+      std::fprintf(stderr, "frontier-seg: %s\n", e.what());
       return 130;
     }
     std::fprintf(stderr, "frontier-seg: error: %s\n", e.what());

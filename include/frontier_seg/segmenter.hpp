@@ -45,6 +45,12 @@ class Segmenter {
 
   /// Adds the next frame (any size; it is resized to params.superpixels.size).
   void add_frame(const ImageView& image);
+  /// Same, recording where the frame came from (kept in the window results for resume).
+  void add_frame(const ImageView& image, const std::string& input, const std::string& name);
+  /// Loads the cached result of window `w` (OUTDIR/cache/windows) instead of computing it again.
+  /// Only before any add_frame() of a later window; returns the inputs of its frames, or an empty
+  /// list when no valid cache file for that window exists. Each entry: (input, name).
+  std::vector<std::pair<std::string, std::string>> resume_window(int w);
   /// Runs the last window and the global stage. Call once after the last add_frame().
   void finish();
   /// Frames added so far.
@@ -72,11 +78,15 @@ struct SegmentJob {
   bool overlay = false;        ///< also write overlay/<name>.jpg
   bool skip_bad = false;       ///< skip undecodable frames instead of failing (recorded in run.json)
   bool keep_cache = false;     ///< keep OUTDIR/cache (superpixel maps, window results) after success
+  /// Continue an interrupted run: finished windows cached in OUTDIR/cache are loaded instead of
+  /// recomputed. The cache must come from a run with the same input and parameters.
+  bool resume = false;
   std::string command_line;    ///< recorded in run.json
 };
 
 struct SegmentSummary {
   std::size_t frames = 0;
+  std::size_t resumed_windows = 0;  ///< windows loaded from the cache (resume)
   std::vector<std::string> skipped;  ///< inputs that could not be decoded (with skip_bad)
   int clusters = 0;
   double seconds = 0;

@@ -124,6 +124,14 @@ class FileListSource : public FrameSource {
     if (bgr.empty()) throw Error(ErrorKind::Input, paths_[i], "cannot decode image (corrupt or unsupported format)");
     return true;
   }
+  bool skip(FrameRef& ref) override {
+    if (pos_ >= paths_.size()) return false;
+    const std::size_t i = pos_++;
+    ref.index = i;
+    ref.input = paths_[i];
+    ref.name = names_[i];
+    return true;
+  }
   std::size_t size_hint() const override { return paths_.size(); }
 
  private:
@@ -141,17 +149,22 @@ class VideoSource : public FrameSource {
     if (n > 0) hint_ = static_cast<std::size_t>((n + stride - 1) / stride);
     stem_ = fs::path(path).stem().string();
   }
+  bool skip(FrameRef& ref) override {
+    for (;;) {
+      if (!cap_.grab()) return false;
+      const std::size_t decoded = decoded_++;
+      if (decoded % static_cast<std::size_t>(stride_) != 0) continue;
+      fill(ref, decoded);
+      return true;
+    }
+  }
   bool next(cv::Mat& bgr, FrameRef& ref) override {
     for (;;) {
       cv::Mat f;
       if (!cap_.read(f) || f.empty()) return false;
       const std::size_t decoded = decoded_++;
       if (decoded % static_cast<std::size_t>(stride_) != 0) continue;
-      ref.index = index_++;
-      ref.input = path_ + "#" + std::to_string(decoded);
-      char buf[32];
-      std::snprintf(buf, sizeof buf, "_%06zu", decoded);
-      ref.name = stem_ + buf;
+      fill(ref, decoded);
       if (f.channels() == 1) cv::cvtColor(f, bgr, cv::COLOR_GRAY2BGR);
       else if (f.channels() == 4) cv::cvtColor(f, bgr, cv::COLOR_BGRA2BGR);
       else bgr = f;
@@ -161,6 +174,13 @@ class VideoSource : public FrameSource {
   std::size_t size_hint() const override { return hint_; }
 
  private:
+  void fill(FrameRef& ref, std::size_t decoded) {
+    ref.index = index_++;
+    ref.input = path_ + "#" + std::to_string(decoded);
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "_%06zu", decoded);
+    ref.name = stem_ + buf;
+  }
   std::string path_;
   int stride_;
   cv::VideoCapture cap_;

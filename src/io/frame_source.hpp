@@ -21,6 +21,8 @@ class FrameSource {
   /// Decodes the next frame (BGR8). Returns false at the end. A frame that does not decode throws
   /// Error(Input) naming it, after which next() continues with the following frame.
   virtual bool next(cv::Mat& bgr, FrameRef& ref) = 0;
+  /// Advances past the next frame without decoding it (resume); false at the end.
+  virtual bool skip(FrameRef& ref) = 0;
   /// Number of frames if known up front, else 0.
   virtual std::size_t size_hint() const = 0;
   /// Opens a folder, list file (.txt/.lst/.list), single image or video. Throws Error(Input).

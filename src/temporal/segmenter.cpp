@@ -88,6 +88,29 @@ struct Segmenter::Impl {
       throw Error(ErrorKind::Interrupted, "", "interrupted");
   }
   std::string sp_path(std::uint64_t index) const { return cache + "/sp/" + std::to_string(index) + ".png"; }
+  std::string window_path(int w) const {
+    char name[64];
+    std::snprintf(name, sizeof name, "/windows/window_%06d.bin", w);
+    return cache + name;
+  }
+
+  std::vector<std::pair<std::string, std::string>> resume(int wi) {
+    if (p.per_frame || !cur.empty() || wi != static_cast<int>(windows.size())) return {};
+    const std::string path = window_path(wi);
+    std::error_code ec;
+    if (!fs::exists(path, ec)) return {};
+    WindowResult w = deserialize_window(read_file(path), path);
+    if (w.window != wi || w.frames.empty() || w.frames.front().index != n_frames) return {};
+    for (const auto& f : w.frames)
+      if (!fs::exists(sp_path(f.index), ec)) return {};
+    if (dim == 0) dim = w.dim;
+    if (w.dim != dim) throw Error(ErrorKind::Input, path, "cached window has descriptors of another dimension");
+    std::vector<std::pair<std::string, std::string>> inputs;
+    for (const auto& f : w.frames) inputs.emplace_back(f.input, f.name);
+    n_frames += w.frames.size();
+    windows.push_back(std::move(w));
+    return inputs;
+  }
 
   KMeansResult cluster(std::size_t n, const float* x, int k, std::uint64_t seed, const std::string& what) const {
     KMeansParams kp;
@@ -113,11 +136,13 @@ struct Segmenter::Impl {
     finalize_descriptors(n, dim, pooled, tok, p.descriptors, normalize, out);
   }
 
-  void add(const ImageView& view) {
+  void add(const ImageView& view, const std::string& input, const std::string& name) {
     check_abort();
     auto t0 = Clock::now();
     cv::Mat bgr = to_bgr_mat(view);
     FrameRecord rec;
+    rec.input = input;
+    rec.name = name;
     rec.index = n_frames;
     rec.width = bgr.cols;
     rec.height = bgr.rows;
@@ -217,10 +242,8 @@ struct Segmenter::Impl {
     t.local_clustering += since(t0);
     if (!p.per_frame) {
       fs::create_directories(cache + "/windows");
-      char name[64];
-      std::snprintf(name, sizeof name, "/windows/window_%06d.bin", w.window);
       const std::string bytes = serialize(w);
-      write_file_atomic(cache + name, bytes.data(), bytes.size());
+      write_file_atomic(window_path(w.window), bytes.data(), bytes.size());
     }
     windows.push_back(std::move(w));
   }
@@ -314,7 +337,11 @@ Segmenter::Segmenter(const PipelineParams& params, Backbone& backbone, const std
   if (ec) throw Error(ErrorKind::Output, cache_dir, "cannot create cache folder: " + ec.message());
 }
 Segmenter::~Segmenter() = default;
-void Segmenter::add_frame(const ImageView& image) { impl_->add(image); }
+void Segmenter::add_frame(const ImageView& image) { impl_->add(image, "", ""); }
+void Segmenter::add_frame(const ImageView& image, const std::string& input, const std::string& name) {
+  impl_->add(image, input, name);
+}
+std::vector<std::pair<std::string, std::string>> Segmenter::resume_window(int w) { return impl_->resume(w); }
 void Segmenter::finish() { impl_->finish(); }
 std::size_t Segmenter::frames() const { return impl_->n_frames; }
 LabelMap Segmenter::labels(std::size_t i) const { return impl_->labels(i); }
