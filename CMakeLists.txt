@@ -8,9 +8,20 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "" FORCE)
 endif()
 
+option(BUILD_SHARED_LIBS "Build libfrontier_seg as a shared library" ON)
 option(FRONTIER_SEG_BUILD_TESTS "Build the test suite" ON)
 option(FRONTIER_SEG_BUILD_BENCH "Build bench/" ON)
 option(FRONTIER_SEG_NATIVE "Tune for the build machine's CPU (-march=native)" OFF)
+option(FRONTIER_SEG_SANITIZE "Build everything with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
+option(FRONTIER_SEG_FUZZ "Build the libFuzzer targets in fuzz/ (needs clang)" OFF)
+
+if(FRONTIER_SEG_SANITIZE OR FRONTIER_SEG_FUZZ)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+if(FRONTIER_SEG_FUZZ)
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()
 
 find_package(OpenMP REQUIRED)
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs videoio ximgproc)
@@ -48,6 +59,7 @@ add_library(frontier_seg
   src/io/run_json.cpp
   src/viz/palette.cpp
   src/viz/report.cpp
+  src/viz/viz_api.cpp
   src/demo/synthetic.cpp
 )
 target_include_directories(frontier_seg
@@ -57,15 +69,18 @@ target_compile_options(frontier_seg PRIVATE ${FS_WARNINGS})
 if(FRONTIER_SEG_NATIVE)
   target_compile_options(frontier_seg PRIVATE -march=native)
 endif()
-target_link_libraries(frontier_seg
-  PUBLIC ${OpenCV_LIBS}
-  PRIVATE OpenMP::OpenMP_CXX PkgConfig::OPENBLAS nlohmann_json::nlohmann_json)
-target_include_directories(frontier_seg SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
+# The public headers (include/frontier_seg) use no third-party types, so every dependency is
+# private; targets inside this tree that use the private src/ headers link OpenCV themselves.
+target_link_libraries(frontier_seg PRIVATE ${OpenCV_LIBS} OpenMP::OpenMP_CXX PkgConfig::OPENBLAS nlohmann_json::nlohmann_json)
+target_include_directories(frontier_seg SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+set_target_properties(frontier_seg PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION 0)
+add_library(frontier_seg::frontier_seg ALIAS frontier_seg)
 
 add_executable(frontier-seg tools/frontier_seg.cpp tools/progress.cpp)
 target_compile_options(frontier-seg PRIVATE ${FS_WARNINGS})
 target_include_directories(frontier-seg PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
-target_link_libraries(frontier-seg PRIVATE frontier_seg CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_link_libraries(frontier-seg PRIVATE frontier_seg ${OpenCV_LIBS} CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_include_directories(frontier-seg SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 
 if(FRONTIER_SEG_BUILD_TESTS)
   enable_testing()
@@ -74,7 +89,23 @@ endif()
 if(FRONTIER_SEG_BUILD_BENCH)
   add_subdirectory(bench)
 endif()
+if(FRONTIER_SEG_FUZZ)
+  add_subdirectory(fuzz)
+endif()
 
 include(GNUInstallDirs)
-install(TARGETS frontier_seg frontier-seg)
+include(CMakePackageConfigHelpers)
+set_target_properties(frontier-seg PROPERTIES INSTALL_RPATH "$ORIGIN/../${CMAKE_INSTALL_LIBDIR}")
+install(TARGETS frontier_seg EXPORT frontier_segTargets
+  LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR} ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(TARGETS frontier-seg RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(DIRECTORY include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(EXPORT frontier_segTargets NAMESPACE frontier_seg:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/frontier_seg)
+configure_package_config_file(cmake/frontier_segConfig.cmake.in ${CMAKE_CURRENT_BINARY_DIR}/frontier_segConfig.cmake
+  INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/frontier_seg)
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/frontier_segConfigVersion.cmake COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/frontier_segConfig.cmake ${CMAKE_CURRENT_BINARY_DIR}/frontier_segConfigVersion.cmake
+  DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/frontier_seg)
+configure_file(cmake/frontier_seg.pc.in ${CMAKE_CURRENT_BINARY_DIR}/frontier_seg.pc @ONLY)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/frontier_seg.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)

@@ -1,1 +1,12 @@
-
+# bench/: speed and memory, measured side by side in one run (never asserted in tests).
+find_package(faiss QUIET)
+add_executable(fs_bench bench_main.cpp)
+target_include_directories(fs_bench PRIVATE ${PROJECT_SOURCE_DIR}/src)
+target_include_directories(fs_bench SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+target_compile_options(fs_bench PRIVATE ${FS_WARNINGS})
+target_compile_definitions(fs_bench PRIVATE FS_SOURCE_DIR_BENCH="${PROJECT_SOURCE_DIR}")
+target_link_libraries(fs_bench PRIVATE frontier_seg ${OpenCV_LIBS} nlohmann_json::nlohmann_json PkgConfig::OPENBLAS OpenMP::OpenMP_CXX)
+if(faiss_FOUND)
+  target_link_libraries(fs_bench PRIVATE faiss)
+  target_compile_definitions(fs_bench PRIVATE FS_HAVE_FAISS=1)
+endif()

@@ -188,8 +188,9 @@ class VideoSource : public FrameSource {
   std::string stem_;
 };
 
-std::vector<std::string> read_list_file(const std::string& path) {
-  std::string text = read_file(path);
+}  // namespace
+
+std::vector<std::string> parse_list_file(const std::string& text, const std::string& path) {
   std::istringstream in(text);
   std::string line;
   std::vector<std::string> out;
@@ -213,8 +214,6 @@ std::vector<std::string> read_list_file(const std::string& path) {
   return out;
 }
 
-}  // namespace
-
 std::unique_ptr<FrameSource> FrameSource::open(const std::string& input, int stride) {
   if (stride <= 0) throw Error(ErrorKind::InvalidArgument, "", "--stride must be >= 1");
   std::error_code ec;
@@ -236,7 +235,7 @@ std::unique_ptr<FrameSource> FrameSource::open(const std::string& input, int str
   }
   const std::string ext = lower(fs::path(input).extension().string());
   if (ext == ".txt" || ext == ".lst" || ext == ".list")
-    return std::make_unique<FileListSource>(read_list_file(input), stride);
+    return std::make_unique<FileListSource>(parse_list_file(read_file(input), input), stride);
   if (is_image_path(input)) return std::make_unique<FileListSource>(std::vector<std::string>{input}, 1);
   if (::access(input.c_str(), R_OK) != 0) throw Error(ErrorKind::Input, input, "input is not readable");
   return std::make_unique<VideoSource>(input, stride);

@@ -35,5 +35,8 @@ bool natural_less(const std::string& a, const std::string& b);
 /// the deepest common folder with separators turned into '_'.
 std::vector<std::string> unique_names(const std::vector<std::string>& paths);
 bool is_image_path(const std::string& path);
+/// Paths named by a list file's text (one per line, '#' comments, blank lines skipped, relative
+/// paths resolved against the list file's folder). Throws Error(Input) naming `path`.
+std::vector<std::string> parse_list_file(const std::string& text, const std::string& path);
 
 }  // namespace frontier_seg

@@ -1,0 +1,307 @@
+// fs_bench: one table of speed ratios measured in one run on this machine.
+//   fs_bench [--quick] [--threads N] [--json OUT] [--frontier-seg PATH] [--mnv2 WEIGHTS]
+// Rows: sgemm roofline, DINOv2 ViT-S/B forwards (random weights) vs the roofline, MobileNetV2,
+// SLICO, k-means vs FAISS (and scikit-learn via bench/sklearn_kmeans.py when run by bench/run.sh),
+// the segment pipeline per stage, and peak RSS of a long vs a short run.
+#include <cblas.h>
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fcntl.h>
+#include <fstream>
+#include <functional>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "backbones/dinov2.hpp"
+#include "backbones/mobilenetv2.hpp"
+#include "common/threads.hpp"
+#include "demo/synthetic.hpp"
+#include "frontier_seg/kmeans.hpp"
+#include "frontier_seg/segmenter.hpp"
+#include "io/image_convert.hpp"
+#include "io/npy.hpp"
+#include "superpixels/slic.hpp"
+
+#ifdef FS_HAVE_FAISS
+#include <faiss/Clustering.h>
+#include <faiss/IndexFlat.h>
+#endif
+
+namespace fs = std::filesystem;
+using namespace frontier_seg;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+nlohmann::json g_out;
+
+double seconds_of(const std::function<void()>& f, int reps) {
+  double best = 1e30;
+  for (int i = 0; i < reps; ++i) {
+    auto t0 = Clock::now();
+    f();
+    best = std::min(best, std::chrono::duration<double>(Clock::now() - t0).count());
+  }
+  return best;
+}
+
+void row(const std::string& what, const std::string& value, const std::string& ratio) {
+  std::printf("| %-52s | %-26s | %-34s |\n", what.c_str(), value.c_str(), ratio.c_str());
+  std::fflush(stdout);
+}
+
+std::string fmt(const char* f, double a) {
+  char b[128];
+  std::snprintf(b, sizeof b, f, a);
+  return b;
+}
+
+double sgemm_gflops() {
+  const int n = 1536;
+  std::vector<float> a(static_cast<std::size_t>(n) * n, 1.0f), b(a), c(a);
+  const double s = seconds_of([&] { cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, n, n, n, 1.0f, a.data(), n, b.data(), n, 0.0f, c.data(), n); }, 3);
+  return 2.0 * n * n * n / s / 1e9;
+}
+
+// A random-weight DINOv2 checkpoint in HF layout (the timing does not depend on the values).
+void write_random_dinov2(const std::string& path, int D, int depth, int registers) {
+  nlohmann::json h;
+  std::vector<std::pair<std::string, std::vector<std::int64_t>>> t;
+  t.push_back({"embeddings.cls_token", {1, 1, D}});
+  if (registers) t.push_back({"embeddings.register_tokens", {1, registers, D}});
+  t.push_back({"embeddings.mask_token", {1, D}});
+  t.push_back({"embeddings.position_embeddings", {1, 1 + 37 * 37, D}});
+  t.push_back({"embeddings.patch_embeddings.projection.weight", {D, 3, 14, 14}});
+  t.push_back({"embeddings.patch_embeddings.projection.bias", {D}});
+  for (int i = 0; i < depth; ++i) {
+    const std::string p = "encoder.layer." + std::to_string(i) + ".";
+    for (const char* n : {"norm1.weight", "norm1.bias", "norm2.weight", "norm2.bias", "layer_scale1.lambda1", "layer_scale2.lambda1",
+                          "attention.attention.query.bias", "attention.attention.key.bias", "attention.attention.value.bias",
+                          "attention.output.dense.bias", "mlp.fc2.bias"})
+      t.push_back({p + n, {D}});
+    for (const char* n : {"attention.attention.query.weight", "attention.attention.key.weight", "attention.attention.value.weight",
+                          "attention.output.dense.weight"})
+      t.push_back({p + n, {D, D}});
+    t.push_back({p + "mlp.fc1.weight", {4 * D, D}});
+    t.push_back({p + "mlp.fc1.bias", {4 * D}});
+    t.push_back({p + "mlp.fc2.weight", {D, 4 * D}});
+  }
+  t.push_back({"layernorm.weight", {D}});
+  t.push_back({"layernorm.bias", {D}});
+  std::size_t off = 0;
+  for (const auto& kv : t) {
+    std::size_t n = 1;
+    for (auto d : kv.second) n *= static_cast<std::size_t>(d);
+    h[kv.first] = {{"dtype", "F32"}, {"shape", kv.second}, {"data_offsets", {off, off + 4 * n}}};
+    off += 4 * n;
+  }
+  std::string hs = h.dump();
+  std::ofstream o(path, std::ios::binary);
+  const std::uint64_t hl = hs.size();
+  o.write(reinterpret_cast<const char*>(&hl), 8);
+  o << hs;
+  std::mt19937 rng(1);
+  std::normal_distribution<float> g(0.f, 0.02f);
+  std::vector<float> buf(1 << 20);
+  for (std::size_t left = off / 4; left > 0;) {
+    const std::size_t n = std::min(left, buf.size());
+    for (std::size_t i = 0; i < n; ++i) buf[i] = g(rng);
+    o.write(reinterpret_cast<const char*>(buf.data()), static_cast<std::streamsize>(n * 4));
+    left -= n;
+  }
+}
+
+cv::Mat test_frame(int size) {
+  DemoVideo v = render_demo_video((fs::temp_directory_path() / "fs_bench_frame").string(), 1, 640, 480, 3);
+  cv::Mat m = cv::imread(v.frames_dir + "/0000.png");
+  return resize_square(m, size);
+}
+
+long peak_rss_kb_of(const std::vector<std::string>& argv) {
+  pid_t pid = fork();
+  if (pid == 0) {
+    std::vector<char*> a;
+    for (const auto& s : argv) a.push_back(const_cast<char*>(s.c_str()));
+    a.push_back(nullptr);
+    int devnull = ::open("/dev/null", 1);
+    dup2(devnull, 1);
+    dup2(devnull, 2);
+    execv(a[0], a.data());
+    _exit(127);
+  }
+  int st = 0;
+  struct rusage ru{};
+  wait4(pid, &st, 0, &ru);
+  return WIFEXITED(st) && WEXITSTATUS(st) == 0 ? ru.ru_maxrss : -1;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  bool quick = false;
+  int threads = 0;
+  std::string json_out, cli, mnv2 = std::string(FS_SOURCE_DIR_BENCH) + "/../shared/weights/mobilenet_v2_imagenet.safetensors";
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--quick") quick = true;
+    else if (a == "--threads" && i + 1 < argc) threads = std::atoi(argv[++i]);
+    else if (a == "--json" && i + 1 < argc) json_out = argv[++i];
+    else if (a == "--frontier-seg" && i + 1 < argc) cli = argv[++i];
+    else if (a == "--mnv2" && i + 1 < argc) mnv2 = argv[++i];
+  }
+  const int nt = set_threads(threads);
+  std::printf("Frontier-Seg bench, %d threads%s\n\n", nt, quick ? " (quick)" : "");
+  std::printf("| %-52s | %-26s | %-34s |\n|%s|%s|%s|\n", "what", "measured", "ratio", std::string(54, '-').c_str(),
+              std::string(28, '-').c_str(), std::string(36, '-').c_str());
+  const double gf = sgemm_gflops();
+  row("sgemm 1536^3 (OpenBLAS): the roofline", fmt("%.1f GFLOP/s", gf), "1.00");
+  g_out["sgemm_gflops"] = gf;
+
+  // DINOv2 forwards.
+  const fs::path tmp = fs::temp_directory_path() / "fs_bench";
+  fs::create_directories(tmp);
+  struct Vit { const char* name; int D, depth; };
+  std::vector<Vit> vits = {{"ViT-S/14", 384, 12}, {"ViT-B/14", 768, 12}};
+  for (const Vit& v : vits) {
+    const std::string path = (tmp / (std::string(v.name).substr(0, 5) + ".safetensors")).string();
+    write_random_dinov2(path, v.D, v.depth, 4);
+    DinoV2 model(path, -1);
+    for (int size : {518, 512}) {
+      if (quick && size == 512) continue;
+      cv::Mat img = test_frame(size);
+      const double s = seconds_of([&] { model.extract(view_of(img, PixelFormat::BGR8)); }, quick ? 1 : 2);
+      const double flops = model.gemm_flops(size / 14, size / 14);
+      const double roof = flops / (gf * 1e9);
+      row(std::string("DINOv2 ") + v.name + " forward " + std::to_string(size) + "^2 (4 registers)", fmt("%.0f ms/frame", 1e3 * s),
+          fmt("%.2fx the roofline", s / roof) + fmt(" (%.0f GFLOP)", flops / 1e9));
+      g_out["dinov2"][v.name][std::to_string(size)] = {{"ms", 1e3 * s}, {"gflop", flops / 1e9}, {"x_roofline", s / roof}};
+    }
+    fs::remove(path);
+  }
+
+  // MobileNetV2 at 512^2.
+  if (fs::exists(mnv2)) {
+    MobileNetV2 m(mnv2, -1);
+    cv::Mat img = test_frame(512);
+    const double s = seconds_of([&] { m.extract(view_of(img, PixelFormat::BGR8)); }, 3);
+    row("MobileNetV2 hypercolumn forward 512^2", fmt("%.1f ms/frame", 1e3 * s), "target <= 60 ms");
+    g_out["mobilenetv2_ms"] = 1e3 * s;
+  } else {
+    row("MobileNetV2 forward 512^2", "skipped: no weights", mnv2);
+  }
+
+  // SLICO at 512^2.
+  {
+    cv::Mat img = test_frame(512);
+    SuperpixelParams sp;
+    int n = 0;
+    const double s = seconds_of([&] { n = compute_superpixels(img, sp).count; }, 3);
+    row("SLICO 512^2, region 30 (OpenCV ximgproc)", fmt("%.1f ms/frame", 1e3 * s), fmt("%.0f superpixels; target <= 40 ms", n));
+    g_out["slico_ms"] = 1e3 * s;
+  }
+
+  // k-means: one window of the paper's setting, and the global stage's size.
+  struct KCase { const char* what; std::size_t n, d; int k; };
+  std::vector<KCase> kc = {{"k-means n=29000 d=768 K=100 (local window)", 29000, 768, 100},
+                           {"k-means n=5000 d=768 K=50 (global stage)", 5000, 768, 50}};
+  for (const KCase& c : kc) {
+    // Clustered data like region descriptors: noisy copies of 300 unit directions.
+    std::mt19937 rng(7);
+    std::normal_distribution<float> g(0.f, 1.f);
+    std::vector<float> centres(300 * c.d), x(c.n * c.d);
+    for (auto& v : centres) v = g(rng);
+    for (std::size_t i = 0; i < c.n; ++i)
+      for (std::size_t j = 0; j < c.d; ++j) x[i * c.d + j] = centres[(i % 300) * c.d + j] + 0.8f * g(rng);
+    const std::string npy = (tmp / (std::string("kmeans_") + std::to_string(c.n) + ".npy")).string();
+    write_npy(npy, {c.n, c.d}, x.data());
+    KMeansParams kp;
+    kp.k = c.k;
+    KMeansResult r;
+    const double s = seconds_of([&] { r = kmeans(c.n, c.d, x.data(), kp); }, 1);
+    row(c.what, fmt("ours %.2f s", s) + fmt(", inertia %.4g", r.inertia), fmt("%d iterations x 3 restarts", r.iterations));
+    g_out["kmeans"][c.what] = {{"ours_s", s}, {"ours_inertia", r.inertia}, {"npy", npy}, {"k", c.k}};
+#ifdef FS_HAVE_FAISS
+    faiss::ClusteringParameters cp;
+    cp.niter = kp.max_iter;
+    cp.nredo = kp.n_init;
+    cp.seed = 1234;
+    cp.max_points_per_centroid = 1 << 30;  // use every point, as we do
+    faiss::Clustering fc(static_cast<int>(c.d), c.k, cp);
+    faiss::IndexFlatL2 index(static_cast<faiss::idx_t>(c.d));
+    const double fs_s = seconds_of([&] { fc.train(static_cast<faiss::idx_t>(c.n), x.data(), index); }, 1);
+    std::vector<faiss::idx_t> lab(c.n);
+    std::vector<float> dist(c.n);
+    index.search(static_cast<faiss::idx_t>(c.n), x.data(), 1, dist.data(), lab.data());
+    double fin = 0;
+    for (float v : dist) fin += v;
+    row(std::string("  FAISS 1.7.3 Clustering (same niter, nredo)"), fmt("%.2f s", fs_s) + fmt(", inertia %.4g", fin),
+        fmt("ours %.2fx faster", fs_s / s) + fmt(", inertia %+.2f%%", 100 * (r.inertia / fin - 1)));
+    g_out["kmeans"][c.what]["faiss_s"] = fs_s;
+    g_out["kmeans"][c.what]["faiss_inertia"] = fin;
+#endif
+  }
+
+  // The segment pipeline per frame, by stage, for each backbone available.
+  {
+    const int frames = quick ? 10 : 40;
+    DemoVideo v = render_demo_video((tmp / "pipe").string(), frames, 640, 480, 11);
+    std::vector<std::pair<std::string, std::string>> bbs = {{"color", ""}};
+    if (fs::exists(mnv2)) bbs.push_back({"mobilenetv2", mnv2});
+    for (const auto& bb : bbs) {
+      SegmentJob job;
+      job.input = v.frames_dir;
+      job.outdir = (tmp / ("pipe_out_" + bb.first)).string();
+      job.backbone.name = bb.first;
+      job.backbone.weights = bb.second;
+      job.params.threads = nt;
+      auto t0 = Clock::now();
+      SegmentSummary s = run_segment(job);
+      const double total = std::chrono::duration<double>(Clock::now() - t0).count();
+      std::ifstream in(job.outdir + "/run.json");
+      nlohmann::json rj = nlohmann::json::parse(in);
+      const auto& t = rj["timings_s"];
+      std::string stages;
+      for (const char* k : {"decode", "superpixels", "features", "pooling", "local_clustering", "global_clustering", "paint"})
+        stages += std::string(k).substr(0, 5) + fmt(" %.0f ", 1e3 * t[k].get<double>() / frames);
+      row("segment, " + bb.first + " backbone, " + std::to_string(frames) + " frames 640x480 -> 512^2",
+          fmt("%.2f frames/s", s.frames / total), "ms/frame: " + stages);
+      g_out["pipeline"][bb.first] = {{"fps", s.frames / total}, {"timings_s", t}};
+    }
+  }
+
+  // Peak RSS of a long vs a short run (separate processes).
+  if (!cli.empty()) {
+    const int longn = quick ? 300 : 1000;
+    DemoVideo v = render_demo_video((tmp / "rss").string(), longn, 320, 240, 5);
+    std::ofstream l100(tmp / "rss100.txt"), llong(tmp / "rsslong.txt");
+    for (int i = 0; i < longn; ++i) {
+      char n[32];
+      std::snprintf(n, sizeof n, "/%04d.png", i);
+      if (i < 100) l100 << v.frames_dir << n << "\n";
+      llong << v.frames_dir << n << "\n";
+    }
+    l100.close();
+    llong.close();
+    auto args = [&](const std::string& list, const std::string& out) {
+      return std::vector<std::string>{cli, "segment", list, "-o", out, "--size", "256", "--region-size", "15", "-q",
+                                      "--threads", std::to_string(nt)};
+    };
+    const long a = peak_rss_kb_of(args((tmp / "rss100.txt").string(), (tmp / "rss100").string()));
+    const long b = peak_rss_kb_of(args((tmp / "rsslong.txt").string(), (tmp / "rsslong").string()));
+    row("peak RSS, segment 100 vs " + std::to_string(longn) + " frames (color, 256^2)",
+        fmt("%.0f MB", a / 1024.0) + fmt(" vs %.0f MB", b / 1024.0), fmt("%.2fx (target <= 1.2x)", static_cast<double>(b) / a));
+    g_out["rss_kb"] = {{"100", a}, {std::to_string(longn), b}};
+  }
+  if (!json_out.empty()) std::ofstream(json_out) << g_out.dump(2) << "\n";
+  return 0;
+}
