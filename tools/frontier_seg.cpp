@@ -2,6 +2,7 @@
 // frontier_seg::Error kinds to exit codes.
 #include <CLI/CLI.hpp>
 #include <atomic>
+#include <chrono>
 #include <csignal>
 #include <cstdio>
 #include <filesystem>
@@ -77,6 +78,12 @@ void add_pipeline_options(CLI::App* c, SegmentJob& job) {
   c->add_flag("--skip-bad", job.skip_bad, "skip frames that do not decode (recorded in run.json)");
   c->add_flag("--keep-cache", job.keep_cache, "keep OUTDIR/cache after success");
   c->add_flag("--resume", job.resume, "continue an interrupted run from the windows cached in OUTDIR");
+  c->add_flag("--online", job.online, "streaming mode: labels final one window after each frame");
+  c->add_option("--online-decay", job.online_decay, "online: decay of the centroid bank's mass per window")->capture_default_str();
+  c->add_option("--online-novelty", job.online_novelty, "online: distance factor that starts a new cluster")->capture_default_str();
+  c->add_option("--video", job.video, "also write the overlay as a video (e.g. out.mp4)");
+  c->add_flag("--side-by-side", job.side_by_side, "video frames show input | overlay");
+  c->add_option("--fps", job.fps, "video frame rate (default: the input video's, else 10)");
 }
 
 std::string joined_args(int argc, char** argv) {
@@ -145,6 +152,14 @@ int main(int argc, char** argv) {
   add_pipeline_options(c_demo, demo);
   c_demo->add_flag("-q,--quiet", cli.quiet, "no progress bar");
 
+  SegmentJob st;
+  st.online = true;
+  st.params.window = 10;
+  auto* c_stream = app.add_subcommand("stream", "online segmentation of a video, folder or camera (/dev/videoN), live");
+  c_stream->add_option("INPUT", st.input, "video file, folder, list file or camera device")->required();
+  c_stream->add_option("-o,--output", st.outdir, "output folder (labels as they are produced)")->required();
+  add_pipeline_options(c_stream, st);
+
   EvalJob ev;
   std::string ev_format = "camvid", ev_mode = "both", ev_matching = "majority";
   auto* c_eval = app.add_subcommand("eval", "score a segment output against ground truth");
@@ -195,6 +210,27 @@ int main(int argc, char** argv) {
       if (!cli.quiet)
         std::fprintf(stderr, "frontier-seg: %zu frames, %d clusters, %.1f s -> %s\n", s.frames, s.clusters, s.seconds,
                      seg.outdir.c_str());
+      return 0;
+    }
+    if (c_stream->parsed()) {
+      st.command_line = joined_args(argc, argv);
+      st.online = true;
+      // A live line: frames, throughput and the latency from reading a frame to its labels on disk.
+      auto start = std::chrono::steady_clock::now();
+      std::size_t written = 0;
+      double last_latency = 0;
+      st.on_frame_written = [&](std::size_t, double latency) {
+        ++written;
+        last_latency = latency;
+        const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+        std::fprintf(stderr, "\rstream: %zu frames labelled, %.1f fps, latency %.2f s   ", written, written / std::max(el, 1e-9), latency);
+        std::fflush(stderr);
+      };
+      Cli quiet_cli;
+      quiet_cli.quiet = true;
+      SegmentSummary s = run_segment(st, quiet_cli.callbacks());
+      std::fprintf(stderr, "\nfrontier-seg: %zu frames, %d clusters, %.1f s, last latency %.2f s -> %s\n", s.frames, s.clusters,
+                   s.seconds, last_latency, st.outdir.c_str());
       return 0;
     }
     if (c_demo->parsed()) {

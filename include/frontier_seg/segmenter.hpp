@@ -64,6 +64,7 @@ class Segmenter {
   const StageTimes& times() const;
 
  private:
+  friend class OnlineSegmenter;
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
@@ -81,7 +82,15 @@ struct SegmentJob {
   /// Continue an interrupted run: finished windows cached in OUTDIR/cache are loaded instead of
   /// recomputed. The cache must come from a run with the same input and parameters.
   bool resume = false;
+  /// Streaming mode (OnlineSegmenter): labels are final one window after a frame arrives.
+  bool online = false;
+  float online_decay = 0.95f, online_novelty = 2.5f;
+  /// Called for every frame whose labels were just written (index, seconds since the frame was read).
+  std::function<void(std::size_t, double)> on_frame_written;
   std::string command_line;    ///< recorded in run.json
+  std::string video;           ///< also write the overlay as a video (mp4v) here
+  bool side_by_side = false;   ///< video frames show input | overlay
+  double fps = 0;              ///< video frame rate; 0 = the input video's, else 10
 };
 
 struct SegmentSummary {

@@ -142,9 +142,12 @@ class FileListSource : public FrameSource {
 class VideoSource : public FrameSource {
  public:
   VideoSource(const std::string& path, int stride) : path_(path), stride_(stride) {
-    cap_.open(path, cv::CAP_FFMPEG);
+    // A camera device goes through V4L2, everything else through FFmpeg.
+    if (path.rfind("/dev/video", 0) == 0) cap_.open(path, cv::CAP_V4L2);
+    else cap_.open(path, cv::CAP_FFMPEG);
     if (!cap_.isOpened())
       throw Error(ErrorKind::Input, path, "cannot open as a video (not a folder, list file, image or video OpenCV/FFmpeg can decode)");
+    fps_ = cap_.get(cv::CAP_PROP_FPS) / stride;
     double n = cap_.get(cv::CAP_PROP_FRAME_COUNT);
     if (n > 0) hint_ = static_cast<std::size_t>((n + stride - 1) / stride);
     stem_ = fs::path(path).stem().string();
@@ -172,8 +175,10 @@ class VideoSource : public FrameSource {
     }
   }
   std::size_t size_hint() const override { return hint_; }
+  double fps() const override { return fps_ > 0 && fps_ < 1000 ? fps_ : 0; }
 
  private:
+  double fps_ = 0;
   void fill(FrameRef& ref, std::size_t decoded) {
     ref.index = index_++;
     ref.input = path_ + "#" + std::to_string(decoded);

@@ -23,6 +23,8 @@ class FrameSource {
   virtual bool next(cv::Mat& bgr, FrameRef& ref) = 0;
   /// Advances past the next frame without decoding it (resume); false at the end.
   virtual bool skip(FrameRef& ref) = 0;
+  /// Frame rate of a video source (after the stride), else 0.
+  virtual double fps() const { return 0; }
   /// Number of frames if known up front, else 0.
   virtual std::size_t size_hint() const = 0;
   /// Opens a folder, list file (.txt/.lst/.list), single image or video. Throws Error(Input).

@@ -1,11 +1,17 @@
 // The whole `segment` job: frame source -> Segmenter -> label PNGs, overlays and run.json.
+#include <unistd.h>
+
 #include <chrono>
+#include <cstdio>
+#include <map>
+#include <opencv2/videoio.hpp>
 #include <filesystem>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "common/threads.hpp"
 #include "frontier_seg/error.hpp"
+#include "frontier_seg/online.hpp"
 #include "frontier_seg/segmenter.hpp"
 #include "io/atomic_file.hpp"
 #include "io/frame_source.hpp"
@@ -37,6 +43,62 @@ bool next_frame(FrameSource& src, cv::Mat& bgr, FrameRef& ref, bool skip_bad, st
     }
   }
 }
+
+// Writes each frame's outputs: the label PNG, the optional overlay JPEG and the optional video.
+class OutputWriter {
+ public:
+  OutputWriter(const SegmentJob& job, double source_fps) : job_(job), fps_(job.fps > 0 ? job.fps : (source_fps > 0 ? source_fps : 10.0)) {}
+  ~OutputWriter() {
+    if (writer_.isOpened()) {
+      writer_.release();
+      std::error_code ec;
+      fs::remove(tmp_video_, ec);  // not closed: an error happened, leave nothing half-written
+    }
+  }
+  bool needs_images() const { return job_.overlay || !job_.video.empty(); }
+  nlohmann::json write(const FrameRef& ref, LabelMap& lm, const cv::Mat* img) {
+    cv::Mat lab(lm.height, lm.width, CV_16U, lm.labels.data());
+    const std::string rel = "labels/" + ref.name + ".png";
+    write_label_png((fs::path(job_.outdir) / rel).string(), lab);
+    nlohmann::json fj = {{"index", ref.index}, {"input", ref.input}, {"labels", rel}};
+    if (img && img->size() == lab.size()) {
+      const cv::Mat ov = overlay(*img, lab);
+      if (job_.overlay) {
+        const std::string orel = "overlay/" + ref.name + ".jpg";
+        write_image_atomic((fs::path(job_.outdir) / orel).string(), ov, {cv::IMWRITE_JPEG_QUALITY, 90});
+        fj["overlay"] = orel;
+      }
+      if (!job_.video.empty()) add_video_frame(*img, ov);
+    }
+    return fj;
+  }
+  void close() {
+    if (!writer_.isOpened()) return;
+    writer_.release();
+    if (std::rename(tmp_video_.c_str(), job_.video.c_str()) != 0)
+      throw Error(ErrorKind::Output, job_.video, "cannot move the finished video into place");
+  }
+
+ private:
+  void add_video_frame(const cv::Mat& img, const cv::Mat& ov) {
+    cv::Mat frame = ov;
+    if (job_.side_by_side) cv::hconcat(img, ov, frame);
+    if (!writer_.isOpened()) {
+      size_ = frame.size();
+      const fs::path v(job_.video);
+      tmp_video_ = (v.parent_path() / (v.stem().string() + ".tmp." + std::to_string(::getpid()) + v.extension().string())).string();
+      writer_.open(tmp_video_, cv::CAP_FFMPEG, cv::VideoWriter::fourcc('m', 'p', '4', 'v'), fps_, size_);
+      if (!writer_.isOpened()) throw Error(ErrorKind::Output, job_.video, "cannot open a video writer (OpenCV/FFmpeg, mp4v)");
+    }
+    if (frame.size() != size_) cv::resize(frame, frame, size_);
+    writer_.write(frame);
+  }
+  const SegmentJob& job_;
+  double fps_;
+  cv::VideoWriter writer_;
+  cv::Size size_;
+  std::string tmp_video_;
+};
 
 }  // namespace
 
@@ -117,63 +179,83 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   double decode_s = 0;
   cv::Mat bgr;
   FrameRef ref;
+  OutputWriter out(job, src->fps());
+  nlohmann::json frames = nlohmann::json::array();
+  std::unique_ptr<OnlineSegmenter> online;
+  std::map<std::size_t, std::pair<cv::Mat, Clock::time_point>> pending;  // online: frames awaiting their labels
+  if (job.online) {
+    OnlineParams op;
+    op.decay = job.online_decay;
+    op.novelty = job.online_novelty;
+    online = std::make_unique<OnlineSegmenter>(job.params, *backbone, op, cb);
+  }
+  auto emit = [&](std::vector<EmittedFrame> done) {
+    for (EmittedFrame& e : done) {
+      auto it = pending.find(e.index);
+      const cv::Mat* img = it != pending.end() && !it->second.first.empty() ? &it->second.first : nullptr;
+      frames.push_back(out.write(refs[e.index], e.labels, img));
+      if (job.on_frame_written && it != pending.end())
+        job.on_frame_written(e.index, std::chrono::duration<double>(Clock::now() - it->second.second).count());
+      if (it != pending.end()) pending.erase(it);
+    }
+  };
   try {
     for (;;) {
       auto t0 = Clock::now();
       const std::size_t nskipped = sum.skipped.size();
       if (!next_frame(*src, bgr, ref, job.skip_bad, &sum.skipped, cb)) break;
-      if (sum.skipped.size() != nskipped) write_text_atomic(skipped_path, nlohmann::json(sum.skipped).dump() + "\n");
+      if (sum.skipped.size() != nskipped && !job.online) write_text_atomic(skipped_path, nlohmann::json(sum.skipped).dump() + "\n");
       decode_s += std::chrono::duration<double>(Clock::now() - t0).count();
       ref.index = refs.size();
-      seg.add_frame(view_of(bgr, PixelFormat::BGR8), ref.input, ref.name);
       refs.push_back(ref);
+      if (online) {
+        pending[ref.index] = {out.needs_images() ? bgr.clone() : cv::Mat(), t0};
+        emit(online->push(view_of(bgr, PixelFormat::BGR8)));
+      } else {
+        seg.add_frame(view_of(bgr, PixelFormat::BGR8), ref.input, ref.name);
+      }
       if (cb.progress) cb.progress("frames", refs.size(), hint);
     }
     if (refs.empty()) throw Error(ErrorKind::Input, job.input, "no frame could be decoded");
-    seg.finish();
+    if (online) emit(online->flush());
+    else seg.finish();
   } catch (const Error& e) {
-    if (e.kind() != ErrorKind::Interrupted) throw;
+    if (e.kind() != ErrorKind::Interrupted || job.online) throw;
     std::size_t done = 0;
     for (fs::directory_iterator it(fs::path(cache_dir) / "windows", ec), end; !ec && it != end; it.increment(ec)) ++done;
     throw Error(ErrorKind::Interrupted, job.outdir,
                 "interrupted with " + std::to_string(done) + " finished windows cached; rerun the same command with --resume to continue");
   }
 
-  // Paint: label PNGs at original resolution; overlays need the frames again, read lazily.
-  std::unique_ptr<FrameSource> again;
-  if (job.overlay) again = FrameSource::open(job.input, job.stride);
-  nlohmann::json frames = nlohmann::json::array();
-  for (std::size_t i = 0; i < refs.size(); ++i) {
-    if (cb.should_abort && cb.should_abort())
-      throw Error(ErrorKind::Interrupted, job.outdir, "interrupted while writing labels; rerun the same command with --resume to finish");
-    LabelMap lm = seg.labels(i);
-    cv::Mat lab(lm.height, lm.width, CV_16U, lm.labels.data());
-    const std::string rel = "labels/" + refs[i].name + ".png";
-    write_label_png((fs::path(job.outdir) / rel).string(), lab);
-    nlohmann::json fj = {{"index", i}, {"input", refs[i].input}, {"labels", rel}};
-    if (again) {
+  if (!online) {
+    // Paint: label PNGs at original resolution; overlays and video need the frames again, read lazily.
+    std::unique_ptr<FrameSource> again;
+    if (out.needs_images()) again = FrameSource::open(job.input, job.stride);
+    for (std::size_t i = 0; i < refs.size(); ++i) {
+      if (cb.should_abort && cb.should_abort())
+        throw Error(ErrorKind::Interrupted, job.outdir, "interrupted while writing labels; rerun the same command with --resume to finish");
+      LabelMap lm = seg.labels(i);
       cv::Mat img;
-      FrameRef r2;
-      while (next_frame(*again, img, r2, true, nullptr, cb) && r2.input != refs[i].input) {
+      if (again) {
+        FrameRef r2;
+        while (next_frame(*again, img, r2, true, nullptr, cb) && r2.input != refs[i].input) {
+        }
+        if (r2.input != refs[i].input) img.release();
       }
-      if (!img.empty() && r2.input == refs[i].input) {
-        const std::string orel = "overlay/" + refs[i].name + ".jpg";
-        write_image_atomic((fs::path(job.outdir) / orel).string(), overlay(img, lab), {cv::IMWRITE_JPEG_QUALITY, 90});
-        fj["overlay"] = orel;
-      }
+      frames.push_back(out.write(refs[i], lm, img.empty() ? nullptr : &img));
+      if (cb.progress) cb.progress("paint", i + 1, refs.size());
     }
-    frames.push_back(fj);
-    if (cb.progress) cb.progress("paint", i + 1, refs.size());
   }
+  out.close();
 
-  const StageTimes& t = seg.times();
+  const StageTimes& t = online ? online->times() : seg.times();
   nlohmann::json run;
   run["tool"] = "frontier-seg";
   run["version"] = "0.1.0";
   run["command_line"] = job.command_line;
   run["input"] = job.input;
   run["stride"] = job.stride;
-  run["mode"] = job.params.per_frame ? "per-frame" : "temporal";
+  run["mode"] = job.params.per_frame ? "per-frame" : (job.online ? "online" : "temporal");
   run["params"] = params_to_json(job.params);
   run["threads_used"] = threads;
   run["backbone"] = {{"name", backbone->name()}, {"description", backbone->describe()}, {"dim", backbone->dim()},
@@ -182,15 +264,17 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   run["timings_s"] = {{"decode", decode_s + t.decode}, {"superpixels", t.superpixels}, {"features", t.features},
                       {"pooling", t.pooling}, {"local_clustering", t.local_clustering},
                       {"global_clustering", t.global_clustering}, {"paint", t.paint}, {"total", total}};
-  run["clusters"] = seg.clusters();
-  run["cluster_sizes"] = seg.cluster_sizes();
+  run["clusters"] = online ? online->clusters() : seg.clusters();
+  if (!online) run["cluster_sizes"] = seg.cluster_sizes();
+  if (online) run["online"] = {{"decay", job.online_decay}, {"novelty", job.online_novelty}, {"window", job.params.window}};
+  if (!job.video.empty()) run["video"] = job.video;
   run["skipped"] = sum.skipped;
   run["frames"] = frames;
   write_text_atomic((fs::path(job.outdir) / "run.json").string(), run.dump(2) + "\n");
   if (!job.keep_cache) fs::remove_all(cache_dir, ec);
   run["resumed_windows"] = sum.resumed_windows;
   sum.frames = refs.size();
-  sum.clusters = seg.clusters();
+  sum.clusters = online ? online->clusters() : seg.clusters();
   sum.seconds = total;
   return sum;
 }

@@ -1,6 +1,7 @@
 #include "frontier_seg/segmenter.hpp"
 
 #include <chrono>
+#include <map>
 #include <filesystem>
 #include <opencv2/imgproc.hpp>
 
@@ -66,6 +67,10 @@ struct Segmenter::Impl {
   int dim = 0;
   // Finished windows (descriptors are dropped after the global stage).
   std::vector<WindowResult> windows;
+  int next_window = 0;
+  // Online mode keeps the superpixel maps of unpainted frames in memory instead of the cache.
+  bool memory_sp = false;
+  std::map<std::uint64_t, cv::Mat> sp_mem;
   std::size_t n_frames = 0;
   bool finished = false;
   // After finish(): per frame its window/frame position and first global segment.
@@ -95,7 +100,7 @@ struct Segmenter::Impl {
   }
 
   std::vector<std::pair<std::string, std::string>> resume(int wi) {
-    if (p.per_frame || !cur.empty() || wi != static_cast<int>(windows.size())) return {};
+    if (p.per_frame || !cur.empty() || wi != next_window) return {};
     const std::string path = window_path(wi);
     std::error_code ec;
     if (!fs::exists(path, ec)) return {};
@@ -109,6 +114,7 @@ struct Segmenter::Impl {
     for (const auto& f : w.frames) inputs.emplace_back(f.input, f.name);
     n_frames += w.frames.size();
     windows.push_back(std::move(w));
+    ++next_window;
     return inputs;
   }
 
@@ -154,8 +160,12 @@ struct Segmenter::Impl {
     if (sp.count > 65535) throw Error(ErrorKind::InvalidArgument, "", "more than 65535 superpixels in a frame; raise --region-size");
     cv::Mat sp16;
     sp.labels.convertTo(sp16, CV_16U);
-    fs::create_directories(cache + "/sp");
-    write_label_png(sp_path(rec.index), sp16);
+    if (memory_sp) {
+      sp_mem[rec.index] = sp16;
+    } else {
+      fs::create_directories(cache + "/sp");
+      write_label_png(sp_path(rec.index), sp16);
+    }
     t.superpixels += since(t0);
 
     t0 = Clock::now();
@@ -193,7 +203,7 @@ struct Segmenter::Impl {
     for (std::size_t f = 0; f < cur.size(); ++f)
       finalize_frame(f, cur[f].sp_pixels.size(), cur_pooled.data() + off[f] * d, x.data() + off[f] * d);
     WindowResult w;
-    w.window = static_cast<int>(windows.size());
+    w.window = next_window++;
     w.dim = dim;
     if (p.per_frame) {
       // The non-temporal baseline: every superpixel is its own segment, clustered within its frame.
@@ -240,7 +250,7 @@ struct Segmenter::Impl {
     cur_cls.clear();
     cur_reg.clear();
     t.local_clustering += since(t0);
-    if (!p.per_frame) {
+    if (!p.per_frame && !memory_sp) {
       fs::create_directories(cache + "/windows");
       const std::string bytes = serialize(w);
       write_file_atomic(window_path(w.window), bytes.data(), bytes.size());
@@ -299,12 +309,24 @@ struct Segmenter::Impl {
   LabelMap labels(std::size_t i) {
     if (!finished) throw Error(ErrorKind::InvalidArgument, "", "labels() before finish()");
     if (i >= where.size()) throw Error(ErrorKind::InvalidArgument, "", "frame index out of range");
-    auto t0 = Clock::now();
     const FrameRecord& rec = windows[where[i].first].frames[where[i].second];
-    cv::Mat sp = read_label_png(sp_path(rec.index));
+    return paint(rec, seg_cluster.data() + frame_seg_offset[i]);
+  }
+
+  // Labels of one frame at its original resolution: superpixel -> merged segment -> cluster.
+  LabelMap paint(const FrameRecord& rec, const std::int32_t* segment_cluster) {
+    auto t0 = Clock::now();
+    cv::Mat sp;
+    auto mem = sp_mem.find(rec.index);
+    if (mem != sp_mem.end()) {
+      sp = mem->second;
+      sp_mem.erase(mem);  // painted once: online frames are final when emitted
+    } else {
+      sp = read_label_png(sp_path(rec.index));
+    }
     std::vector<std::uint16_t> lut(rec.sp_segment.size());
     for (std::size_t s = 0; s < lut.size(); ++s)
-      lut[s] = static_cast<std::uint16_t>(seg_cluster[frame_seg_offset[i] + static_cast<std::size_t>(rec.sp_segment[s])]);
+      lut[s] = static_cast<std::uint16_t>(segment_cluster[static_cast<std::size_t>(rec.sp_segment[s])]);
     cv::Mat lab(sp.size(), CV_16U);
     for (int y = 0; y < sp.rows; ++y) {
       const std::uint16_t* a = sp.ptr<std::uint16_t>(y);
@@ -327,11 +349,13 @@ struct Segmenter::Impl {
     t.paint += since(t0);
     return out;
   }
+
 };
 
 Segmenter::Segmenter(const PipelineParams& params, Backbone& backbone, const std::string& cache_dir, Callbacks callbacks) {
   validate(params);
   impl_ = std::make_unique<Impl>(params, backbone, cache_dir, std::move(callbacks));
+  if (cache_dir.empty()) return;  // online mode keeps its few superpixel maps in memory
   std::error_code ec;
   fs::create_directories(cache_dir, ec);
   if (ec) throw Error(ErrorKind::Output, cache_dir, "cannot create cache folder: " + ec.message());
@@ -348,5 +372,143 @@ LabelMap Segmenter::labels(std::size_t i) const { return impl_->labels(i); }
 int Segmenter::clusters() const { return impl_->n_clusters; }
 std::vector<std::uint64_t> Segmenter::cluster_sizes() const { return impl_->sizes; }
 const StageTimes& Segmenter::times() const { return impl_->t; }
+
+}  // namespace frontier_seg
+
+// ---------------------------------------------------------------------------------------------
+// Online segmenter: the offline local stage per window, then a persistent centroid bank.
+
+#include "frontier_seg/online.hpp"
+
+namespace frontier_seg {
+
+struct OnlineSegmenter::Impl {
+  Segmenter seg;  // reused for the per-window local stage (superpixels, features, local k-means, merge)
+  OnlineParams op;
+  int K;
+  std::vector<float> bank;       // clusters x dim
+  std::vector<double> mass;      // decayed pixel mass per cluster
+  double spread = 0;             // running mass-weighted mean squared assignment distance
+  std::size_t emitted = 0;
+
+  Impl(const PipelineParams& p, Backbone& bb, const OnlineParams& o, Callbacks cb)
+      : seg(p, bb, "", std::move(cb)), op(o), K(p.k_global) {
+    seg.impl_->memory_sp = true;
+  }
+  Segmenter::Impl& s() { return *seg.impl_; }
+
+  std::vector<EmittedFrame> take_window() {
+    Segmenter::Impl& si = s();
+    if (si.windows.empty()) return {};
+    WindowResult w = std::move(si.windows.back());
+    si.windows.clear();
+    auto t0 = Clock::now();
+    const std::size_t d = static_cast<std::size_t>(si.dim), m = w.segments();
+    const int clusters_before = static_cast<int>(mass.size());
+    std::vector<std::int32_t> lab(m, 0);
+    std::vector<float> dist(m, 0.f);
+    std::vector<char> novel(m, 0);
+    if (clusters_before > 0) {
+      assign_nearest(m, d, w.descriptors.data(), clusters_before, bank.data(), lab.data(), dist.data());
+      if (clusters_before < K && spread > 0)
+        for (std::size_t i = 0; i < m; ++i) novel[i] = dist[i] > op.novelty * spread;
+    } else {
+      std::fill(novel.begin(), novel.end(), 1);
+    }
+    // New clusters from the novel segments (all of the first window's).
+    std::vector<std::size_t> nov;
+    for (std::size_t i = 0; i < m; ++i)
+      if (novel[i]) nov.push_back(i);
+    const int free_slots = K - clusters_before;
+    if (!nov.empty() && free_slots > 0) {
+      const int k_new = clusters_before == 0 ? std::min<int>(K, static_cast<int>(nov.size()))
+                                             : std::min<int>(free_slots, std::max<int>(1, static_cast<int>(nov.size()) / 4));
+      std::vector<float> x(nov.size() * d);
+      for (std::size_t j = 0; j < nov.size(); ++j)
+        std::copy(w.descriptors.begin() + static_cast<std::ptrdiff_t>(nov[j] * d),
+                  w.descriptors.begin() + static_cast<std::ptrdiff_t>((nov[j] + 1) * d), x.begin() + static_cast<std::ptrdiff_t>(j * d));
+      KMeansResult km = si.cluster(nov.size(), x.data(), k_new, window_seed(si.p.seed ^ 0x5bd1e995ull, static_cast<std::uint64_t>(w.window)),
+                                   "online window " + std::to_string(w.window));
+      bank.insert(bank.end(), km.centroids.begin(), km.centroids.end());
+      mass.resize(mass.size() + static_cast<std::size_t>(km.k), 0.0);
+      for (std::size_t j = 0; j < nov.size(); ++j) {
+        lab[nov[j]] = clusters_before + km.labels[j];
+        const float* c = km.centroids.data() + static_cast<std::size_t>(km.labels[j]) * d;
+        double s2 = 0;
+        for (std::size_t c2 = 0; c2 < d; ++c2) {
+          const double e = x[j * d + c2] - c[c2];
+          s2 += e * e;
+        }
+        dist[nov[j]] = static_cast<float>(s2);
+      }
+    }
+    // Emit: these labels are final.
+    std::vector<EmittedFrame> out;
+    std::size_t off = 0;
+    for (const FrameRecord& f : w.frames) {
+      EmittedFrame e;
+      e.index = f.index;
+      e.labels = si.paint(f, lab.data() + off);
+      off += static_cast<std::size_t>(f.n_segments);
+      out.push_back(std::move(e));
+    }
+    // Update the bank with this window's segments (mass-weighted running means with decay).
+    const std::size_t kc = mass.size();
+    std::vector<double> sum(kc * d, 0.0), add(kc, 0.0);
+    double wd = 0, wt = 0;
+    for (std::size_t i = 0; i < m; ++i) {
+      const std::size_t c = static_cast<std::size_t>(lab[i]);
+      const double wpx = w.seg_pixels[i];
+      add[c] += wpx;
+      for (std::size_t j = 0; j < d; ++j) sum[c * d + j] += wpx * w.descriptors[i * d + j];
+      wd += wpx * dist[i];
+      wt += wpx;
+    }
+    for (std::size_t c = 0; c < kc; ++c) {
+      if (add[c] == 0) {
+        mass[c] *= op.decay;
+        continue;
+      }
+      const double old = mass[c] * op.decay;
+      for (std::size_t j = 0; j < d; ++j)
+        bank[c * d + j] = static_cast<float>((old * bank[c * d + j] + sum[c * d + j]) / (old + add[c]));
+      mass[c] = old + add[c];
+    }
+    if (wt > 0) spread = spread == 0 ? wd / wt : op.decay * spread + (1 - op.decay) * (wd / wt);
+    si.t.global_clustering += since(t0);
+    emitted += out.size();
+    return out;
+  }
+};
+
+OnlineSegmenter::OnlineSegmenter(const PipelineParams& params, Backbone& backbone, const OnlineParams& online, Callbacks cb) {
+  if (params.per_frame) throw Error(ErrorKind::InvalidArgument, "", "--online and --per-frame exclude each other");
+  if (!(online.decay > 0 && online.decay <= 1)) throw Error(ErrorKind::InvalidArgument, "", "online decay must be in (0, 1]");
+  if (!(online.novelty > 0)) throw Error(ErrorKind::InvalidArgument, "", "online novelty must be > 0");
+  impl_ = std::make_unique<Impl>(params, backbone, online, std::move(cb));
+}
+OnlineSegmenter::~OnlineSegmenter() = default;
+
+std::vector<EmittedFrame> OnlineSegmenter::push(const ImageView& image) {
+  impl_->s().add(image, "", "");
+  return impl_->take_window();
+}
+
+std::vector<EmittedFrame> OnlineSegmenter::flush() {
+  impl_->s().close_window();
+  return impl_->take_window();
+}
+
+int OnlineSegmenter::clusters() const { return static_cast<int>(impl_->mass.size()); }
+
+std::size_t OnlineSegmenter::state_bytes() const {
+  const Segmenter::Impl& si = *impl_->seg.impl_;
+  std::size_t b = impl_->bank.size() * sizeof(float) + impl_->mass.size() * sizeof(double) + si.cur_pooled.size() * sizeof(float);
+  for (const auto& kv : si.sp_mem) b += kv.second.total() * kv.second.elemSize();
+  for (const auto& f : si.cur) b += f.sp_pixels.size() * 8;
+  return b;
+}
+
+const StageTimes& OnlineSegmenter::times() const { return impl_->seg.times(); }
 
 }  // namespace frontier_seg

@@ -1,0 +1,149 @@
+// The online segmenter: every frame emitted exactly once, in order, one window after it arrived;
+// bounded state; deterministic under a seed; labels consistent across windows.
+#include <gtest/gtest.h>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/videoio.hpp>
+
+#include "demo/synthetic.hpp"
+#include "frontier_seg/error.hpp"
+#include "frontier_seg/online.hpp"
+#include "io/image_convert.hpp"
+#include "test_util.hpp"
+
+using namespace frontier_seg;
+namespace fs = std::filesystem;
+
+namespace {
+
+PipelineParams online_params() {
+  PipelineParams p;
+  p.superpixels.size = 128;
+  p.superpixels.region_size = 16;
+  p.window = 3;
+  p.k_local = 12;
+  p.k_global = 8;
+  p.n_init = 2;
+  p.threads = 2;
+  return p;
+}
+
+std::vector<cv::Mat> frames(const fst::TempDir& t, int n) {
+  DemoVideo v = render_demo_video(t / "demo", n, 160, 120, 9);
+  std::vector<cv::Mat> out;
+  for (int i = 0; i < n; ++i) {
+    char name[16];
+    std::snprintf(name, sizeof name, "/%04d.png", i);
+    out.push_back(cv::imread(v.frames_dir + name));
+  }
+  return out;
+}
+
+std::vector<EmittedFrame> run_all(const std::vector<cv::Mat>& f, const PipelineParams& p, std::vector<std::size_t>* state = nullptr,
+                                  std::vector<std::size_t>* emitted_at = nullptr) {
+  auto bb = make_backbone(BackboneOptions{});
+  OnlineSegmenter os(p, *bb);
+  std::vector<EmittedFrame> all;
+  for (std::size_t i = 0; i < f.size(); ++i) {
+    for (auto& e : os.push(view_of(f[i], PixelFormat::BGR8))) {
+      if (emitted_at) emitted_at->push_back(i);
+      all.push_back(std::move(e));
+    }
+    if (state) state->push_back(os.state_bytes());
+    EXPECT_LE(os.clusters(), p.k_global);
+  }
+  for (auto& e : os.flush()) {
+    if (emitted_at) emitted_at->push_back(f.size());
+    all.push_back(std::move(e));
+  }
+  return all;
+}
+
+}  // namespace
+
+TEST(Online, EachFrameEmittedOnceInOrderWithinOneWindow) {
+  fst::TempDir t;
+  auto f = frames(t, 11);
+  std::vector<std::size_t> at;
+  auto out = run_all(f, online_params(), nullptr, &at);
+  ASSERT_EQ(out.size(), 11u);
+  for (std::size_t i = 0; i < out.size(); ++i) {
+    EXPECT_EQ(out[i].index, i);
+    EXPECT_LT(at[i] - out[i].index, 3u) << "latency must stay within one window";
+    EXPECT_EQ(out[i].labels.width, 160);
+    for (auto l : out[i].labels.labels) ASSERT_LT(l, 8);
+  }
+}
+
+TEST(Online, StateIsBoundedAndDoesNotGrowWithTheStream) {
+  fst::TempDir t;
+  auto f = frames(t, 4);
+  std::vector<cv::Mat> longer;
+  for (int r = 0; r < 8; ++r) longer.insert(longer.end(), f.begin(), f.end());  // 32 frames
+  std::vector<std::size_t> state;
+  run_all(longer, online_params(), &state);
+  std::size_t early = 0, late = 0;
+  for (std::size_t i = 0; i < 9; ++i) early = std::max(early, state[i]);
+  for (std::size_t i = 20; i < state.size(); ++i) late = std::max(late, state[i]);
+  EXPECT_LE(late, early + early / 5) << "state grew from " << early << " to " << late << " bytes";
+}
+
+TEST(Online, DeterministicUnderSeed) {
+  fst::TempDir t;
+  auto f = frames(t, 7);
+  auto a = run_all(f, online_params()), b = run_all(f, online_params());
+  ASSERT_EQ(a.size(), b.size());
+  for (std::size_t i = 0; i < a.size(); ++i) EXPECT_EQ(a[i].labels.labels, b[i].labels.labels);
+}
+
+TEST(Online, RepeatedSceneKeepsItsLabelsAcrossWindows) {
+  // The same frame in every window: the persistent bank must give it (almost) the same labels.
+  fst::TempDir t;
+  auto f = frames(t, 1);
+  std::vector<cv::Mat> same(9, f[0]);
+  auto out = run_all(same, online_params());
+  std::size_t agree = 0;
+  for (std::size_t p = 0; p < out[0].labels.labels.size(); ++p) agree += out[0].labels.labels[p] == out[8].labels.labels[p];
+  EXPECT_GT(static_cast<double>(agree) / out[0].labels.labels.size(), 0.9);
+}
+
+TEST(Online, RejectsBadParameters) {
+  auto bb = make_backbone(BackboneOptions{});
+  PipelineParams p = online_params();
+  OnlineParams op;
+  op.decay = 0;
+  EXPECT_THROW(OnlineSegmenter(p, *bb, op), Error);
+  p.per_frame = true;
+  EXPECT_THROW(OnlineSegmenter(p, *bb), Error);
+}
+
+TEST(RunSegment, OnlineModeWritesTheSameOutputsAndAVideo) {
+  fst::TempDir t;
+  DemoVideo v = render_demo_video(t / "demo", 7, 160, 120, 2);
+  SegmentJob job;
+  job.input = v.frames_dir;
+  job.outdir = t / "out";
+  job.params = online_params();
+  job.online = true;
+  job.overlay = true;
+  job.video = t / "out/overlay.mp4";
+  job.side_by_side = true;
+  std::size_t written = 0;
+  job.on_frame_written = [&](std::size_t, double latency) {
+    ++written;
+    EXPECT_GE(latency, 0.0);
+  };
+  SegmentSummary s = run_segment(job);
+  EXPECT_EQ(s.frames, 7u);
+  EXPECT_EQ(written, 7u);
+  EXPECT_TRUE(fs::exists(t / "out/run.json"));
+  EXPECT_TRUE(fs::exists(t / "out/labels/0006.png"));
+  EXPECT_TRUE(fs::exists(t / "out/overlay/0006.jpg"));
+  cv::VideoCapture cap(t / "out/overlay.mp4");
+  ASSERT_TRUE(cap.isOpened());
+  EXPECT_EQ(static_cast<int>(cap.get(cv::CAP_PROP_FRAME_WIDTH)), 320);  // side by side
+  int n = 0;
+  cv::Mat m;
+  while (cap.read(m)) ++n;
+  EXPECT_EQ(n, 7);
+}
