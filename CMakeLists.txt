@@ -1,5 +1,6 @@
 cmake_minimum_required(VERSION 3.18)
 project(frontier_seg VERSION 0.1.0 LANGUAGES C CXX)
+include(GNUInstallDirs)
 
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -28,7 +29,27 @@ find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs videoio ximgpro
 find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(PkgConfig REQUIRED)
-pkg_check_modules(OPENBLAS REQUIRED IMPORTED_TARGET openblas)
+# OpenBLAS built on OpenMP shares libgomp's thread pool with our own parallel loops. The default
+# pthread build keeps its own threads, which fight libgomp's spinning workers for the cores and
+# made sgemm-heavy stages 1.5-8x slower here. Link the OpenMP build explicitly and find it at run
+# time through RPATH, whatever Debian's libopenblas.so.0 alternative points at.
+set(FS_OPENBLAS_OMP_DIR /usr/lib/${CMAKE_LIBRARY_ARCHITECTURE}/openblas-openmp)
+find_library(FS_OPENBLAS_OPENMP openblas PATHS ${FS_OPENBLAS_OMP_DIR} NO_DEFAULT_PATH)
+if(FS_OPENBLAS_OPENMP)
+  add_library(fs_blas INTERFACE)
+  target_include_directories(fs_blas SYSTEM INTERFACE /usr/include/${CMAKE_LIBRARY_ARCHITECTURE}/openblas-openmp)
+  target_link_libraries(fs_blas INTERFACE ${FS_OPENBLAS_OPENMP})
+  list(APPEND CMAKE_BUILD_RPATH ${FS_OPENBLAS_OMP_DIR})
+  set(FS_EXTRA_RPATH ${FS_OPENBLAS_OMP_DIR})
+else()
+  message(WARNING "OpenBLAS (OpenMP build) not found: using the pthread build, which oversubscribes the cores; "
+                  "install libopenblas-openmp-dev (scripts/setup.sh does)")
+  pkg_check_modules(OPENBLAS REQUIRED IMPORTED_TARGET openblas)
+  add_library(fs_blas INTERFACE)
+  target_link_libraries(fs_blas INTERFACE PkgConfig::OPENBLAS)
+  set(FS_EXTRA_RPATH "")
+endif()
+set(CMAKE_INSTALL_RPATH "$ORIGIN/../${CMAKE_INSTALL_LIBDIR};${FS_EXTRA_RPATH}")
 
 set(FS_WARNINGS -Wall -Wextra -Wpedantic -Wshadow -Wno-unused-parameter)
 
@@ -71,7 +92,7 @@ if(FRONTIER_SEG_NATIVE)
 endif()
 # The public headers (include/frontier_seg) use no third-party types, so every dependency is
 # private; targets inside this tree that use the private src/ headers link OpenCV themselves.
-target_link_libraries(frontier_seg PRIVATE ${OpenCV_LIBS} OpenMP::OpenMP_CXX PkgConfig::OPENBLAS nlohmann_json::nlohmann_json)
+target_link_libraries(frontier_seg PRIVATE ${OpenCV_LIBS} OpenMP::OpenMP_CXX $<BUILD_INTERFACE:fs_blas> nlohmann_json::nlohmann_json)
 target_include_directories(frontier_seg SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 set_target_properties(frontier_seg PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION 0)
 add_library(frontier_seg::frontier_seg ALIAS frontier_seg)
@@ -93,9 +114,7 @@ if(FRONTIER_SEG_FUZZ)
   add_subdirectory(fuzz)
 endif()
 
-include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
-set_target_properties(frontier-seg PROPERTIES INSTALL_RPATH "$ORIGIN/../${CMAKE_INSTALL_LIBDIR}")
 install(TARGETS frontier_seg EXPORT frontier_segTargets
   LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR} ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
   INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})

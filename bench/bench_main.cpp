@@ -237,11 +237,11 @@ int main(int argc, char** argv) {
     cp.seed = 1234;
     cp.max_points_per_centroid = 1 << 30;  // use every point, as we do
     faiss::Clustering fc(static_cast<int>(c.d), c.k, cp);
-    faiss::IndexFlatL2 index(static_cast<faiss::idx_t>(c.d));
-    const double fs_s = seconds_of([&] { fc.train(static_cast<faiss::idx_t>(c.n), x.data(), index); }, 1);
-    std::vector<faiss::idx_t> lab(c.n);
+    faiss::IndexFlatL2 index(static_cast<faiss::Index::idx_t>(c.d));
+    const double fs_s = seconds_of([&] { fc.train(static_cast<faiss::Index::idx_t>(c.n), x.data(), index); }, 1);
+    std::vector<faiss::Index::idx_t> lab(c.n);
     std::vector<float> dist(c.n);
-    index.search(static_cast<faiss::idx_t>(c.n), x.data(), 1, dist.data(), lab.data());
+    index.search(static_cast<faiss::Index::idx_t>(c.n), x.data(), 1, dist.data(), lab.data());
     double fin = 0;
     for (float v : dist) fin += v;
     row(std::string("  FAISS 1.7.3 Clustering (same niter, nredo)"), fmt("%.2f s", fs_s) + fmt(", inertia %.4g", fin),

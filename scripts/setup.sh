@@ -4,9 +4,10 @@
 set -euo pipefail
 pkgs=(build-essential cmake pkg-config
       libopencv-dev libopencv-contrib-dev
-      libopenblas-dev libfaiss-dev libeigen3-dev
+      libopenblas-dev libopenblas-openmp-dev libfaiss-dev libeigen3-dev
       nlohmann-json3-dev libcli11-dev
-      libgtest-dev libgmock-dev libbenchmark-dev)
+      libgtest-dev libgmock-dev libbenchmark-dev
+      clang libclang-rt-14-dev)
 if [[ "${1:-}" == "--dev" ]]; then
   pkgs+=(python3-numpy python3-torch python3-torchvision python3-sklearn)
 fi
