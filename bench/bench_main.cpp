@@ -228,7 +228,7 @@ int main(int argc, char** argv) {
     kp.k = c.k;
     KMeansResult r;
     const double s = seconds_of([&] { r = kmeans(c.n, c.d, x.data(), kp); }, 1);
-    row(c.what, fmt("ours %.2f s", s) + fmt(", inertia %.4g", r.inertia), fmt("%d iterations x 3 restarts", r.iterations));
+    row(c.what, fmt("ours %.2f s", s) + fmt(", inertia %.4g", r.inertia), fmt("%.0f Lloyd iterations (best of 3 restarts)", r.iterations));
     g_out["kmeans"][c.what] = {{"ours_s", s}, {"ours_inertia", r.inertia}, {"npy", npy}, {"k", c.k}};
 #ifdef FS_HAVE_FAISS
     faiss::ClusteringParameters cp;

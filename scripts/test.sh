@@ -1,10 +1,20 @@
 #!/usr/bin/env bash
-# The test command: installs what the build needs, builds, and runs the whole suite (unit tests
-# and CLI end-to-end tests). Tests that need ../shared skip with a message when it is absent.
+# The test command (CI runs exactly this through .ci/run):
+#   1. install what the build needs, build, run the suite (unit tests + CLI end-to-end tests);
+#   2. install into a temporary prefix and build + run examples/ against the installed package;
+#   3. the same suite under AddressSanitizer + UndefinedBehaviorSanitizer;
+#   4. every libFuzzer target for FUZZ_SECONDS (default 30) each.
+# Tests that need ../shared skip with a message when it is absent. FS_QUICK=1 runs step 1 only.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release
 cmake --build build -j"$(nproc)"
-cd build
-ctest --output-on-failure -j"$(nproc)" "$@"
+(cd build && ctest --output-on-failure -j"$(nproc)")
+[[ "${FS_QUICK:-0}" == 1 ]] && exit 0
+echo "== install + examples"
+bash scripts/check_install.sh
+echo "== sanitizers"
+bash scripts/sanitize.sh
+echo "== fuzzing"
+bash scripts/fuzz.sh

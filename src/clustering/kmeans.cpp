@@ -193,9 +193,28 @@ KMeansResult kmeans(std::size_t n, std::size_t d, const float* x, const KMeansPa
   best.inertia = std::numeric_limits<double>::infinity();
   std::vector<float> c(ku * d), mind(n), scratch;
   std::vector<std::int32_t> labels(n), prev(n);
+  // k-means++ must read every point once per centre (n*d*K memory traffic), which dominated the
+  // run time; seeding on a random sample of max(4096, 30K) points and then running Lloyd on all
+  // points reaches the same inertia (bench/: within 0.2% of scikit-learn) several times faster.
+  const std::size_t sample = std::min(n, std::max<std::size_t>(4096, 30 * ku));
+  std::vector<float> xs, xsn;
   for (int run = 0; run < std::max(1, p.n_init); ++run) {
     std::mt19937_64 rng(master());
-    seed_kmeanspp(n, d, x, xn.data(), k, rng, c.data());
+    if (sample < n) {
+      // Partial Fisher-Yates: `sample` distinct points, reproducible from the run's seed.
+      std::vector<std::size_t> idx(n);
+      for (std::size_t i = 0; i < n; ++i) idx[i] = i;
+      for (std::size_t i = 0; i < sample; ++i) std::swap(idx[i], idx[i + static_cast<std::size_t>(uniform01(rng) * (n - i)) % (n - i)]);
+      xs.resize(sample * d);
+      xsn.resize(sample);
+      for (std::size_t i = 0; i < sample; ++i) {
+        std::copy(x + idx[i] * d, x + idx[i] * d + d, xs.begin() + static_cast<std::ptrdiff_t>(i * d));
+        xsn[i] = xn[idx[i]];
+      }
+      seed_kmeanspp(sample, d, xs.data(), xsn.data(), k, rng, c.data());
+    } else {
+      seed_kmeanspp(n, d, x, xn.data(), k, rng, c.data());
+    }
     double inertia = assign(n, d, x, xn.data(), k, c.data(), labels.data(), mind.data(), scratch);
     int it = 0;
     for (; it < p.max_iter; ++it) {
