@@ -1,6 +1,9 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <opencv2/imgcodecs.hpp>
+
+#include "demo/synthetic.hpp"
 #include "test_util.hpp"
 
 namespace fs = std::filesystem;
@@ -42,6 +45,29 @@ double nmse(const float* a, const float* b, std::size_t n) {
     den += static_cast<double>(b[i]) * b[i];
   }
   return den > 0 ? num / den : num;
+}
+
+frontier_seg::PipelineParams small_params(int window, int k_local, int k_global) {
+  frontier_seg::PipelineParams p;
+  p.superpixels.size = 128;
+  p.superpixels.region_size = 16;
+  p.window = window;
+  p.k_local = k_local;
+  p.k_global = k_global;
+  p.n_init = 2;
+  p.threads = 2;
+  return p;
+}
+
+std::vector<cv::Mat> demo_frames(const std::string& dir, int n, unsigned seed) {
+  frontier_seg::DemoVideo v = frontier_seg::render_demo_video(dir, n, 160, 120, seed);
+  std::vector<cv::Mat> out;
+  for (int i = 0; i < n; ++i) {
+    char name[16];
+    std::snprintf(name, sizeof name, "/%04d.png", i);
+    out.push_back(cv::imread(v.frames_dir + name));
+  }
+  return out;
 }
 
 }  // namespace fst

@@ -16,28 +16,9 @@ namespace fs = std::filesystem;
 
 namespace {
 
-PipelineParams online_params() {
-  PipelineParams p;
-  p.superpixels.size = 128;
-  p.superpixels.region_size = 16;
-  p.window = 3;
-  p.k_local = 12;
-  p.k_global = 8;
-  p.n_init = 2;
-  p.threads = 2;
-  return p;
-}
+PipelineParams online_params() { return fst::small_params(3, 12, 8); }
 
-std::vector<cv::Mat> frames(const fst::TempDir& t, int n) {
-  DemoVideo v = render_demo_video(t / "demo", n, 160, 120, 9);
-  std::vector<cv::Mat> out;
-  for (int i = 0; i < n; ++i) {
-    char name[16];
-    std::snprintf(name, sizeof name, "/%04d.png", i);
-    out.push_back(cv::imread(v.frames_dir + name));
-  }
-  return out;
-}
+std::vector<cv::Mat> frames(const fst::TempDir& t, int n) { return fst::demo_frames(t / "demo", n, 9); }
 
 std::vector<EmittedFrame> run_all(const std::vector<cv::Mat>& f, const PipelineParams& p, std::vector<std::size_t>* state = nullptr,
                                   std::vector<std::size_t>* emitted_at = nullptr) {

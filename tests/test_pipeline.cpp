@@ -18,28 +18,9 @@ namespace fs = std::filesystem;
 
 namespace {
 
-PipelineParams small_params() {
-  PipelineParams p;
-  p.superpixels.size = 128;
-  p.superpixels.region_size = 16;
-  p.window = 4;
-  p.k_local = 12;
-  p.k_global = 6;
-  p.n_init = 2;
-  p.threads = 2;
-  return p;
-}
+PipelineParams small_params() { return fst::small_params(4, 12, 6); }
 
-std::vector<cv::Mat> demo_frames(const fst::TempDir& t, int n) {
-  DemoVideo v = render_demo_video(t / "demo", n, 160, 120, 3);
-  std::vector<cv::Mat> out;
-  for (int i = 0; i < n; ++i) {
-    char name[16];
-    std::snprintf(name, sizeof name, "%04d.png", i);
-    out.push_back(cv::imread((fs::path(v.frames_dir) / name).string()));
-  }
-  return out;
-}
+std::vector<cv::Mat> demo_frames(const fst::TempDir& t, int n) { return fst::demo_frames(t / "demo", n, 3); }
 
 std::vector<LabelMap> segment(const std::vector<cv::Mat>& frames, const PipelineParams& p, const std::string& cache) {
   auto bb = make_backbone(BackboneOptions{});

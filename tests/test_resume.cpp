@@ -17,12 +17,8 @@ SegmentJob job_for(const std::string& input, const std::string& out) {
   SegmentJob j;
   j.input = input;
   j.outdir = out;
-  j.params.superpixels.size = 128;
-  j.params.superpixels.region_size = 16;
-  j.params.window = 4;
-  j.params.k_local = 12;
-  j.params.k_global = 6;
-  j.params.threads = 2;
+  j.params = fst::small_params(4, 12, 6);
+  j.params.n_init = 3;
   return j;
 }
 }  // namespace

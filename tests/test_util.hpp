@@ -1,6 +1,10 @@
 #pragma once
 // Helpers shared by the tests: temporary folders, the shared data location, random data.
 #include <cstdlib>
+
+#include <opencv2/core.hpp>
+
+#include "frontier_seg/params.hpp"
 #include <filesystem>
 #include <random>
 #include <string>
@@ -27,6 +31,12 @@ std::vector<float> random_floats(std::size_t n, unsigned seed, float lo = -1.f, 
 
 /// Normalised mean squared error sum((a-b)^2) / sum(b^2).
 double nmse(const float* a, const float* b, std::size_t n);
+
+/// Small, fast pipeline settings for tests: 128^2 frames, region 16, 2 threads.
+frontier_seg::PipelineParams small_params(int window, int k_local, int k_global);
+
+/// `n` frames (160x120 BGR) of the synthetic demo video rendered under `dir`.
+std::vector<cv::Mat> demo_frames(const std::string& dir, int n, unsigned seed);
 
 }  // namespace fst
 
