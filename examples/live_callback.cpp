@@ -10,7 +10,7 @@
 #include <cstdio>
 #include <cstring>
 #include <deque>
-#include <opencv2/core/utils/filesystem.hpp>
+#include <filesystem>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
@@ -97,7 +97,7 @@ int main(int argc, char** argv) {
     TerrainNode node;
     std::vector<cv::String> files;
     cv::VideoCapture cap;
-    if (cv::utils::fs::isDirectory(argv[1])) cv::glob(std::string(argv[1]) + "/*.png", files);
+    if (std::filesystem::is_directory(argv[1])) cv::glob(std::string(argv[1]) + "/*.png", files);
     else cap.open(argv[1]);
     for (int i = 0; i < n; ++i) {
       cv::Mat bgr;
