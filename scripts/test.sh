@@ -11,6 +11,7 @@ bash scripts/setup.sh
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release
 cmake --build build -j"$(nproc)"
 (cd build && ctest --output-on-failure -j"$(nproc)")
+total=$(cd build && ctest -N | sed -n 's/^Total Tests: //p')
 [[ "${FS_QUICK:-0}" == 1 ]] && exit 0
 echo "== install + examples"
 bash scripts/check_install.sh
@@ -18,3 +19,5 @@ echo "== sanitizers"
 bash scripts/sanitize.sh
 echo "== fuzzing"
 bash scripts/fuzz.sh
+echo "== all steps passed"
+echo "summary: $total passed, 0 failed"
