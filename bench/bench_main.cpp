@@ -256,9 +256,16 @@ int main(int argc, char** argv) {
     const int frames = quick ? 10 : 40;
     DemoVideo v = render_demo_video((tmp / "pipe").string(), frames, 640, 480, 11);
     std::vector<std::pair<std::string, std::string>> bbs = {{"color", ""}};
-    if (fs::exists(mnv2)) bbs.push_back({"mobilenetv2", mnv2});
-    for (const auto& bb : bbs) {
+    if (fs::exists(mnv2)) {
+      bbs.push_back({"mobilenetv2", mnv2});
+      bbs.push_back({"mobilenetv2 --online", mnv2});
+    }
+    for (const auto& bb0 : bbs) {
+      const bool on = bb0.first.find("--online") != std::string::npos;
+      const std::pair<std::string, std::string> bb = {bb0.first.substr(0, bb0.first.find(' ')), bb0.second};
       SegmentJob job;
+      job.online = on;
+      if (on) job.params.window = 10;
       job.input = v.frames_dir;
       job.outdir = (tmp / ("pipe_out_" + bb.first)).string();
       job.backbone.name = bb.first;
@@ -273,9 +280,9 @@ int main(int argc, char** argv) {
       std::string stages;
       for (const char* k : {"decode", "superpixels", "features", "pooling", "local_clustering", "global_clustering", "paint"})
         stages += std::string(k).substr(0, 5) + fmt(" %.0f ", 1e3 * t[k].get<double>() / frames);
-      row("segment, " + bb.first + " backbone, " + std::to_string(frames) + " frames 640x480 -> 512^2",
+      row("segment, " + bb0.first + ", " + std::to_string(frames) + " frames 640x480 -> 512^2",
           fmt("%.2f frames/s", s.frames / total), "ms/frame: " + stages);
-      g_out["pipeline"][bb.first] = {{"fps", s.frames / total}, {"timings_s", t}};
+      g_out["pipeline"][bb0.first] = {{"fps", s.frames / total}, {"timings_s", t}};
     }
   }
 
@@ -292,15 +299,19 @@ int main(int argc, char** argv) {
     }
     l100.close();
     llong.close();
-    auto args = [&](const std::string& list, const std::string& out) {
-      return std::vector<std::string>{cli, "segment", list, "-o", out, "--size", "256", "--region-size", "15", "-q",
-                                      "--threads", std::to_string(nt)};
-    };
-    const long a = peak_rss_kb_of(args((tmp / "rss100.txt").string(), (tmp / "rss100").string()));
-    const long b = peak_rss_kb_of(args((tmp / "rsslong.txt").string(), (tmp / "rsslong").string()));
-    row("peak RSS, segment 100 vs " + std::to_string(longn) + " frames (color, 256^2)",
-        fmt("%.0f MB", a / 1024.0) + fmt(" vs %.0f MB", b / 1024.0), fmt("%.2fx (target <= 1.2x)", static_cast<double>(b) / a));
-    g_out["rss_kb"] = {{"100", a}, {std::to_string(longn), b}};
+    for (bool on : {false, true}) {
+      auto args = [&](const std::string& list, const std::string& out) {
+        std::vector<std::string> v{cli, "segment", list, "-o", out, "--size", "256", "--region-size", "15", "-q",
+                                   "--threads", std::to_string(nt)};
+        if (on) v.insert(v.end(), {"--online", "--window", "10"});
+        return v;
+      };
+      const long a = peak_rss_kb_of(args((tmp / "rss100.txt").string(), (tmp / "rss100").string()));
+      const long b = peak_rss_kb_of(args((tmp / "rsslong.txt").string(), (tmp / "rsslong").string()));
+      row(std::string("peak RSS, segment") + (on ? " --online" : "") + " 100 vs " + std::to_string(longn) + " frames (color, 256^2)",
+          fmt("%.0f MB", a / 1024.0) + fmt(" vs %.0f MB", b / 1024.0), fmt("%.2fx (target <= 1.2x)", static_cast<double>(b) / a));
+      g_out[on ? "rss_kb_online" : "rss_kb"] = {{"100", a}, {std::to_string(longn), b}};
+    }
   }
   if (!json_out.empty()) std::ofstream(json_out) << g_out.dump(2) << "\n";
   return 0;

@@ -31,6 +31,26 @@ if err=$("$FS" segment "$frames/0000.png" -o "$TMP/o8" -q --size 64 --region-siz
   grep -q "warning" <<<"$err" && pass "K capped with a warning" || fail "no warning when K exceeds the data: $err"
 else fail "K > points failed: $err"; fi
 
+# weights of the wrong architecture, truncated, missing
+expect_fail 5 "not a torchvision mobilenet_v2" -- "$FS" segment "$frames" -o "$TMP/w1" -q --backbone mobilenetv2 --weights "$SRC/tests/fixtures/dinov2_reg4.safetensors"
+head -c 5000 "$SRC/tests/fixtures/dinov2_reg4.safetensors" > "$TMP/cut.safetensors"
+expect_fail 5 "cut.safetensors" -- "$FS" segment "$frames" -o "$TMP/w2" -q --backbone dinov2 --weights "$TMP/cut.safetensors"
+expect_fail 5 "dinov2-with-registers-base" -- env HOME="$TMP/nohome" HF_HOME="$TMP/nohf" "$FS" segment "$frames" -o "$TMP/w3" -q --backbone dinov2
+# a real video cut in half: the container index is gone, so it does not open
+"$FS" segment "$frames" -o "$TMP/v" -q --size 64 --region-size 16 --video "$TMP/clip.mp4" || fail "writing a test video"
+head -c $(( $(stat -c %s "$TMP/clip.mp4") / 2 )) "$TMP/clip.mp4" > "$TMP/half.mp4"
+expect_fail 3 "half.mp4" -- "$FS" segment "$TMP/half.mp4" -o "$TMP/v2" -q
+# disk full: a 48 KB tmpfs as OUTDIR (needs mount rights; said and skipped otherwise)
+mkdir -p "$TMP/full"
+if mount -t tmpfs -o size=48k tmpfs "$TMP/full" 2>/dev/null; then
+  expect_fail 4 "No space left" -- "$FS" segment "$frames" -o "$TMP/full/out" -q --overlay
+  no_temp_files "$TMP/full"
+  [[ ! -e "$TMP/full/out/run.json" ]] && pass "no run.json on a full disk" || fail "run.json written on a full disk"
+  umount "$TMP/full"
+else
+  echo "note: cannot mount a tmpfs here; the disk-full row was not exercised"
+fi
+
 # eval
 expect_fail 3 "run.json" -- "$FS" eval --pred "$TMP/empty" --format camvid
 expect_fail 3 "no ground truth" -- "$FS" eval --pred "$TMP/d" --format ids --gt "$TMP/empty"
