@@ -301,10 +301,10 @@ int main(int argc, char** argv) {
     llong.close();
     for (bool on : {false, true}) {
       auto args = [&](const std::string& list, const std::string& out) {
-        std::vector<std::string> v{cli, "segment", list, "-o", out, "--size", "256", "--region-size", "15", "-q",
+        std::vector<std::string> argv_{cli, "segment", list, "-o", out, "--size", "256", "--region-size", "15", "-q",
                                    "--threads", std::to_string(nt)};
-        if (on) v.insert(v.end(), {"--online", "--window", "10"});
-        return v;
+        if (on) argv_.insert(argv_.end(), {"--online", "--window", "10"});
+        return argv_;
       };
       const long a = peak_rss_kb_of(args((tmp / "rss100.txt").string(), (tmp / "rss100").string()));
       const long b = peak_rss_kb_of(args((tmp / "rsslong.txt").string(), (tmp / "rsslong").string()));
