@@ -61,6 +61,7 @@ add_library(frontier_seg
   src/io/npy.cpp
   src/io/label_io.cpp
   src/superpixels/slic.cpp
+  src/superpixels/fast_slico.cpp
   src/backbones/backbone.cpp
   src/backbones/color.cpp
   src/backbones/safetensors.cpp

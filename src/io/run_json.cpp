@@ -15,7 +15,7 @@ nlohmann::json params_to_json(const PipelineParams& p) {
   j["region_size"] = p.superpixels.region_size;
   j["blur_sigma"] = p.superpixels.blur_sigma;
   j["slic_iterations"] = p.superpixels.iterations;
-  j["slic_algorithm"] = "SLICO";
+  j["slic_algorithm"] = p.superpixels.fast_slico ? "SLICO (frontier-seg)" : "SLICO (OpenCV ximgproc)";
   j["min_element_percent"] = p.superpixels.min_element_percent;
   j["register_weight"] = p.descriptors.register_weight;
   j["cls_weight"] = p.descriptors.cls_weight;

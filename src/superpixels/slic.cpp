@@ -1,5 +1,7 @@
 #include "superpixels/slic.hpp"
 
+#include "superpixels/fast_slico.hpp"
+
 #include <opencv2/imgproc.hpp>
 #include <opencv2/ximgproc/slic.hpp>
 #include <vector>
@@ -28,11 +30,15 @@ Superpixels compute_superpixels(const cv::Mat& bgr, const SuperpixelParams& para
   cv::Mat lab;
   cv::cvtColor(bgr, lab, cv::COLOR_BGR2Lab);
   if (params.blur_sigma > 0) cv::GaussianBlur(lab, lab, cv::Size(0, 0), params.blur_sigma);
+  Superpixels sp;
+  if (params.fast_slico) {
+    sp.labels = fast_slico(lab, params.region_size, params.iterations, params.min_element_percent, sp.count);
+    return sp;
+  }
   cv::Ptr<cv::ximgproc::SuperpixelSLIC> slic =
       cv::ximgproc::createSuperpixelSLIC(lab, cv::ximgproc::SLICO, params.region_size, params.ruler);
   slic->iterate(params.iterations);
   if (params.min_element_percent > 0) slic->enforceLabelConnectivity(params.min_element_percent);
-  Superpixels sp;
   slic->getLabels(sp.labels);
   sp.count = compact_labels(sp.labels);
   return sp;

@@ -1,0 +1,180 @@
+#include "superpixels/fast_slico.hpp"
+
+#include <algorithm>
+#include <cstdint>
+#include <limits>
+#include <vector>
+
+namespace frontier_seg {
+
+namespace {
+
+struct Centre {
+  float l, a, b, x, y;
+};
+
+// Pieces smaller than min_size are merged into the neighbouring segment met first (as SLIC does).
+int enforce_connectivity(const std::vector<std::int32_t>& in, int W, int H, int min_size, std::vector<std::int32_t>& out) {
+  const int N = W * H;
+  out.assign(static_cast<std::size_t>(N), -1);
+  std::vector<int> stack, members;
+  stack.reserve(1024);
+  int label = 0;
+  const int dx4[4] = {-1, 0, 1, 0}, dy4[4] = {0, -1, 0, 1};
+  for (int start = 0; start < N; ++start) {
+    if (out[static_cast<std::size_t>(start)] >= 0) continue;
+    const int src = in[static_cast<std::size_t>(start)];
+    // An already-labelled neighbour to absorb a too-small piece.
+    int adjacent = -1;
+    {
+      const int x = start % W, y = start / W;
+      for (int k = 0; k < 4; ++k) {
+        const int xx = x + dx4[k], yy = y + dy4[k];
+        if (xx >= 0 && xx < W && yy >= 0 && yy < H && out[static_cast<std::size_t>(yy * W + xx)] >= 0) adjacent = out[static_cast<std::size_t>(yy * W + xx)];
+      }
+    }
+    members.clear();
+    stack.clear();
+    stack.push_back(start);
+    out[static_cast<std::size_t>(start)] = label;
+    while (!stack.empty()) {
+      const int p = stack.back();
+      stack.pop_back();
+      members.push_back(p);
+      const int x = p % W, y = p / W;
+      for (int k = 0; k < 4; ++k) {
+        const int xx = x + dx4[k], yy = y + dy4[k];
+        if (xx < 0 || xx >= W || yy < 0 || yy >= H) continue;
+        const int q = yy * W + xx;
+        if (out[static_cast<std::size_t>(q)] < 0 && in[static_cast<std::size_t>(q)] == src) {
+          out[static_cast<std::size_t>(q)] = label;
+          stack.push_back(q);
+        }
+      }
+    }
+    if (static_cast<int>(members.size()) < min_size && adjacent >= 0) {
+      for (int p : members) out[static_cast<std::size_t>(p)] = adjacent;
+    } else {
+      ++label;
+    }
+  }
+  return label;
+}
+
+}  // namespace
+
+cv::Mat fast_slico(const cv::Mat& lab, int S, int iterations, int min_element_percent, int& n_out) {
+  CV_Assert(lab.type() == CV_8UC3 && S > 0);
+  const int W = lab.cols, H = lab.rows;
+  const std::size_t N = static_cast<std::size_t>(W) * H;
+  std::vector<std::uint8_t> L(N), A(N), B(N);
+  for (int y = 0; y < H; ++y) {
+    const cv::Vec3b* r = lab.ptr<cv::Vec3b>(y);
+    for (int x = 0; x < W; ++x) {
+      const std::size_t i = static_cast<std::size_t>(y) * W + x;
+      L[i] = r[x][0];
+      A[i] = r[x][1];
+      B[i] = r[x][2];
+    }
+  }
+  // Seeds on a grid of step S, moved to the lowest colour gradient in their 3x3 neighbourhood.
+  std::vector<Centre> c;
+  auto grad = [&](int x, int y) {
+    auto at = [&](int xx, int yy) { return static_cast<std::size_t>(std::clamp(yy, 0, H - 1)) * W + static_cast<std::size_t>(std::clamp(xx, 0, W - 1)); };
+    int g = 0;
+    const std::size_t r = at(x + 1, y), l = at(x - 1, y), d = at(x, y + 1), u = at(x, y - 1);
+    for (const auto* ch : {&L, &A, &B}) {
+      const int gx = (*ch)[r] - (*ch)[l], gy = (*ch)[d] - (*ch)[u];
+      g += gx * gx + gy * gy;
+    }
+    return g;
+  };
+  const int nx = std::max(1, (W + S / 2) / S), ny = std::max(1, (H + S / 2) / S);
+  const float sx = static_cast<float>(W) / nx, sy = static_cast<float>(H) / ny;
+  for (int j = 0; j < ny; ++j)
+    for (int i = 0; i < nx; ++i) {
+      int bx = static_cast<int>(sx * (i + 0.5f)), by = static_cast<int>(sy * (j + 0.5f));
+      int best = grad(bx, by), px = bx, py = by;
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+          const int xx = std::clamp(px + dx, 0, W - 1), yy = std::clamp(py + dy, 0, H - 1);
+          const int g = grad(xx, yy);
+          if (g < best) {
+            best = g;
+            bx = xx;
+            by = yy;
+          }
+        }
+      const std::size_t k = static_cast<std::size_t>(by) * W + bx;
+      c.push_back({static_cast<float>(L[k]), static_cast<float>(A[k]), static_cast<float>(B[k]), static_cast<float>(bx), static_cast<float>(by)});
+    }
+  const int K = static_cast<int>(c.size());
+  std::vector<float> maxlab(static_cast<std::size_t>(K), 10.0f * 10.0f);  // SLICO's adaptive colour normaliser
+  const float inv_s2 = 1.0f / (static_cast<float>(S) * S);
+  std::vector<std::int32_t> label(N, 0);
+  std::vector<float> dist(N), dlab(N);
+  for (int it = 0; it < iterations; ++it) {
+    std::fill(dist.begin(), dist.end(), std::numeric_limits<float>::max());
+    std::vector<float> inv_ml(static_cast<std::size_t>(K));
+    for (int k = 0; k < K; ++k) inv_ml[static_cast<std::size_t>(k)] = 1.0f / std::max(maxlab[static_cast<std::size_t>(k)], 1e-3f);
+    // Assignment: each centre scans its 2S x 2S window. Threads own bands of image rows and visit
+    // the centres in the same order, so the result does not depend on the thread count.
+    const int band = 16;
+    const int bands = (H + band - 1) / band;
+#pragma omp parallel for schedule(dynamic, 1)
+    for (int bi = 0; bi < bands; ++bi) {
+      const int ya = bi * band, yb = std::min(H, ya + band);
+      for (int k = 0; k < K; ++k) {
+        const Centre& ck = c[static_cast<std::size_t>(k)];
+        const int y0 = std::max(ya, static_cast<int>(ck.y) - S), y1 = std::min(yb, static_cast<int>(ck.y) + S + 1);
+        if (y0 >= y1) continue;
+        const int x0 = std::max(0, static_cast<int>(ck.x) - S), x1 = std::min(W, static_cast<int>(ck.x) + S + 1);
+        const float iml = inv_ml[static_cast<std::size_t>(k)];
+        for (int y = y0; y < y1; ++y) {
+          const float dy = y - ck.y, dy2 = dy * dy;
+          const std::size_t row = static_cast<std::size_t>(y) * W;
+          for (int x = x0; x < x1; ++x) {
+            const std::size_t i = row + static_cast<std::size_t>(x);
+            const float dl = L[i] - ck.l, da = A[i] - ck.a, db = B[i] - ck.b;
+            const float dc = dl * dl + da * da + db * db;
+            const float dx = x - ck.x;
+            const float d = dc * iml + (dx * dx + dy2) * inv_s2;
+            if (d < dist[i]) {
+              dist[i] = d;
+              label[i] = k;
+              dlab[i] = dc;
+            }
+          }
+        }
+      }
+    }
+    // Update centres and the per-cluster maximum colour distance.
+    std::vector<double> sl(static_cast<std::size_t>(K), 0), sa(sl), sb(sl), sxv(sl), syv(sl), cnt(sl);
+    std::fill(maxlab.begin(), maxlab.end(), 1.0f);
+    for (int y = 0; y < H; ++y)
+      for (int x = 0; x < W; ++x) {
+        const std::size_t i = static_cast<std::size_t>(y) * W + x;
+        const std::size_t k = static_cast<std::size_t>(label[i]);
+        sl[k] += L[i];
+        sa[k] += A[i];
+        sb[k] += B[i];
+        sxv[k] += x;
+        syv[k] += y;
+        cnt[k] += 1;
+        maxlab[k] = std::max(maxlab[k], dlab[i]);
+      }
+    for (std::size_t k = 0; k < static_cast<std::size_t>(K); ++k) {
+      if (cnt[k] == 0) continue;
+      c[k] = {static_cast<float>(sl[k] / cnt[k]), static_cast<float>(sa[k] / cnt[k]), static_cast<float>(sb[k] / cnt[k]),
+              static_cast<float>(sxv[k] / cnt[k]), static_cast<float>(syv[k] / cnt[k])};
+    }
+  }
+  const int min_size = std::max(1, S * S * min_element_percent / 100);
+  std::vector<std::int32_t> conn;
+  n_out = enforce_connectivity(label, W, H, min_element_percent > 0 ? min_size : 1, conn);
+  cv::Mat out(H, W, CV_32S);
+  std::copy(conn.begin(), conn.end(), out.ptr<std::int32_t>());
+  return out;
+}
+
+}  // namespace frontier_seg
