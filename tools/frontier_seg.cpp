@@ -81,6 +81,7 @@ void add_pipeline_options(CLI::App* c, SegmentJob& job) {
   c->add_flag("--online", job.online, "streaming mode: labels final one window after each frame");
   c->add_option("--online-decay", job.online_decay, "online: decay of the centroid bank's mass per window")->capture_default_str();
   c->add_option("--online-novelty", job.online_novelty, "online: distance factor that starts a new cluster")->capture_default_str();
+  c->add_option("--online-initial", job.online_initial, "online: share of K the first window may use")->capture_default_str();
   c->add_option("--video", job.video, "also write the overlay as a video (e.g. out.mp4)");
   c->add_flag("--side-by-side", job.side_by_side, "video frames show input | overlay");
   c->add_option("--fps", job.fps, "video frame rate (default: the input video's, else 10)");

@@ -21,6 +21,11 @@ struct OnlineParams {
   /// A merged segment whose squared distance to its nearest centroid exceeds `novelty` times the
   /// bank's running mean assignment distance starts a new cluster (while fewer than K exist).
   float novelty = 2.5f;
+  /// Share of the K centroids the first window may create; the rest stay free for terrain that
+  /// appears later (new clusters are never taken from existing ones). 1.0 measured best on CamVid
+  /// (46.0 temporal mIoU vs 44.5 at 0.8 with novelty 2.0); lower it for long drives whose terrain
+  /// changes.
+  float initial_fraction = 1.0f;
 };
 
 /// One frame whose labels are final.

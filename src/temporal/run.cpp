@@ -187,6 +187,7 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
     OnlineParams op;
     op.decay = job.online_decay;
     op.novelty = job.online_novelty;
+    op.initial_fraction = job.online_initial;
     online = std::make_unique<OnlineSegmenter>(job.params, *backbone, op, cb);
   }
   auto emit = [&](std::vector<EmittedFrame> done) {
@@ -266,7 +267,7 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
                       {"global_clustering", t.global_clustering}, {"paint", t.paint}, {"total", total}};
   run["clusters"] = online ? online->clusters() : seg.clusters();
   if (!online) run["cluster_sizes"] = seg.cluster_sizes();
-  if (online) run["online"] = {{"decay", job.online_decay}, {"novelty", job.online_novelty}, {"window", job.params.window}};
+  if (online) run["online"] = {{"decay", job.online_decay}, {"novelty", job.online_novelty}, {"initial_fraction", job.online_initial}, {"window", job.params.window}};
   if (!job.video.empty()) run["video"] = job.video;
   run["skipped"] = sum.skipped;
   run["frames"] = frames;

@@ -421,7 +421,8 @@ struct OnlineSegmenter::Impl {
       if (novel[i]) nov.push_back(i);
     const int free_slots = K - clusters_before;
     if (!nov.empty() && free_slots > 0) {
-      const int k_new = clusters_before == 0 ? std::min<int>(K, static_cast<int>(nov.size()))
+      const int k_first = std::max(1, static_cast<int>(std::lround(op.initial_fraction * K)));
+      const int k_new = clusters_before == 0 ? std::min<int>(k_first, static_cast<int>(nov.size()))
                                              : std::min<int>(free_slots, std::max<int>(1, static_cast<int>(nov.size()) / 4));
       std::vector<float> x(nov.size() * d);
       for (std::size_t j = 0; j < nov.size(); ++j)
@@ -485,6 +486,8 @@ OnlineSegmenter::OnlineSegmenter(const PipelineParams& params, Backbone& backbon
   if (params.per_frame) throw Error(ErrorKind::InvalidArgument, "", "--online and --per-frame exclude each other");
   if (!(online.decay > 0 && online.decay <= 1)) throw Error(ErrorKind::InvalidArgument, "", "online decay must be in (0, 1]");
   if (!(online.novelty > 0)) throw Error(ErrorKind::InvalidArgument, "", "online novelty must be > 0");
+  if (!(online.initial_fraction > 0 && online.initial_fraction <= 1))
+    throw Error(ErrorKind::InvalidArgument, "", "online initial fraction must be in (0, 1]");
   impl_ = std::make_unique<Impl>(params, backbone, online, std::move(cb));
 }
 OnlineSegmenter::~OnlineSegmenter() = default;
