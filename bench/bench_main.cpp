@@ -200,14 +200,19 @@ int main(int argc, char** argv) {
     row("MobileNetV2 forward 512^2", "skipped: no weights", mnv2);
   }
 
-  // SLICO at 512^2.
+  // SLICO at 512^2: ours and OpenCV ximgproc's on the same frame.
   {
     cv::Mat img = test_frame(512);
-    SuperpixelParams sp;
-    int n = 0;
-    const double s = seconds_of([&] { n = compute_superpixels(img, sp).count; }, 3);
-    row("SLICO 512^2, region 30 (OpenCV ximgproc)", fmt("%.1f ms/frame", 1e3 * s), fmt("%.0f superpixels; target <= 40 ms", n));
-    g_out["slico_ms"] = 1e3 * s;
+    double ms[2];
+    int n[2];
+    for (int ours = 0; ours < 2; ++ours) {
+      SuperpixelParams sp;
+      sp.fast_slico = ours == 1;
+      ms[ours] = 1e3 * seconds_of([&] { n[ours] = compute_superpixels(img, sp).count; }, 3);
+    }
+    row("SLICO 512^2, region 30, ours", fmt("%.1f ms/frame", ms[1]), fmt("%.0f superpixels; target <= 40 ms", n[1]));
+    row("  OpenCV ximgproc SLICO, same frame", fmt("%.1f ms/frame", ms[0]), fmt("ours %.1fx faster", ms[0] / ms[1]));
+    g_out["slico_ms"] = {{"ours", ms[1]}, {"opencv", ms[0]}};
   }
 
   // k-means: one window of the paper's setting, and the global stage's size.
