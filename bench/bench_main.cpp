@@ -172,6 +172,8 @@ int main(int argc, char** argv) {
   fs::create_directories(tmp);
   struct Vit { const char* name; int D, depth; };
   std::vector<Vit> vits = {{"ViT-S/14", 384, 12}, {"ViT-B/14", 768, 12}};
+  const std::string vits_path = (tmp / "ViT-S-pipeline.safetensors").string();
+  write_random_dinov2(vits_path, 384, 12, 4);
   for (const Vit& v : vits) {
     const std::string path = (tmp / (std::string(v.name).substr(0, 5) + ".safetensors")).string();
     write_random_dinov2(path, v.D, v.depth, 4);
@@ -265,8 +267,10 @@ int main(int argc, char** argv) {
       bbs.push_back({"mobilenetv2", mnv2});
       bbs.push_back({"mobilenetv2 --online", mnv2});
     }
+    bbs.push_back({"dinov2 (ViT-S/14, random weights)", vits_path});
     for (const auto& bb0 : bbs) {
       const bool on = bb0.first.find("--online") != std::string::npos;
+      if (bb0.first.rfind("dinov2", 0) == 0 && quick) continue;
       const std::pair<std::string, std::string> bb = {bb0.first.substr(0, bb0.first.find(' ')), bb0.second};
       SegmentJob job;
       job.online = on;
@@ -318,6 +322,7 @@ int main(int argc, char** argv) {
       g_out[on ? "rss_kb_online" : "rss_kb"] = {{"100", a}, {std::to_string(longn), b}};
     }
   }
+  fs::remove(vits_path);
   if (!json_out.empty()) std::ofstream(json_out) << g_out.dump(2) << "\n";
   return 0;
 }

@@ -1,7 +1,10 @@
 // frontier-seg: the command-line tool. Owns stderr (messages, progress bar) and maps
 // frontier_seg::Error kinds to exit codes.
 #include <CLI/CLI.hpp>
+#include <unistd.h>
+
 #include <atomic>
+#include <cstdlib>
 #include <chrono>
 #include <csignal>
 #include <cstdio>
@@ -132,6 +135,14 @@ int features_command(const std::string& image, const BackboneOptions& bo, int si
 }  // namespace
 
 int main(int argc, char** argv) {
+  // libgomp's default spin-waiting makes every OpenMP barrier burn a core; on a robot computer
+  // shared with other processes that turned a 2 s ViT forward into 26 s here, and even on an idle
+  // machine passive waiting measured 10 % faster. The policy is read when libgomp loads, so set it
+  // and start again once (unless the user chose one).
+  if (std::getenv("OMP_WAIT_POLICY") == nullptr) {
+    ::setenv("OMP_WAIT_POLICY", "PASSIVE", 1);
+    ::execv("/proc/self/exe", argv);  // returns only on failure: carry on with the default policy
+  }
   CLI::App app{"Frontier-Seg: temporally consistent unsupervised terrain segmentation of robot video"};
   app.require_subcommand(1);
   Cli cli;
