@@ -67,6 +67,7 @@ add_library(frontier_seg
   src/backbones/safetensors.cpp
   src/backbones/image_tensor.cpp
   src/backbones/mobilenetv2.cpp
+  src/backbones/vec_math.cpp
   src/backbones/dinov2.cpp
   src/io/image_convert.cpp
   src/descriptors/pooling.cpp
@@ -88,6 +89,9 @@ target_include_directories(frontier_seg
   PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_compile_options(frontier_seg PRIVATE ${FS_WARNINGS})
+# No FP traps are enabled anywhere; without this GCC will not if-convert the clamps in the
+# vectorised exp/erf loops (control flow in loop) and they stay scalar.
+set_source_files_properties(src/backbones/vec_math.cpp PROPERTIES COMPILE_OPTIONS -fno-trapping-math)
 if(FRONTIER_SEG_NATIVE)
   target_compile_options(frontier_seg PRIVATE -march=native)
 endif()

@@ -11,6 +11,7 @@
 #include "backbones/dinov2.hpp"
 #include "backbones/mobilenetv2.hpp"
 #include "backbones/safetensors.hpp"
+#include "backbones/vec_math.hpp"
 #include "frontier_seg/error.hpp"
 #include "io/image_convert.hpp"
 #include "io/npy.hpp"
@@ -243,4 +244,54 @@ TEST(Bicubic, AntialiasIdentityAndConstant) {
   EXPECT_EQ(resize_bicubic_aa(g.data(), 4, 4, 3, 4, 4), g);  // same size: exact identity
   std::vector<float> c(16, 2.5f);
   for (float v : resize_bicubic_aa(c.data(), 4, 4, 1, 7, 3)) EXPECT_NEAR(v, 2.5f, 1e-6);  // taps sum to 1
+}
+
+// The vectorised elementwise kernels against libm on seeded random input.
+TEST(VecMath, ExpMatchesLibm) {
+  std::vector<float> x = fst::random_floats(100003, 7, -87.0f, 88.0f);
+  for (float v : {0.0f, -1e-8f, 1e-8f, -87.0f, 88.0f, 0.5f * 0.693147f, -0.5f * 0.693147f}) x.push_back(v);
+  std::vector<float> y(x.size());
+  exp_array(x.data(), y.data(), x.size());
+  double worst = 0;
+  for (std::size_t i = 0; i < x.size(); ++i) {
+    const double ref = std::exp(static_cast<double>(x[i]));
+    worst = std::max(worst, std::fabs(y[i] - ref) / ref);
+  }
+  EXPECT_LT(worst, 3e-7) << "max relative error of exp";
+}
+
+TEST(VecMath, GeluMatchesErfReference) {
+  std::vector<float> x = fst::random_floats(100000, 8, -10.0f, 10.0f);
+  const std::vector<float> near0 = fst::random_floats(1000, 9, -1e-3f, 1e-3f);
+  x.insert(x.end(), near0.begin(), near0.end());
+  std::vector<float> y(x);
+  gelu_erf(y.data(), y.size());
+  double worst = 0;
+  for (std::size_t i = 0; i < x.size(); ++i) {
+    const double v = x[i], ref = 0.5 * v * (1.0 + std::erf(v / std::sqrt(2.0)));
+    worst = std::max(worst, std::fabs(y[i] - ref) / std::max(1.0, std::fabs(v)));
+  }
+  EXPECT_LT(worst, 3e-7) << "max error of GELU, relative to max(1, |x|)";
+}
+
+TEST(VecMath, SoftmaxNumeratorsMatchNaive) {
+  const int rows = 7, n = 1374;
+  const std::size_t ld = 1400;
+  std::vector<float> x = fst::random_floats(rows * ld, 10, -30.0f, 30.0f), ref(x);
+  std::vector<float> inv(rows);
+  softmax_numerators(rows, n, ld, x.data(), inv.data());
+  for (int r = 0; r < rows; ++r) {
+    const float* in = ref.data() + static_cast<std::size_t>(r) * ld;
+    double mx = in[0], z = 0;
+    for (int j = 1; j < n; ++j) mx = std::max(mx, static_cast<double>(in[j]));
+    for (int j = 0; j < n; ++j) z += std::exp(in[j] - mx);
+    std::vector<float> p(n), want(n);
+    for (int j = 0; j < n; ++j) {
+      p[static_cast<std::size_t>(j)] = x[static_cast<std::size_t>(r) * ld + j] * inv[static_cast<std::size_t>(r)];
+      want[static_cast<std::size_t>(j)] = static_cast<float>(std::exp(in[j] - mx) / z);
+    }
+    EXPECT_LT(fst::nmse(p.data(), want.data(), static_cast<std::size_t>(n)), 1e-12) << "row " << r;
+    for (std::size_t j = static_cast<std::size_t>(n); j < ld; ++j)  // the row's padding is untouched
+      EXPECT_EQ(x[static_cast<std::size_t>(r) * ld + j], ref[static_cast<std::size_t>(r) * ld + j]);
+  }
 }

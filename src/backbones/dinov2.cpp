@@ -7,6 +7,7 @@
 
 #include "backbones/image_tensor.hpp"
 #include "backbones/safetensors.hpp"
+#include "backbones/vec_math.hpp"
 #include "common/threads.hpp"
 #include "frontier_seg/error.hpp"
 
@@ -80,34 +81,45 @@ void linear(std::size_t n, int in, int out, const float* x, const float* W, cons
 }
 
 // Multi-head attention over T tokens; qkv: T x 3D (q | k | v, heads in 64-wide column blocks).
-// Scores are formed for a block of query rows at a time so memory stays O(block * T).
+// One parallel loop over (head, block of query rows) tasks, each on one thread with its own
+// score block (block x T, ~350 KB for ViT at 518^2: stays in L2) and single-threaded sgemm
+// (OpenBLAS does not fork inside a parallel region). Forking a parallel sgemm per block cost
+// more than the block's work. Softmax normalisation is applied to the block x 64 product.
 void attention(int T, int D, int heads, const float* qkv, float* out) {
   const int hd = D / heads;
   const int ld = 3 * D;
   const float scale = 1.0f / std::sqrt(static_cast<float>(hd));
-  const int block = 256;
-  std::vector<float> s(static_cast<std::size_t>(block) * T);
-  for (int h = 0; h < heads; ++h) {
-    const float* q = qkv + h * hd;
-    const float* k = qkv + D + h * hd;
-    const float* v = qkv + 2 * D + h * hd;
-    for (int r0 = 0; r0 < T; r0 += block) {
+  const int block = 128;
+  const int nblocks = (T + block - 1) / block;
+  const int tasks = heads * nblocks;
+#pragma omp parallel
+  {
+    std::vector<float> s(static_cast<std::size_t>(block) * T), inv(static_cast<std::size_t>(block));
+#pragma omp for schedule(dynamic, 1)
+    for (int task = 0; task < tasks; ++task) {
+      const int h = task / nblocks, r0 = (task % nblocks) * block;
       const int rows = std::min(block, T - r0);
+      const float* q = qkv + h * hd;
+      const float* k = qkv + D + h * hd;
+      const float* v = qkv + 2 * D + h * hd;
       cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasTrans, rows, T, hd, scale, q + static_cast<std::size_t>(r0) * ld, ld, k, ld,
                   0.0f, s.data(), T);
-#pragma omp parallel for schedule(static)
-      for (int i = 0; i < rows; ++i) {
-        float* r = s.data() + static_cast<std::size_t>(i) * T;
-        float mx = r[0];
-        for (int j = 1; j < T; ++j) mx = std::max(mx, r[j]);
-        double z = 0;
-        for (int j = 0; j < T; ++j) z += (r[j] = std::exp(r[j] - mx));
-        const float inv = static_cast<float>(1.0 / z);
-        for (int j = 0; j < T; ++j) r[j] *= inv;
-      }
-      cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, rows, hd, T, 1.0f, s.data(), T, v, ld, 0.0f,
-                  out + static_cast<std::size_t>(r0) * D + h * hd, D);
+      softmax_numerators(rows, T, static_cast<std::size_t>(T), s.data(), inv.data());
+      float* o = out + static_cast<std::size_t>(r0) * D + h * hd;
+      cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, rows, hd, T, 1.0f, s.data(), T, v, ld, 0.0f, o, D);
+      for (int i = 0; i < rows; ++i)
+        for (int c = 0; c < hd; ++c) o[static_cast<std::size_t>(i) * D + c] *= inv[static_cast<std::size_t>(i)];
     }
+  }
+}
+
+// x[t, c] += scale[c] * y[t, c] over n rows of D (LayerScale residual).
+void add_scaled(std::size_t n, int D, const float* scale, const float* y, float* x) {
+#pragma omp parallel for schedule(static)
+  for (long long t = 0; t < static_cast<long long>(n); ++t) {
+    float* xr = x + static_cast<std::size_t>(t) * D;
+    const float* yr = y + static_cast<std::size_t>(t) * D;
+    for (int c = 0; c < D; ++c) xr[c] += scale[c] * yr[c];
   }
 }
 
@@ -267,16 +279,13 @@ FeatureMap DinoV2::extract(const ImageView& rgb) {
     linear(static_cast<std::size_t>(T), D_, 3 * D_, h.data(), L.wqkv.data(), L.bqkv.data(), qkv.data());
     attention(T, D_, heads_, qkv.data(), att.data());
     linear(static_cast<std::size_t>(T), D_, D_, att.data(), L.wo.data(), L.bo.data(), o.data());
-#pragma omp parallel for schedule(static)
-    for (long long i = 0; i < static_cast<long long>(x.size()); ++i) x[i] += L.ls1[static_cast<std::size_t>(i) % d] * o[i];
+    add_scaled(static_cast<std::size_t>(T), D_, L.ls1.data(), o.data(), x.data());
     layer_norm(static_cast<std::size_t>(T), D_, x.data(), L.n2w.data(), L.n2b.data(), h.data());
     linear(static_cast<std::size_t>(T), D_, mlp_, h.data(), L.w1.data(), L.b1.data(), m.data());
 #pragma omp parallel for schedule(static)
-    for (long long i = 0; i < static_cast<long long>(m.size()); ++i)
-      m[i] = 0.5f * m[i] * (1.0f + std::erf(m[i] * 0.70710678118654752f));  // exact GELU
+    for (int t = 0; t < T; ++t) gelu_erf(m.data() + static_cast<std::size_t>(t) * mlp_, static_cast<std::size_t>(mlp_));
     linear(static_cast<std::size_t>(T), mlp_, D_, m.data(), L.w2.data(), L.b2.data(), o.data());
-#pragma omp parallel for schedule(static)
-    for (long long i = 0; i < static_cast<long long>(x.size()); ++i) x[i] += L.ls2[static_cast<std::size_t>(i) % d] * o[i];
+    add_scaled(static_cast<std::size_t>(T), D_, L.ls2.data(), o.data(), x.data());
   }
   if (layer_ < 0) layer_norm(static_cast<std::size_t>(T), D_, x.data(), lnw_.data(), lnb_.data(), x.data());
 

@@ -1,9 +1,11 @@
 #include "backbones/mobilenetv2.hpp"
 
 #include <cblas.h>
+#include <omp.h>
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <sstream>
 
 #include "backbones/image_tensor.hpp"
@@ -52,110 +54,180 @@ MobileNetV2::Conv load_conv_bn(WeightLoader& wl, const std::string& conv, const 
 
 struct Act {
   int c = 0, h = 0, w = 0;
-  std::vector<float> d;  // c x h x w
+  const float* d = nullptr;  // c x h x w, not owned
+  std::size_t plane() const { return static_cast<std::size_t>(h) * w; }
 };
 
 int out_size(int n, int k, int stride) { return (n + 2 * (k / 2) - k) / stride + 1; }
 
-void finish_act(const MobileNetV2::Conv& cv, Act& o) {
-  const std::size_t plane = static_cast<std::size_t>(o.h) * o.w;
-#pragma omp parallel for schedule(static)
-  for (int ch = 0; ch < o.c; ++ch) {
-    float* p = o.d.data() + static_cast<std::size_t>(ch) * plane;
-    const float b = cv.b[static_cast<std::size_t>(ch)];
-    if (cv.relu6)
-      for (std::size_t i = 0; i < plane; ++i) p[i] = std::min(6.0f, std::max(0.0f, p[i] + b));
-    else
-      for (std::size_t i = 0; i < plane; ++i) p[i] += b;
-  }
+// Grows a buffer without shrinking or re-zeroing it: the forward reuses its buffers across frames.
+float* room(std::vector<float>& v, std::size_t n) {
+  if (v.size() < n) v.resize(n);
+  return v.data();
 }
 
-// Dense k x k convolution with symmetric padding k/2 via im2col + sgemm (the stem and 1x1 convs).
-Act conv_dense(const MobileNetV2::Conv& cv, const Act& in) {
-  Act o;
-  o.c = cv.cout;
-  o.h = out_size(in.h, cv.k, cv.stride);
-  o.w = out_size(in.w, cv.k, cv.stride);
-  const std::size_t plane = static_cast<std::size_t>(o.h) * o.w;
-  o.d.resize(static_cast<std::size_t>(o.c) * plane);
-  if (cv.k == 1 && cv.stride == 1) {
-    cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, o.c, static_cast<int>(plane), in.c, 1.0f, cv.w.data(), in.c,
-                in.d.data(), static_cast<int>(plane), 0.0f, o.d.data(), static_cast<int>(plane));
-  } else {
-    const int kk = cv.k * cv.k, pad = cv.k / 2;
-    std::vector<float> col(static_cast<std::size_t>(in.c) * kk * plane);
-#pragma omp parallel for schedule(static)
-    for (int ci = 0; ci < in.c; ++ci)
-      for (int ky = 0; ky < cv.k; ++ky)
-        for (int kx = 0; kx < cv.k; ++kx) {
-          float* dst = col.data() + (static_cast<std::size_t>(ci) * kk + static_cast<std::size_t>(ky * cv.k + kx)) * plane;
-          const float* src = in.d.data() + static_cast<std::size_t>(ci) * in.h * in.w;
-          for (int y = 0; y < o.h; ++y) {
-            const int iy = y * cv.stride - pad + ky;
-            for (int x = 0; x < o.w; ++x) {
-              const int ix = x * cv.stride - pad + kx;
-              dst[static_cast<std::size_t>(y) * o.w + x] =
-                  (iy >= 0 && iy < in.h && ix >= 0 && ix < in.w) ? src[static_cast<std::size_t>(iy) * in.w + ix] : 0.0f;
-            }
-          }
-        }
-    cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, o.c, static_cast<int>(plane), in.c * kk, 1.0f, cv.w.data(),
-                in.c * kk, col.data(), static_cast<int>(plane), 0.0f, o.d.data(), static_cast<int>(plane));
-  }
-  finish_act(cv, o);
-  return o;
-}
-
-// Depthwise 3x3, padding 1. Interior pixels take a branch-free path.
-Act conv_depthwise(const MobileNetV2::Conv& cv, const Act& in) {
-  Act o;
-  o.c = cv.cout;
-  o.h = out_size(in.h, 3, cv.stride);
-  o.w = out_size(in.w, 3, cv.stride);
-  o.d.resize(static_cast<std::size_t>(o.c) * o.h * o.w);
-  const int s = cv.stride;
-#pragma omp parallel for schedule(static)
-  for (int ch = 0; ch < o.c; ++ch) {
-    const float* src = in.d.data() + static_cast<std::size_t>(ch) * in.h * in.w;
-    const float* k = cv.w.data() + static_cast<std::size_t>(ch) * 9;
-    float* dst = o.d.data() + static_cast<std::size_t>(ch) * o.h * o.w;
-    for (int y = 0; y < o.h; ++y) {
-      const int iy = y * s - 1;
-      for (int x = 0; x < o.w; ++x) {
-        const int ix = x * s - 1;
-        float acc = 0;
-        if (iy >= 0 && iy + 2 < in.h && ix >= 0 && ix + 2 < in.w) {
-          const float* r0 = src + static_cast<std::size_t>(iy) * in.w + ix;
-          const float* r1 = r0 + in.w;
-          const float* r2 = r1 + in.w;
-          acc = k[0] * r0[0] + k[1] * r0[1] + k[2] * r0[2] + k[3] * r1[0] + k[4] * r1[1] + k[5] * r1[2] + k[6] * r2[0] +
-                k[7] * r2[1] + k[8] * r2[2];
-        } else {
-          for (int ky = 0; ky < 3; ++ky) {
-            const int yy = iy + ky;
-            if (yy < 0 || yy >= in.h) continue;
-            for (int kx = 0; kx < 3; ++kx) {
-              const int xx = ix + kx;
-              if (xx < 0 || xx >= in.w) continue;
-              acc += k[ky * 3 + kx] * src[static_cast<std::size_t>(yy) * in.w + xx];
-            }
-          }
-        }
-        dst[static_cast<std::size_t>(y) * o.w + x] = acc;
-      }
+// Adds the per-channel bias to `rows` rows of width w in each channel (channel stride cs), then
+// clamps to [0, 6] (ReLU6) or adds the residual (same layout, channel stride rcs).
+void epilogue(float* p, std::size_t cs, int c, std::size_t n, const float* bias, bool relu6, const float* res,
+              std::size_t rcs) {
+  for (int ch = 0; ch < c; ++ch) {
+    float* q = p + static_cast<std::size_t>(ch) * cs;
+    const float b = bias[ch];
+    if (relu6) {
+      for (std::size_t i = 0; i < n; ++i) q[i] = std::min(6.0f, std::max(0.0f, q[i] + b));
+    } else if (res) {
+      const float* r = res + static_cast<std::size_t>(ch) * rcs;
+      for (std::size_t i = 0; i < n; ++i) q[i] += b + r[i];
+    } else {
+      for (std::size_t i = 0; i < n; ++i) q[i] += b;
     }
   }
-  finish_act(cv, o);
-  return o;
 }
 
-Act run_block(const MobileNetV2::Block& b, const Act& in) {
-  Act x = in;
-  for (const auto& cv : b.convs) x = cv.depthwise ? conv_depthwise(cv, x) : conv_dense(cv, x);
-  if (b.residual)
-    for (std::size_t i = 0; i < x.d.size(); ++i) x.d[i] += in.d[i];
-  return x;
+// One output row of a 3x3 depthwise filter row (k0 k1 k2) over input row r (width w), padding 1:
+// acc[x] += k0 r[sx-1] + k1 r[sx] + k2 r[sx+1]. Plain loops the compiler vectorises; cloned for
+// AVX2 because the library is built for the baseline x86-64.
+__attribute__((target_clones("avx2", "default"))) void dw_row(float* acc, const float* r, int w, int wo, int s,
+                                                               float k0, float k1, float k2) {
+  acc[0] += k1 * r[0] + (w > 1 ? k2 * r[1] : 0.0f);
+  int x = 1;
+  if (s == 1) {
+    for (; x + 1 < w; ++x) acc[x] += k0 * r[x - 1] + k1 * r[x] + k2 * r[x + 1];
+  } else {
+    for (; 2 * x + 1 < w; ++x) acc[x] += k0 * r[2 * x - 1] + k1 * r[2 * x] + k2 * r[2 * x + 1];
+  }
+  for (; x < wo; ++x) {
+    const int ix = x * s;
+    acc[x] += k0 * r[ix - 1] + (ix < w ? k1 * r[ix] : 0.0f) + (ix + 1 < w ? k2 * r[ix + 1] : 0.0f);
+  }
 }
+
+}  // namespace
+
+// Runs one block over a band of output rows per thread, in strips small enough that the
+// expanded (6x wider) activations of a strip stay in L2: expand 1x1 -> ReLU6 -> depthwise 3x3 ->
+// ReLU6 -> project 1x1 (+ residual) per strip instead of a full-resolution pass per layer.
+// Consecutive strips of a band share their overlapping expanded rows, so only the band edges
+// compute a halo row twice. Every output value is computed by the same arithmetic whatever the
+// band split, so the result does not depend on the thread count.
+void MobileNetV2::run_block(const Block& b, const float* in, int cin, int h, int w, float* out) {
+  const Conv *ex = nullptr, *dw = nullptr, *pr = nullptr, *dense = nullptr;
+  if (b.convs.size() == 3) {
+    ex = &b.convs[0];
+    dw = &b.convs[1];
+    pr = &b.convs[2];
+  } else if (b.convs.size() == 2) {
+    dw = &b.convs[0];
+    pr = &b.convs[1];
+  } else if (b.convs[0].k == 1) {
+    pr = &b.convs[0];
+  } else {
+    dense = &b.convs[0];
+  }
+  const Conv* spatial = dw ? dw : dense;
+  const int s = spatial ? spatial->stride : 1;
+  const int ho = spatial ? out_size(h, 3, s) : h, wo = spatial ? out_size(w, 3, s) : w;
+  const int cmid = dw ? dw->cout : cin;  // channels entering the depthwise filter
+  const int cout = b.convs.back().cout;
+  const std::size_t plane_in = static_cast<std::size_t>(h) * w, plane_out = static_cast<std::size_t>(ho) * wo;
+  // Strip height: the expanded rows of one strip within ~1 MB.
+  const std::size_t budget = 256 * 1024;
+  const std::size_t per_row = static_cast<std::size_t>(std::max(cmid, cout)) * static_cast<std::size_t>(std::max(w, wo)) * s;
+  const int sr = static_cast<int>(std::max<std::size_t>(1, std::min<std::size_t>(ho, budget / std::max<std::size_t>(1, per_row))));
+  const int cap = sr * s + 2;  // input rows one strip can need
+  const float* residual = b.residual ? in : nullptr;
+  if (scratch_.size() < static_cast<std::size_t>(omp_get_max_threads())) scratch_.resize(static_cast<std::size_t>(omp_get_max_threads()));
+
+#pragma omp parallel
+  {
+    const int nt = omp_get_num_threads(), t = omp_get_thread_num();
+    Scratch& sc = scratch_[static_cast<std::size_t>(t)];
+    const int y_begin = static_cast<int>(static_cast<long>(ho) * t / nt), y_end = static_cast<int>(static_cast<long>(ho) * (t + 1) / nt);
+    int e0 = 0, e1 = 0;  // expanded input rows held
+    const std::size_t ecs = static_cast<std::size_t>(cap) * w;  // channel stride of the expanded buffer
+    float* E = ex ? room(sc.expanded, static_cast<std::size_t>(cmid) * ecs) : nullptr;
+    for (int oy0 = y_begin; oy0 < y_end; oy0 += sr) {
+      const int oy1 = std::min(y_end, oy0 + sr), n_out = (oy1 - oy0) * wo;
+      float* dst = out + static_cast<std::size_t>(oy0) * wo;
+      if (dense) {  // stem: im2col of the strip, one sgemm
+        const int kk = dense->k * dense->k;
+        float* col = room(sc.col, static_cast<std::size_t>(cin) * kk * n_out);
+        for (int ci = 0; ci < cin; ++ci)
+          for (int ky = 0; ky < 3; ++ky)
+            for (int kx = 0; kx < 3; ++kx) {
+              float* cp = col + (static_cast<std::size_t>(ci) * kk + ky * 3 + kx) * n_out;
+              const float* src = in + static_cast<std::size_t>(ci) * plane_in;
+              for (int y = oy0; y < oy1; ++y) {
+                const int iy = y * s - 1 + ky;
+                float* row = cp + static_cast<std::size_t>(y - oy0) * wo;
+                for (int x = 0; x < wo; ++x) {
+                  const int ix = x * s - 1 + kx;
+                  row[x] = (iy >= 0 && iy < h && ix >= 0 && ix < w) ? src[static_cast<std::size_t>(iy) * w + ix] : 0.0f;
+                }
+              }
+            }
+        cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, cout, n_out, cin * kk, 1.0f, dense->w.data(), cin * kk, col,
+                    n_out, 0.0f, dst, static_cast<int>(plane_out));
+        epilogue(dst, plane_out, cout, static_cast<std::size_t>(n_out), dense->b.data(), dense->relu6, nullptr, 0);
+        continue;
+      }
+      const float* pin = in + static_cast<std::size_t>(oy0) * w;  // project's input: block input rows
+      int pin_ld = static_cast<int>(plane_in);
+      if (dw) {
+        const int r0 = std::max(0, oy0 * s - 1), r1 = std::min(h, (oy1 - 1) * s + 2);
+        const float* msrc = in;  // depthwise input: row r of channel c at msrc + c*mcs + (r - m0)*w
+        std::size_t mcs = plane_in;
+        int m0 = 0;
+        if (ex) {
+          if (r0 < e1 && r0 >= e0) {  // keep the overlap, slide it to the front
+            if (r0 > e0)
+              for (int c = 0; c < cmid; ++c) {
+                float* p = E + static_cast<std::size_t>(c) * ecs;
+                std::memmove(p, p + static_cast<std::size_t>(r0 - e0) * w, static_cast<std::size_t>(e1 - r0) * w * sizeof(float));
+              }
+          } else {
+            e1 = r0;
+          }
+          e0 = r0;
+          if (r1 > e1) {
+            float* dstE = E + static_cast<std::size_t>(e1 - e0) * w;
+            const int n_new = (r1 - e1) * w;
+            cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, cmid, n_new, cin, 1.0f, ex->w.data(), cin,
+                        in + static_cast<std::size_t>(e1) * w, static_cast<int>(plane_in), 0.0f, dstE, static_cast<int>(ecs));
+            epilogue(dstE, ecs, cmid, static_cast<std::size_t>(n_new), ex->b.data(), true, nullptr, 0);
+            e1 = r1;
+          }
+          msrc = E;
+          mcs = ecs;
+          m0 = e0;
+        }
+        float* D = room(sc.dw, static_cast<std::size_t>(cmid) * n_out);
+        for (int c = 0; c < cmid; ++c) {
+          const float* k = dw->w.data() + static_cast<std::size_t>(c) * 9;
+          const float* src = msrc + static_cast<std::size_t>(c) * mcs;
+          for (int oy = oy0; oy < oy1; ++oy) {
+            float* acc = D + static_cast<std::size_t>(c) * n_out + static_cast<std::size_t>(oy - oy0) * wo;
+            std::fill(acc, acc + wo, dw->b[static_cast<std::size_t>(c)]);
+            for (int ky = 0; ky < 3; ++ky) {
+              const int iy = oy * s - 1 + ky;
+              if (iy < 0 || iy >= h) continue;
+              dw_row(acc, src + static_cast<std::size_t>(iy - m0) * w, w, wo, s, k[ky * 3], k[ky * 3 + 1], k[ky * 3 + 2]);
+            }
+            for (int x = 0; x < wo; ++x) acc[x] = std::min(6.0f, std::max(0.0f, acc[x]));
+          }
+        }
+        pin = D;
+        pin_ld = n_out;
+      }
+      cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, cout, n_out, pr->cin, 1.0f, pr->w.data(), pr->cin, pin, pin_ld, 0.0f,
+                  dst, static_cast<int>(plane_out));
+      epilogue(dst, plane_out, cout, static_cast<std::size_t>(n_out), pr->b.data(), pr->relu6,
+               residual ? residual + static_cast<std::size_t>(oy0) * w : nullptr, plane_in);
+    }
+  }
+}
+
+namespace {
 
 // Bilinear (align_corners=False) resample of a CHW map to h x w, written cell-major (HWC) into
 // out at channel offset `off` of `stride` channels, L2-normalised per cell when `normalize`.
@@ -173,7 +245,7 @@ void to_grid(const Act& a, int h, int w, bool normalize, std::size_t off, std::s
       const float by = ay.a1[yu], bx = ax.a1[xu];
       double n2 = 0;
       for (int c = 0; c < a.c; ++c) {
-        const float* p = a.d.data() + static_cast<std::size_t>(c) * plane;
+        const float* p = a.d + static_cast<std::size_t>(c) * plane;
         const float v = (1 - by) * ((1 - bx) * p[i00] + bx * p[i01]) + by * ((1 - bx) * p[i10] + bx * p[i11]);
         o[c] = v;
         n2 += static_cast<double>(v) * v;
@@ -269,17 +341,29 @@ std::string MobileNetV2::describe() const {
 FeatureMap MobileNetV2::extract(const ImageView& rgb) {
   if (rgb.width < min_input_size() || rgb.height < min_input_size())
     throw Error(ErrorKind::InvalidArgument, "", "mobilenetv2 needs images of at least 32x32 pixels");
-  Act x;
-  x.c = 3;
-  x.h = rgb.height;
-  x.w = rgb.width;
-  x.d = image_to_chw(rgb, mean_, std_);
+  const std::vector<float> image = image_to_chw(rgb, mean_, std_);
   const int last = layer_ < 0 ? kHyperLayers[2] : layer_;
+  // Block outputs ping-pong between two buffers; the hypercolumn's layers get their own.
+  Act x{3, rgb.height, rgb.width, image.data()};
   std::vector<Act> keep;
-  Act out_layer;
   for (int i = 0; i <= last; ++i) {
-    x = run_block(blocks_[static_cast<std::size_t>(i)], x);
-    if (layer_ < 0 && (i == kHyperLayers[0] || i == kHyperLayers[1] || i == kHyperLayers[2])) keep.push_back(x);
+    const Block& b = blocks_[static_cast<std::size_t>(i)];
+    const Conv* spatial = nullptr;
+    for (const Conv& cv : b.convs)
+      if (cv.k == 3) spatial = &cv;
+    Act y;
+    y.c = b.convs.back().cout;
+    y.h = spatial ? out_size(x.h, 3, spatial->stride) : x.h;
+    y.w = spatial ? out_size(x.w, 3, spatial->stride) : x.w;
+    int slot = -1;
+    for (int j = 0; j < 3; ++j)
+      if (layer_ < 0 && i == kHyperLayers[j]) slot = j;
+    std::vector<float>& buf = slot >= 0 ? keep_[static_cast<std::size_t>(slot)] : act_[static_cast<std::size_t>(i % 2)];
+    float* o = room(buf, static_cast<std::size_t>(y.c) * y.plane());
+    run_block(b, x.d, x.c, x.h, x.w, o);
+    y.d = o;
+    if (slot >= 0) keep.push_back(y);
+    x = y;
   }
   FeatureMap fm;
   fm.dim = dim_;

@@ -32,11 +32,19 @@ class MobileNetV2 : public Backbone {
   };
 
  private:
+  struct Scratch {  // per thread: expanded rows of a band, one strip's depthwise output, im2col
+    std::vector<float> expanded, dw, col;
+  };
+  void run_block(const Block& b, const float* in, int cin, int h, int w, float* out);
+
   std::string path_;
   int layer_;
   int dim_ = 0;
   float mean_[3], std_[3];
   std::vector<Block> blocks_;  // features.0 .. features.18
+  // Reused across frames (extract is not reentrant, see Backbone).
+  std::vector<Scratch> scratch_;
+  std::vector<float> act_[2], keep_[3];
 };
 
 }  // namespace frontier_seg

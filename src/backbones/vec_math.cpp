@@ -1,0 +1,78 @@
+#include "backbones/vec_math.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+
+namespace frontier_seg {
+
+namespace {
+
+// Cephes expf: exp(x) = 2^n exp(r), r = x - n ln 2 in [-ln2/2, ln2/2], degree-6 polynomial.
+inline __attribute__((always_inline)) float exp_poly(float x) {
+  x = std::min(88.0f, std::max(-87.0f, x));
+  const float n = std::floor(x * 1.44269504088896341f + 0.5f);
+  float r = x - n * 0.693359375f;
+  r = r + n * 2.12194440e-4f;
+  float p = 1.9875691500e-4f;
+  p = p * r + 1.3981999507e-3f;
+  p = p * r + 8.3334519073e-3f;
+  p = p * r + 4.1665795894e-2f;
+  p = p * r + 1.6666665459e-1f;
+  p = p * r + 5.0000001201e-1f;
+  p = p * r * r + r + 1.0f;
+  const std::int32_t bits = (static_cast<std::int32_t>(n) + 127) << 23;
+  float scale;
+  std::memcpy(&scale, &bits, sizeof scale);
+  return p * scale;
+}
+
+constexpr int kLanes = 16;
+
+}  // namespace
+
+__attribute__((target_clones("avx512f", "avx2", "default"))) void exp_array(const float* x, float* y, std::size_t n) {
+  for (std::size_t i = 0; i < n; ++i) y[i] = exp_poly(x[i]);
+}
+
+__attribute__((target_clones("avx512f", "avx2", "default"))) void softmax_numerators(int rows, int n, std::size_t ld, float* x,
+                                                                                     float* inv_sum) {
+  for (int r = 0; r < rows; ++r) {
+    float* v = x + static_cast<std::size_t>(r) * ld;
+    // Lane-wise max and sum in fixed-width chunks so the reductions vectorise without -ffast-math.
+    float m[kLanes];
+    for (int l = 0; l < kLanes; ++l) m[l] = -INFINITY;
+    int j = 0;
+    for (; j + kLanes <= n; j += kLanes)
+      for (int l = 0; l < kLanes; ++l) m[l] = std::max(m[l], v[j + l]);
+    float mx = -INFINITY;
+    for (int l = 0; l < kLanes; ++l) mx = std::max(mx, m[l]);
+    for (; j < n; ++j) mx = std::max(mx, v[j]);
+    float s[kLanes] = {};
+    j = 0;
+    for (; j + kLanes <= n; j += kLanes)
+      for (int l = 0; l < kLanes; ++l) {
+        const float e = exp_poly(v[j + l] - mx);
+        v[j + l] = e;
+        s[l] += e;
+      }
+    double z = 0;
+    for (int l = 0; l < kLanes; ++l) z += s[l];
+    for (; j < n; ++j) z += (v[j] = exp_poly(v[j] - mx));
+    inv_sum[r] = static_cast<float>(1.0 / z);
+  }
+}
+
+__attribute__((target_clones("avx512f", "avx2", "default"))) void gelu_erf(float* x, std::size_t n) {
+  for (std::size_t i = 0; i < n; ++i) {
+    const float v = x[i];
+    const float u = std::fabs(v) * 0.70710678118654752f;
+    const float t = 1.0f / (1.0f + 0.3275911f * u);
+    const float poly = t * (0.254829592f + t * (-0.284496736f + t * (1.421413741f + t * (-1.453152027f + t * 1.061405429f))));
+    const float erfc_u = poly * exp_poly(-u * u);  // erfc(|v| / sqrt 2), no cancellation for v < 0
+    x[i] = 0.5f * v * (v >= 0 ? 2.0f - erfc_u : erfc_u);
+  }
+}
+
+}  // namespace frontier_seg

@@ -1,0 +1,22 @@
+#pragma once
+// Vectorised elementwise kernels of the transformer forward. libm's expf/erff are scalar calls and
+// were ~12 % of a ViT forward; these are plain loops the compiler vectorises, cloned for AVX2 and
+// AVX-512 at load time (the library itself is built for baseline x86-64).
+#include <cstddef>
+
+namespace frontier_seg {
+
+/// Row-wise softmax numerators, in place: for each of `rows` rows of `n` floats (row stride ld),
+/// x[j] <- exp(x[j] - max_j x) and inv_sum[r] = 1 / sum_j of the new values. The caller applies
+/// inv_sum to the (narrower) product with V instead of to the score row.
+void softmax_numerators(int rows, int n, std::size_t ld, float* x, float* inv_sum);
+
+/// In place exact-erf GELU, 0.5 x (1 + erf(x / sqrt 2)), with erf to ~2e-7 absolute error
+/// (Abramowitz & Stegun 7.1.26 on a Cephes-accuracy exp), the same to float precision as
+/// PyTorch's erff-based GELU.
+void gelu_erf(float* x, std::size_t n);
+
+/// exp(x) elementwise (y may alias x), ~1 ulp for x in [-87, 88]; below -87 the result is exp(-87).
+void exp_array(const float* x, float* y, std::size_t n);
+
+}  // namespace frontier_seg
