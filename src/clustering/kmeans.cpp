@@ -43,6 +43,43 @@ void block_distances(std::size_t rows, std::size_t d, const float* x, const floa
   }
 }
 
+// dist[i*m + j] = x_i . c_j for a few centres (m small): plain dot products with 16 lane
+// accumulators, which the compiler vectorises; cloned for AVX2 / AVX-512.
+__attribute__((target_clones("avx512f", "avx2", "default"))) void small_dots(std::size_t rows, std::size_t d, const float* x,
+                                                                             std::size_t m, const float* c, float* dist) {
+  constexpr std::size_t L = 16;
+  for (std::size_t i = 0; i < rows; ++i) {
+    const float* r = x + i * d;
+    for (std::size_t j = 0; j < m; ++j) {
+      const float* q = c + j * d;
+      float acc[L] = {};
+      std::size_t e = 0;
+      for (; e + L <= d; e += L)
+        for (std::size_t l = 0; l < L; ++l) acc[l] += r[e + l] * q[e + l];
+      float t = 0;
+      for (; e < d; ++e) t += r[e] * q[e];
+      for (std::size_t l = 0; l < L; ++l) t += acc[l];
+      dist[i * m + j] = t;
+    }
+  }
+}
+
+// Squared distances of all n points to m <= 16 centres (the k-means++ candidates). An sgemm here
+// repacked the whole n x d sample for every new centre, which cost more than the products.
+void few_distances(std::size_t n, std::size_t d, const float* x, const float* xn, std::size_t m, const float* c,
+                   const float* cn, float* dist) {
+  constexpr long long kRows = 256;
+  const long long chunks = (static_cast<long long>(n) + kRows - 1) / kRows;
+#pragma omp parallel for schedule(static)
+  for (long long b = 0; b < chunks; ++b) {
+    const std::size_t i0 = static_cast<std::size_t>(b * kRows), rows = std::min<std::size_t>(kRows, n - i0);
+    float* out = dist + i0 * m;
+    small_dots(rows, d, x + i0 * d, m, c, out);
+    for (std::size_t i = 0; i < rows; ++i)
+      for (std::size_t j = 0; j < m; ++j) out[i * m + j] = std::max(0.0f, xn[i0 + i] + cn[j] - 2.0f * out[i * m + j]);
+  }
+}
+
 // Greedy k-means++ (as scikit-learn): each new centre is the best of 2 + log(k) candidates drawn
 // proportionally to D^2, judged by the potential it leaves.
 void seed_kmeanspp(std::size_t n, std::size_t d, const float* x, const float* xn, int k,
@@ -55,10 +92,7 @@ void seed_kmeanspp(std::size_t n, std::size_t d, const float* x, const float* xn
   if (first >= n) first = n - 1;
   std::copy(x + first * d, x + first * d + d, centroids);
   float cn0 = xn[first];
-  for (std::size_t b = 0; b < n; b += kBlock) {
-    std::size_t rows = std::min(kBlock, n - b);
-    block_distances(rows, d, x + b * d, xn + b, 1, centroids, &cn0, closest.data() + b);
-  }
+  few_distances(n, d, x, xn, 1, centroids, &cn0, closest.data());
   double pot = 0;
   for (std::size_t i = 0; i < n; ++i) pot += closest[i];
   std::vector<double> cum(n);
@@ -79,11 +113,7 @@ void seed_kmeanspp(std::size_t n, std::size_t d, const float* x, const float* xn
       std::copy(x + id * d, x + id * d + d, cand.data() + static_cast<std::size_t>(t) * d);
       cand_n[static_cast<std::size_t>(t)] = xn[id];
     }
-    for (std::size_t b = 0; b < n; b += kBlock) {
-      std::size_t rows = std::min(kBlock, n - b);
-      block_distances(rows, d, x + b * d, xn + b, static_cast<std::size_t>(trials), cand.data(), cand_n.data(),
-                      cand_dist.data() + b * static_cast<std::size_t>(trials));
-    }
+    few_distances(n, d, x, xn, static_cast<std::size_t>(trials), cand.data(), cand_n.data(), cand_dist.data());
     int best = 0;
     double best_pot = std::numeric_limits<double>::infinity();
     for (int t = 0; t < trials; ++t) {
