@@ -66,21 +66,27 @@ float* room(std::vector<float>& v, std::size_t n) {
   return v.data();
 }
 
-// Adds the per-channel bias to `rows` rows of width w in each channel (channel stride cs), then
-// clamps to [0, 6] (ReLU6) or adds the residual (same layout, channel stride rcs).
-void epilogue(float* p, std::size_t cs, int c, std::size_t n, const float* bias, bool relu6, const float* res,
-              std::size_t rcs) {
+// Before an sgemm with beta = 1: each of c channels (channel stride cs) starts as its bias, plus
+// the residual (same layout, channel stride rcs) when given. Saves OpenBLAS's zeroing pass and a
+// bias pass over the output.
+__attribute__((target_clones("avx2", "default"))) void fill_bias(float* p, std::size_t cs, int c, std::size_t n,
+                                                                  const float* bias, const float* res, std::size_t rcs) {
   for (int ch = 0; ch < c; ++ch) {
     float* q = p + static_cast<std::size_t>(ch) * cs;
     const float b = bias[ch];
-    if (relu6) {
-      for (std::size_t i = 0; i < n; ++i) q[i] = std::min(6.0f, std::max(0.0f, q[i] + b));
-    } else if (res) {
+    if (res) {
       const float* r = res + static_cast<std::size_t>(ch) * rcs;
-      for (std::size_t i = 0; i < n; ++i) q[i] += b + r[i];
+      for (std::size_t i = 0; i < n; ++i) q[i] = b + r[i];
     } else {
-      for (std::size_t i = 0; i < n; ++i) q[i] += b;
+      for (std::size_t i = 0; i < n; ++i) q[i] = b;
     }
+  }
+}
+
+__attribute__((target_clones("avx2", "default"))) void relu6_rows(float* p, std::size_t cs, int c, std::size_t n) {
+  for (int ch = 0; ch < c; ++ch) {
+    float* q = p + static_cast<std::size_t>(ch) * cs;
+    for (std::size_t i = 0; i < n; ++i) q[i] = std::min(6.0f, std::max(0.0f, q[i]));
   }
 }
 
@@ -166,9 +172,10 @@ void MobileNetV2::run_block(const Block& b, const float* in, int cin, int h, int
                 }
               }
             }
+        fill_bias(dst, plane_out, cout, static_cast<std::size_t>(n_out), dense->b.data(), nullptr, 0);
         cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, cout, n_out, cin * kk, 1.0f, dense->w.data(), cin * kk, col,
-                    n_out, 0.0f, dst, static_cast<int>(plane_out));
-        epilogue(dst, plane_out, cout, static_cast<std::size_t>(n_out), dense->b.data(), dense->relu6, nullptr, 0);
+                    n_out, 1.0f, dst, static_cast<int>(plane_out));
+        if (dense->relu6) relu6_rows(dst, plane_out, cout, static_cast<std::size_t>(n_out));
         continue;
       }
       const float* pin = in + static_cast<std::size_t>(oy0) * w;  // project's input: block input rows
@@ -192,9 +199,10 @@ void MobileNetV2::run_block(const Block& b, const float* in, int cin, int h, int
           if (r1 > e1) {
             float* dstE = E + static_cast<std::size_t>(e1 - e0) * w;
             const int n_new = (r1 - e1) * w;
+            fill_bias(dstE, ecs, cmid, static_cast<std::size_t>(n_new), ex->b.data(), nullptr, 0);
             cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, cmid, n_new, cin, 1.0f, ex->w.data(), cin,
-                        in + static_cast<std::size_t>(e1) * w, static_cast<int>(plane_in), 0.0f, dstE, static_cast<int>(ecs));
-            epilogue(dstE, ecs, cmid, static_cast<std::size_t>(n_new), ex->b.data(), true, nullptr, 0);
+                        in + static_cast<std::size_t>(e1) * w, static_cast<int>(plane_in), 1.0f, dstE, static_cast<int>(ecs));
+            relu6_rows(dstE, ecs, cmid, static_cast<std::size_t>(n_new));
             e1 = r1;
           }
           msrc = E;
@@ -219,10 +227,11 @@ void MobileNetV2::run_block(const Block& b, const float* in, int cin, int h, int
         pin = D;
         pin_ld = n_out;
       }
-      cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, cout, n_out, pr->cin, 1.0f, pr->w.data(), pr->cin, pin, pin_ld, 0.0f,
+      fill_bias(dst, plane_out, cout, static_cast<std::size_t>(n_out), pr->b.data(),
+                residual ? residual + static_cast<std::size_t>(oy0) * w : nullptr, plane_in);
+      cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, cout, n_out, pr->cin, 1.0f, pr->w.data(), pr->cin, pin, pin_ld, 1.0f,
                   dst, static_cast<int>(plane_out));
-      epilogue(dst, plane_out, cout, static_cast<std::size_t>(n_out), pr->b.data(), pr->relu6,
-               residual ? residual + static_cast<std::size_t>(oy0) * w : nullptr, plane_in);
+      if (pr->relu6) relu6_rows(dst, plane_out, cout, static_cast<std::size_t>(n_out));
     }
   }
 }
