@@ -166,12 +166,18 @@ void update(std::size_t n, std::size_t d, const float* x, int k, std::int32_t* l
   const std::size_t ku = static_cast<std::size_t>(k);
   std::vector<double> sum(ku * d, 0.0);
   std::vector<std::size_t> count(ku, 0);
-  for (std::size_t i = 0; i < n; ++i) {
-    const std::size_t l = static_cast<std::size_t>(labels[i]);
-    ++count[l];
-    const float* r = x + i * d;
-    double* s = sum.data() + l * d;
-    for (std::size_t j = 0; j < d; ++j) s[j] += r[j];
+  for (std::size_t i = 0; i < n; ++i) ++count[static_cast<std::size_t>(labels[i])];
+  // Parallel over column bands: every sum is accumulated in point order whatever the thread count.
+  constexpr long long kCols = 64;
+  const long long bands = (static_cast<long long>(d) + kCols - 1) / kCols;
+#pragma omp parallel for schedule(static)
+  for (long long band = 0; band < bands; ++band) {
+    const std::size_t j0 = static_cast<std::size_t>(band * kCols), j1 = std::min(d, j0 + static_cast<std::size_t>(kCols));
+    for (std::size_t i = 0; i < n; ++i) {
+      const float* r = x + i * d;
+      double* s = sum.data() + static_cast<std::size_t>(labels[i]) * d;
+      for (std::size_t j = j0; j < j1; ++j) s[j] += r[j];
+    }
   }
   for (std::size_t l = 0; l < ku; ++l) {
     if (count[l] > 0) continue;
