@@ -14,7 +14,7 @@ namespace frontier_seg {
 namespace {
 
 // Rows of points per sgemm block: keeps the distance block (rows x k floats) in cache-friendly size.
-constexpr std::size_t kBlock = 2048;
+constexpr std::size_t kBlock = 1024;
 
 double uniform01(std::mt19937_64& rng) {
   return static_cast<double>(rng() >> 11) * (1.0 / 9007199254740992.0);
@@ -36,9 +36,8 @@ void block_distances(std::size_t rows, std::size_t d, const float* x, const floa
   cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasTrans, static_cast<int>(rows), static_cast<int>(m),
               static_cast<int>(d), -2.0f, x, static_cast<int>(d), c, static_cast<int>(d), 0.0f, dist,
               static_cast<int>(m));
-#pragma omp parallel for schedule(static)
-  for (long long i = 0; i < static_cast<long long>(rows); ++i) {
-    float* r = dist + static_cast<std::size_t>(i) * m;
+  for (std::size_t i = 0; i < rows; ++i) {
+    float* r = dist + i * m;
     for (std::size_t j = 0; j < m; ++j) r[j] = std::max(0.0f, r[j] + xn[i] + cn[j]);
   }
 }
@@ -134,29 +133,51 @@ void seed_kmeanspp(std::size_t n, std::size_t d, const float* x, const float* xn
   (void)pot;
 }
 
+// One parallel loop over blocks of points, each on one thread with a single-threaded sgemm
+// (OpenBLAS does not fork inside a parallel region) and the argmin while the block's distances
+// are in cache: no fork/join per block, and labels that do not depend on the thread count.
 double assign(std::size_t n, std::size_t d, const float* x, const float* xn, int k, const float* c,
-              std::int32_t* labels, float* mind, std::vector<float>& scratch) {
+              std::int32_t* labels, float* mind) {
   std::vector<float> cn(static_cast<std::size_t>(k));
   row_norms(static_cast<std::size_t>(k), d, c, cn.data());
   const std::size_t ku = static_cast<std::size_t>(k);
-  scratch.resize(std::min(kBlock, n) * ku);
-  double inertia = 0;
-  for (std::size_t b = 0; b < n; b += kBlock) {
-    const std::size_t rows = std::min(kBlock, n - b);
-    block_distances(rows, d, x + b * d, xn + b, ku, c, cn.data(), scratch.data());
-#pragma omp parallel for schedule(static)
-    for (long long ii = 0; ii < static_cast<long long>(rows); ++ii) {
-      const std::size_t i = static_cast<std::size_t>(ii);
-      const float* r = scratch.data() + i * ku;
-      std::size_t best = 0;
-      for (std::size_t j = 1; j < ku; ++j)
-        if (r[j] < r[best]) best = j;
-      labels[b + i] = static_cast<std::int32_t>(best);
-      mind[b + i] = r[best];
+  const long long blocks = static_cast<long long>((n + kBlock - 1) / kBlock);
+  std::vector<double> block_inertia(static_cast<std::size_t>(blocks), 0.0);
+#pragma omp parallel
+  {
+    std::vector<float> dist(std::min(kBlock, n) * ku);
+#pragma omp for schedule(dynamic, 1)
+    for (long long bi = 0; bi < blocks; ++bi) {
+      const std::size_t b = static_cast<std::size_t>(bi) * kBlock, rows = std::min(kBlock, n - b);
+      block_distances(rows, d, x + b * d, xn + b, ku, c, cn.data(), dist.data());
+      double in = 0;
+      for (std::size_t i = 0; i < rows; ++i) {
+        const float* r = dist.data() + i * ku;
+        std::size_t best = 0;
+        for (std::size_t j = 1; j < ku; ++j)
+          if (r[j] < r[best]) best = j;
+        labels[b + i] = static_cast<std::int32_t>(best);
+        mind[b + i] = r[best];
+        in += r[best];
+      }
+      block_inertia[static_cast<std::size_t>(bi)] = in;
     }
-    for (std::size_t i = 0; i < rows; ++i) inertia += mind[b + i];
   }
+  double inertia = 0;
+  for (double v : block_inertia) inertia += v;
   return inertia;
+}
+
+// sum[labels[i]][j0, j1) += x[i][j0, j1) over all points, in point order (double sums of floats,
+// vectorised in the AVX2 / AVX-512 clones).
+__attribute__((target_clones("avx512f", "avx2", "default"))) void accumulate_band(std::size_t n, std::size_t d, const float* x,
+                                                                                  const std::int32_t* labels, std::size_t j0,
+                                                                                  std::size_t j1, double* sum) {
+  for (std::size_t i = 0; i < n; ++i) {
+    const float* r = x + i * d;
+    double* s = sum + static_cast<std::size_t>(labels[i]) * d;
+    for (std::size_t j = j0; j < j1; ++j) s[j] += r[j];
+  }
 }
 
 // Centroids as means of their points; an empty cluster takes the point farthest from its centre
@@ -173,11 +194,7 @@ void update(std::size_t n, std::size_t d, const float* x, int k, std::int32_t* l
 #pragma omp parallel for schedule(static)
   for (long long band = 0; band < bands; ++band) {
     const std::size_t j0 = static_cast<std::size_t>(band * kCols), j1 = std::min(d, j0 + static_cast<std::size_t>(kCols));
-    for (std::size_t i = 0; i < n; ++i) {
-      const float* r = x + i * d;
-      double* s = sum.data() + static_cast<std::size_t>(labels[i]) * d;
-      for (std::size_t j = j0; j < j1; ++j) s[j] += r[j];
-    }
+    accumulate_band(n, d, x, labels, j0, j1, sum.data());
   }
   for (std::size_t l = 0; l < ku; ++l) {
     if (count[l] > 0) continue;
@@ -205,9 +222,9 @@ void update(std::size_t n, std::size_t d, const float* x, int k, std::int32_t* l
 
 void assign_nearest(std::size_t n, std::size_t d, const float* x, int k, const float* centroids,
                     std::int32_t* labels, float* dist) {
-  std::vector<float> xn(n), md(n), scratch;
+  std::vector<float> xn(n), md(n);
   row_norms(n, d, x, xn.data());
-  assign(n, d, x, xn.data(), k, centroids, labels, dist ? dist : md.data(), scratch);
+  assign(n, d, x, xn.data(), k, centroids, labels, dist ? dist : md.data());
 }
 
 KMeansResult kmeans(std::size_t n, std::size_t d, const float* x, const KMeansParams& p) {
@@ -227,7 +244,7 @@ KMeansResult kmeans(std::size_t n, std::size_t d, const float* x, const KMeansPa
   row_norms(n, d, x, xn.data());
   std::mt19937_64 master(p.seed);
   best.inertia = std::numeric_limits<double>::infinity();
-  std::vector<float> c(ku * d), mind(n), scratch;
+  std::vector<float> c(ku * d), mind(n);
   std::vector<std::int32_t> labels(n), prev(n);
   // k-means++ must read every point once per centre (n*d*K memory traffic), which dominated the
   // run time; seeding on a random sample of max(4096, 30K) points and then running Lloyd on all
@@ -251,12 +268,12 @@ KMeansResult kmeans(std::size_t n, std::size_t d, const float* x, const KMeansPa
     } else {
       seed_kmeanspp(n, d, x, xn.data(), k, rng, c.data());
     }
-    double inertia = assign(n, d, x, xn.data(), k, c.data(), labels.data(), mind.data(), scratch);
+    double inertia = assign(n, d, x, xn.data(), k, c.data(), labels.data(), mind.data());
     int it = 0;
     for (; it < p.max_iter; ++it) {
       prev = labels;
       update(n, d, x, k, labels.data(), mind.data(), c.data());
-      const double next = assign(n, d, x, xn.data(), k, c.data(), labels.data(), mind.data(), scratch);
+      const double next = assign(n, d, x, xn.data(), k, c.data(), labels.data(), mind.data());
       const bool same = prev == labels;
       const double change = std::abs(inertia - next) / std::max(next, 1e-30);
       inertia = next;
