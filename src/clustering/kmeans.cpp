@@ -168,16 +168,9 @@ double assign(std::size_t n, std::size_t d, const float* x, const float* xn, int
   return inertia;
 }
 
-// sum[labels[i]][j0, j1) += x[i][j0, j1) over all points, in point order (double sums of floats,
-// vectorised in the AVX2 / AVX-512 clones).
-__attribute__((target_clones("avx512f", "avx2", "default"))) void accumulate_band(std::size_t n, std::size_t d, const float* x,
-                                                                                  const std::int32_t* labels, std::size_t j0,
-                                                                                  std::size_t j1, double* sum) {
-  for (std::size_t i = 0; i < n; ++i) {
-    const float* r = x + i * d;
-    double* s = sum + static_cast<std::size_t>(labels[i]) * d;
-    for (std::size_t j = j0; j < j1; ++j) s[j] += r[j];
-  }
+// s[j] += r[j], j < d: double sums of floats, vectorised in the AVX2 / AVX-512 clones.
+__attribute__((target_clones("avx512f", "avx2", "default"))) void add_row(std::size_t d, const float* r, double* s) {
+  for (std::size_t j = 0; j < d; ++j) s[j] += r[j];
 }
 
 // Centroids as means of their points; an empty cluster takes the point farthest from its centre
@@ -188,13 +181,19 @@ void update(std::size_t n, std::size_t d, const float* x, int k, std::int32_t* l
   std::vector<double> sum(ku * d, 0.0);
   std::vector<std::size_t> count(ku, 0);
   for (std::size_t i = 0; i < n; ++i) ++count[static_cast<std::size_t>(labels[i])];
-  // Parallel over column bands: every sum is accumulated in point order whatever the thread count.
-  constexpr long long kCols = 64;
-  const long long bands = (static_cast<long long>(d) + kCols - 1) / kCols;
-#pragma omp parallel for schedule(static)
-  for (long long band = 0; band < bands; ++band) {
-    const std::size_t j0 = static_cast<std::size_t>(band * kCols), j1 = std::min(d, j0 + static_cast<std::size_t>(kCols));
-    accumulate_band(n, d, x, labels, j0, j1, sum.data());
+  // Points grouped by cluster (counting sort, point order kept), then one cluster per task: its
+  // sum row stays in L1 and each point row is read once, contiguously. Every sum runs in point
+  // order, so the centroids do not depend on the thread count.
+  std::vector<std::size_t> start(ku + 1, 0), order(n);
+  for (std::size_t l = 0; l < ku; ++l) start[l + 1] = start[l] + count[l];
+  {
+    std::vector<std::size_t> fill(start.begin(), start.end() - 1);
+    for (std::size_t i = 0; i < n; ++i) order[fill[static_cast<std::size_t>(labels[i])]++] = i;
+  }
+#pragma omp parallel for schedule(dynamic, 1)
+  for (long long li = 0; li < static_cast<long long>(ku); ++li) {
+    const std::size_t l = static_cast<std::size_t>(li);
+    for (std::size_t p = start[l]; p < start[l + 1]; ++p) add_row(d, x + order[p] * d, sum.data() + l * d);
   }
   for (std::size_t l = 0; l < ku; ++l) {
     if (count[l] > 0) continue;
