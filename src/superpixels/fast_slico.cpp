@@ -61,6 +61,28 @@ int enforce_connectivity(const std::vector<std::int32_t>& in, int W, int H, int 
   return label;
 }
 
+// One row segment [x0, x1) of a centre's window: SLICO distance and a branch-free keep-the-nearer
+// update, so the loop vectorises (AVX2 clone; the library targets baseline x86-64).
+__attribute__((target_clones("avx2", "default"))) void assign_row(const std::uint8_t* L, const std::uint8_t* A,
+                                                                   const std::uint8_t* B, int x0, int x1, const Centre& ck,
+                                                                   float iml, float inv_s2, float dy2, std::int32_t k,
+                                                                   float* __restrict dist, std::int32_t* __restrict label,
+                                                                   float* __restrict dlab) {
+  const float cl = ck.l, ca = ck.a, cb = ck.b, cx = ck.x;
+  for (int x = x0; x < x1; ++x) {
+    const float dl = L[x] - cl, da = A[x] - ca, db = B[x] - cb;
+    const float dc = dl * dl + da * da + db * db;
+    const float dx = static_cast<float>(x) - cx;
+    const float d = dc * iml + (dx * dx + dy2) * inv_s2;
+    const float od = dist[x], odc = dlab[x];
+    const std::int32_t ol = label[x];
+    const bool nearer = d < od;
+    dist[x] = nearer ? d : od;
+    label[x] = nearer ? k : ol;
+    dlab[x] = nearer ? dc : odc;
+  }
+}
+
 }  // namespace
 
 cv::Mat fast_slico(const cv::Mat& lab, int S, int iterations, int min_element_percent, int& n_out) {
@@ -131,37 +153,48 @@ cv::Mat fast_slico(const cv::Mat& lab, int S, int iterations, int min_element_pe
         const int x0 = std::max(0, static_cast<int>(ck.x) - S), x1 = std::min(W, static_cast<int>(ck.x) + S + 1);
         const float iml = inv_ml[static_cast<std::size_t>(k)];
         for (int y = y0; y < y1; ++y) {
-          const float dy = y - ck.y, dy2 = dy * dy;
+          const float dy = y - ck.y;
           const std::size_t row = static_cast<std::size_t>(y) * W;
-          for (int x = x0; x < x1; ++x) {
-            const std::size_t i = row + static_cast<std::size_t>(x);
-            const float dl = L[i] - ck.l, da = A[i] - ck.a, db = B[i] - ck.b;
-            const float dc = dl * dl + da * da + db * db;
-            const float dx = x - ck.x;
-            const float d = dc * iml + (dx * dx + dy2) * inv_s2;
-            if (d < dist[i]) {
-              dist[i] = d;
-              label[i] = k;
-              dlab[i] = dc;
-            }
-          }
+          assign_row(L.data() + row, A.data() + row, B.data() + row, x0, x1, ck, iml, inv_s2, dy * dy, k, dist.data() + row,
+                     label.data() + row, dlab.data() + row);
         }
       }
     }
-    // Update centres and the per-cluster maximum colour distance.
-    std::vector<double> sl(static_cast<std::size_t>(K), 0), sa(sl), sb(sl), sxv(sl), syv(sl), cnt(sl);
+    // Update centres and the per-cluster maximum colour distance: partial sums per band of rows
+    // (fixed bands, added in band order, so the thread count does not change the result).
+    const std::size_t Ku = static_cast<std::size_t>(K);
+    std::vector<double> part(static_cast<std::size_t>(bands) * Ku * 6, 0.0);
+    std::vector<float> part_max(static_cast<std::size_t>(bands) * Ku, 1.0f);
+#pragma omp parallel for schedule(static)
+    for (int bi = 0; bi < bands; ++bi) {
+      double* ps = part.data() + static_cast<std::size_t>(bi) * Ku * 6;
+      float* pm = part_max.data() + static_cast<std::size_t>(bi) * Ku;
+      for (int y = bi * band; y < std::min(H, (bi + 1) * band); ++y)
+        for (int x = 0; x < W; ++x) {
+          const std::size_t i = static_cast<std::size_t>(y) * W + x;
+          const std::size_t k = static_cast<std::size_t>(label[i]);
+          double* q = ps + k * 6;
+          q[0] += L[i];
+          q[1] += A[i];
+          q[2] += B[i];
+          q[3] += x;
+          q[4] += y;
+          q[5] += 1;
+          pm[k] = std::max(pm[k], dlab[i]);
+        }
+    }
+    std::vector<double> sl(Ku, 0), sa(sl), sb(sl), sxv(sl), syv(sl), cnt(sl);
     std::fill(maxlab.begin(), maxlab.end(), 1.0f);
-    for (int y = 0; y < H; ++y)
-      for (int x = 0; x < W; ++x) {
-        const std::size_t i = static_cast<std::size_t>(y) * W + x;
-        const std::size_t k = static_cast<std::size_t>(label[i]);
-        sl[k] += L[i];
-        sa[k] += A[i];
-        sb[k] += B[i];
-        sxv[k] += x;
-        syv[k] += y;
-        cnt[k] += 1;
-        maxlab[k] = std::max(maxlab[k], dlab[i]);
+    for (int bi = 0; bi < bands; ++bi)
+      for (std::size_t k = 0; k < Ku; ++k) {
+        const double* q = part.data() + (static_cast<std::size_t>(bi) * Ku + k) * 6;
+        sl[k] += q[0];
+        sa[k] += q[1];
+        sb[k] += q[2];
+        sxv[k] += q[3];
+        syv[k] += q[4];
+        cnt[k] += q[5];
+        maxlab[k] = std::max(maxlab[k], part_max[static_cast<std::size_t>(bi) * Ku + k]);
       }
     for (std::size_t k = 0; k < static_cast<std::size_t>(K); ++k) {
       if (cnt[k] == 0) continue;
