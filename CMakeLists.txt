@@ -56,6 +56,7 @@ set(FS_WARNINGS -Wall -Wextra -Wpedantic -Wshadow -Wno-unused-parameter)
 add_library(frontier_seg
   src/common/error.cpp
   src/common/threads.cpp
+  src/common/stage_worker.cpp
   src/io/atomic_file.cpp
   src/io/frame_source.cpp
   src/io/npy.cpp

@@ -70,6 +70,8 @@ void add_pipeline_options(CLI::App* c, SegmentJob& job) {
   c->add_option("--k-global", p.k_global, "global k-means clusters")->capture_default_str();
   c->add_option("--seed", p.seed, "random seed")->capture_default_str();
   c->add_option("--threads", p.threads, "threads for BLAS/OpenMP/OpenCV (0: all cores)")->capture_default_str();
+  c->add_option("--overlap-stages", p.overlap_stages, "SLICO beside the backbone on its own core: -1 by backbone, 0 off, 1 on")
+      ->capture_default_str();
   c->add_option("--n-init", p.n_init, "k-means restarts")->capture_default_str();
   c->add_option("--max-iter", p.max_iter, "k-means iterations")->capture_default_str();
   c->add_option("--register-weight", p.descriptors.register_weight, "weight of the register read-out")->capture_default_str();

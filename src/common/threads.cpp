@@ -22,6 +22,19 @@ int set_threads(int threads) {
   return n;
 }
 
+ThreadShare::ThreadShare(int n) {
+  // OpenBLAS's OpenMP build takes the caller's OpenMP thread count but keeps a global copy, so set
+  // both, and set both back.
+  omp_set_num_threads(n);
+  openblas_set_num_threads(n);
+}
+
+ThreadShare::~ThreadShare() {
+  const int n = current_threads();
+  omp_set_num_threads(n);
+  openblas_set_num_threads(n);
+}
+
 int current_threads() {
   if (g_threads == 0) {
     int n = static_cast<int>(std::thread::hardware_concurrency());

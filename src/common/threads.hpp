@@ -5,4 +5,14 @@ namespace frontier_seg {
 int set_threads(int threads);
 /// The count last set (all cores before any call).
 int current_threads();
+
+/// While alive: BLAS and the calling thread's OpenMP regions use `n` threads; the destructor
+/// restores current_threads(). For a stage that shares the cores with a StageWorker job.
+class ThreadShare {
+ public:
+  explicit ThreadShare(int n);
+  ~ThreadShare();
+  ThreadShare(const ThreadShare&) = delete;
+  ThreadShare& operator=(const ThreadShare&) = delete;
+};
 }  // namespace frontier_seg

@@ -29,6 +29,7 @@ nlohmann::json params_to_json(const PipelineParams& p) {
   j["max_iter"] = p.max_iter;
   j["seed"] = p.seed;
   j["threads"] = p.threads;
+  j["overlap_stages"] = p.overlap_stages;
   return j;
 }
 

@@ -5,6 +5,10 @@
 #include <filesystem>
 #include <opencv2/imgproc.hpp>
 
+#include <omp.h>
+
+#include "common/stage_worker.hpp"
+#include "common/threads.hpp"
 #include "descriptors/pooling.hpp"
 #include "descriptors/region_descriptor.hpp"
 #include "frontier_seg/error.hpp"
@@ -48,6 +52,7 @@ void validate(const PipelineParams& p) {
   if (p.n_init <= 0) bad("k-means restarts must be > 0");
   if (p.max_iter <= 0) bad("k-means iterations must be > 0");
   if (p.threads < 0) bad("--threads must be >= 0");
+  if (p.overlap_stages < -1 || p.overlap_stages > 1) bad("--overlap-stages must be -1, 0 or 1");
   const auto& d = p.descriptors;
   if (d.register_weight < 0 || d.cls_weight < 0 || d.register_weight + d.cls_weight > 1)
     bad("descriptor weights must be >= 0 and sum to at most 1");
@@ -71,6 +76,7 @@ struct Segmenter::Impl {
   // Online mode keeps the superpixel maps of unpainted frames in memory instead of the cache.
   bool memory_sp = false;
   std::map<std::uint64_t, cv::Mat> sp_mem;
+  std::unique_ptr<StageWorker> worker;  // runs SLICO beside the backbone (PipelineParams::overlap_stages)
   std::size_t n_frames = 0;
   bool finished = false;
   // After finish(): per frame its window/frame position and first global segment.
@@ -155,22 +161,58 @@ struct Segmenter::Impl {
     cv::Mat work = resize_square(bgr, p.superpixels.size);
     t.decode += since(t0);
 
-    t0 = Clock::now();
-    Superpixels sp = compute_superpixels(work, p.superpixels);
-    if (sp.count > 65535) throw Error(ErrorKind::InvalidArgument, "", "more than 65535 superpixels in a frame; raise --region-size");
-    cv::Mat sp16;
-    sp.labels.convertTo(sp16, CV_16U);
-    if (memory_sp) {
-      sp_mem[rec.index] = sp16;
+    Superpixels sp;
+    double sp_seconds = 0;
+    auto superpixels = [&] {
+      const auto ts = Clock::now();
+      sp = compute_superpixels(work, p.superpixels);
+      if (sp.count > 65535) throw Error(ErrorKind::InvalidArgument, "", "more than 65535 superpixels in a frame; raise --region-size");
+      cv::Mat sp16;
+      sp.labels.convertTo(sp16, CV_16U);
+      if (memory_sp) {
+        sp_mem[rec.index] = sp16;
+      } else {
+        fs::create_directories(cache + "/sp");
+        write_label_png(sp_path(rec.index), sp16);
+      }
+      sp_seconds = since(ts);
+    };
+    const int threads = current_threads();
+    const bool overlap = threads >= 2 && (p.overlap_stages == 1 || (p.overlap_stages < 0 && bb.name() != "dinov2"));
+    FeatureMap fm;
+    if (overlap) {
+      if (!worker) worker = std::make_unique<StageWorker>();
+      worker->submit([&] {
+        omp_set_num_threads(1);
+        superpixels();
+      });
+      // The job reads this frame's locals: wait for it even when the backbone throws.
+      struct Join {
+        StageWorker& w;
+        bool done = false;
+        ~Join() {
+          if (done) return;
+          try {
+            w.wait();
+          } catch (...) {
+          }
+        }
+      } join{*worker};
+      {
+        ThreadShare share(threads - 1);
+        t0 = Clock::now();
+        fm = bb.extract(view_of(work, PixelFormat::BGR8));
+        t.features += since(t0);
+      }
+      join.done = true;
+      worker->wait();
     } else {
-      fs::create_directories(cache + "/sp");
-      write_label_png(sp_path(rec.index), sp16);
+      superpixels();
+      t0 = Clock::now();
+      fm = bb.extract(view_of(work, PixelFormat::BGR8));
+      t.features += since(t0);
     }
-    t.superpixels += since(t0);
-
-    t0 = Clock::now();
-    FeatureMap fm = bb.extract(view_of(work, PixelFormat::BGR8));
-    t.features += since(t0);
+    t.superpixels += sp_seconds;
     if (dim == 0) dim = fm.dim;
     CV_Assert(fm.dim == dim && fm.h > 0 && fm.w > 0 && fm.data.size() == static_cast<std::size_t>(fm.h) * fm.w * fm.dim);
 
