@@ -18,6 +18,7 @@
 #include "io/image_convert.hpp"
 #include "io/label_io.hpp"
 #include "io/run_json.hpp"
+#include "common/stage_worker.hpp"
 #include "viz/palette.hpp"
 
 namespace fs = std::filesystem;
@@ -43,6 +44,45 @@ bool next_frame(FrameSource& src, cv::Mat& bgr, FrameRef& ref, bool skip_bad, st
     }
   }
 }
+
+// Decodes frame i+1 on a helper thread while the caller works on frame i: file decoding (PNG,
+// JPEG, video) then overlaps the pipeline instead of adding to it. Errors surface in next(), in
+// frame order, as without the lookahead.
+class Prefetcher {
+ public:
+  Prefetcher(FrameSource& src, bool skip_bad) : src_(src), skip_bad_(skip_bad) { start(); }
+  /// The next good frame, as next_frame(); new entries of `skipped` are logged here (the caller's
+  /// thread), not by the helper.
+  bool next(cv::Mat& bgr, FrameRef& ref, std::vector<std::string>& skipped, const Callbacks& cb) {
+    worker_.wait();  // rethrows the decode error of this frame
+    skipped.insert(skipped.end(), skipped_.begin(), skipped_.end());
+    skipped_.clear();
+    for (const std::string& m : messages_)
+      if (cb.log) cb.log(LogLevel::Warning, m);
+    messages_.clear();
+    if (!ok_) return false;
+    std::swap(bgr, bgr_);
+    ref = ref_;
+    start();
+    return true;
+  }
+
+ private:
+  void start() {
+    worker_.submit([this] {
+      Callbacks collect;
+      collect.log = [this](LogLevel, const std::string& m) { messages_.push_back(m); };
+      ok_ = next_frame(src_, bgr_, ref_, skip_bad_, &skipped_, collect);
+    });
+  }
+  FrameSource& src_;
+  bool skip_bad_;
+  cv::Mat bgr_;
+  FrameRef ref_;
+  bool ok_ = false;
+  std::vector<std::string> skipped_, messages_;
+  StageWorker worker_;  // last: stops (and waits for its job) before the members the job uses go
+};
 
 // Writes each frame's outputs: the label PNG, the optional overlay JPEG and the optional video.
 class OutputWriter {
@@ -201,10 +241,11 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
     }
   };
   try {
+    Prefetcher prefetch(*src, job.skip_bad);
     for (;;) {
       auto t0 = Clock::now();
       const std::size_t nskipped = sum.skipped.size();
-      if (!next_frame(*src, bgr, ref, job.skip_bad, &sum.skipped, cb)) break;
+      if (!prefetch.next(bgr, ref, sum.skipped, cb)) break;
       if (sum.skipped.size() != nskipped && !job.online) write_text_atomic(skipped_path, nlohmann::json(sum.skipped).dump() + "\n");
       decode_s += std::chrono::duration<double>(Clock::now() - t0).count();
       ref.index = refs.size();
