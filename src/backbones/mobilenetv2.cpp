@@ -90,22 +90,38 @@ __attribute__((target_clones("avx2", "default"))) void relu6_rows(float* p, std:
   }
 }
 
-// One output row of a 3x3 depthwise filter row (k0 k1 k2) over input row r (width w), padding 1:
-// acc[x] += k0 r[sx-1] + k1 r[sx] + k2 r[sx+1]. Plain loops the compiler vectorises; cloned for
-// AVX2 because the library is built for the baseline x86-64.
-__attribute__((target_clones("avx2", "default"))) void dw_row(float* acc, const float* r, int w, int wo, int s,
-                                                               float k0, float k1, float k2) {
-  acc[0] += k1 * r[0] + (w > 1 ? k2 * r[1] : 0.0f);
-  int x = 1;
-  if (s == 1) {
-    for (; x + 1 < w; ++x) acc[x] += k0 * r[x - 1] + k1 * r[x] + k2 * r[x + 1];
-  } else {
-    for (; 2 * x + 1 < w; ++x) acc[x] += k0 * r[2 * x - 1] + k1 * r[2 * x] + k2 * r[2 * x + 1];
-  }
-  for (; x < wo; ++x) {
+// One output row of the 3x3 depthwise filter k (padding 1, stride s) over input rows r0 r1 r2 of
+// width w (a zero row stands for padding), bias added and ReLU6 applied in the same pass. Plain
+// loops the compiler vectorises; cloned for AVX2 because the library targets baseline x86-64.
+__attribute__((target_clones("arch=skylake-avx512", "arch=haswell", "default"))) void dw_out_row(float* out, const float* r0, const float* r1,
+                                                                   const float* r2, int w, int wo, int s, const float* k,
+                                                                   float bias) {
+  auto tap = [&](const float* r, int ix, const float* kr) {  // one kernel row at input column ix
+    return (ix >= 1 ? kr[0] * r[ix - 1] : 0.0f) + (ix < w ? kr[1] * r[ix] : 0.0f) + (ix + 1 < w ? kr[2] * r[ix + 1] : 0.0f);
+  };
+  auto edge = [&](int x) {
     const int ix = x * s;
-    acc[x] += k0 * r[ix - 1] + (ix < w ? k1 * r[ix] : 0.0f) + (ix + 1 < w ? k2 * r[ix + 1] : 0.0f);
+    const float v = bias + tap(r0, ix, k) + tap(r1, ix, k + 3) + tap(r2, ix, k + 6);
+    out[x] = std::min(6.0f, std::max(0.0f, v));
+  };
+  edge(0);
+  int x = 1;
+  const float a0 = k[0], a1 = k[1], a2 = k[2], b0 = k[3], b1 = k[4], b2 = k[5], c0 = k[6], c1 = k[7], c2 = k[8];
+  if (s == 1) {
+    for (; x + 1 < w; ++x) {
+      const float v = bias + (a0 * r0[x - 1] + a1 * r0[x] + a2 * r0[x + 1]) + (b0 * r1[x - 1] + b1 * r1[x] + b2 * r1[x + 1]) +
+                      (c0 * r2[x - 1] + c1 * r2[x] + c2 * r2[x + 1]);
+      out[x] = std::min(6.0f, std::max(0.0f, v));
+    }
+  } else {
+    for (; 2 * x + 1 < w; ++x) {
+      const int i = 2 * x;
+      const float v = bias + (a0 * r0[i - 1] + a1 * r0[i] + a2 * r0[i + 1]) + (b0 * r1[i - 1] + b1 * r1[i] + b2 * r1[i + 1]) +
+                      (c0 * r2[i - 1] + c1 * r2[i] + c2 * r2[i + 1]);
+      out[x] = std::min(6.0f, std::max(0.0f, v));
+    }
   }
+  for (; x < wo; ++x) edge(x);
 }
 
 }  // namespace
@@ -210,18 +226,19 @@ void MobileNetV2::run_block(const Block& b, const float* in, int cin, int h, int
           m0 = e0;
         }
         float* D = room(sc.dw, static_cast<std::size_t>(cmid) * n_out);
+        if (sc.zero.size() < static_cast<std::size_t>(w)) sc.zero.assign(static_cast<std::size_t>(w), 0.0f);
+        const float* zero = sc.zero.data();
         for (int c = 0; c < cmid; ++c) {
           const float* k = dw->w.data() + static_cast<std::size_t>(c) * 9;
           const float* src = msrc + static_cast<std::size_t>(c) * mcs;
           for (int oy = oy0; oy < oy1; ++oy) {
-            float* acc = D + static_cast<std::size_t>(c) * n_out + static_cast<std::size_t>(oy - oy0) * wo;
-            std::fill(acc, acc + wo, dw->b[static_cast<std::size_t>(c)]);
+            const float* rows[3];
             for (int ky = 0; ky < 3; ++ky) {
               const int iy = oy * s - 1 + ky;
-              if (iy < 0 || iy >= h) continue;
-              dw_row(acc, src + static_cast<std::size_t>(iy - m0) * w, w, wo, s, k[ky * 3], k[ky * 3 + 1], k[ky * 3 + 2]);
+              rows[ky] = iy < 0 || iy >= h ? zero : src + static_cast<std::size_t>(iy - m0) * w;
             }
-            for (int x = 0; x < wo; ++x) acc[x] = std::min(6.0f, std::max(0.0f, acc[x]));
+            dw_out_row(D + static_cast<std::size_t>(c) * n_out + static_cast<std::size_t>(oy - oy0) * wo, rows[0], rows[1],
+                       rows[2], w, wo, s, k, dw->b[static_cast<std::size_t>(c)]);
           }
         }
         pin = D;
@@ -238,30 +255,37 @@ void MobileNetV2::run_block(const Block& b, const float* in, int cin, int h, int
 
 namespace {
 
+// o[c] = (1-by)((1-bx) p00[c] + bx p01[c]) + by((1-bx) p10[c] + bx p11[c]) over contiguous channels.
+__attribute__((target_clones("avx2", "default"))) void blend4(int n, const float* p00, const float* p01, const float* p10,
+                                                               const float* p11, float bx, float by, float* o) {
+  for (int c = 0; c < n; ++c) o[c] = (1 - by) * ((1 - bx) * p00[c] + bx * p01[c]) + by * ((1 - bx) * p10[c] + bx * p11[c]);
+}
+
 // Bilinear (align_corners=False) resample of a CHW map to h x w, written cell-major (HWC) into
-// out at channel offset `off` of `stride` channels, L2-normalised per cell when `normalize`.
+// out at channel offset `off` of `stride` channels, L2-normalised per cell when `normalize`. The
+// (small) input is first transposed to HWC so every tap reads contiguous channels.
 void to_grid(const Act& a, int h, int w, bool normalize, std::size_t off, std::size_t stride, float* out) {
   const AxisWeights ax = bilinear_axis(w, a.w, w), ay = bilinear_axis(h, a.h, h);
-  const std::size_t plane = static_cast<std::size_t>(a.h) * a.w;
+  const std::size_t plane = a.plane(), C = static_cast<std::size_t>(a.c);
+  std::vector<float> hwc(plane * C);
+  for (std::size_t c = 0; c < C; ++c)
+    for (std::size_t i = 0; i < plane; ++i) hwc[i * C + c] = a.d[c * plane + i];
 #pragma omp parallel for schedule(static)
   for (int y = 0; y < h; ++y) {
     const auto yu = static_cast<std::size_t>(y);
     for (int x = 0; x < w; ++x) {
       const auto xu = static_cast<std::size_t>(x);
       float* o = out + (yu * static_cast<std::size_t>(w) + xu) * stride + off;
-      const std::size_t i00 = static_cast<std::size_t>(ay.i0[yu]) * a.w + ax.i0[xu], i01 = static_cast<std::size_t>(ay.i0[yu]) * a.w + ax.i1[xu],
-                        i10 = static_cast<std::size_t>(ay.i1[yu]) * a.w + ax.i0[xu], i11 = static_cast<std::size_t>(ay.i1[yu]) * a.w + ax.i1[xu];
-      const float by = ay.a1[yu], bx = ax.a1[xu];
+      const std::size_t r0 = static_cast<std::size_t>(ay.i0[yu]) * a.w, r1 = static_cast<std::size_t>(ay.i1[yu]) * a.w;
+      const std::size_t c0 = static_cast<std::size_t>(ax.i0[xu]), c1 = static_cast<std::size_t>(ax.i1[xu]);
+      blend4(a.c, hwc.data() + (r0 + c0) * C, hwc.data() + (r0 + c1) * C, hwc.data() + (r1 + c0) * C, hwc.data() + (r1 + c1) * C,
+             ax.a1[xu], ay.a1[yu], o);
+      if (!normalize) continue;
       double n2 = 0;
-      for (int c = 0; c < a.c; ++c) {
-        const float* p = a.d + static_cast<std::size_t>(c) * plane;
-        const float v = (1 - by) * ((1 - bx) * p[i00] + bx * p[i01]) + by * ((1 - bx) * p[i10] + bx * p[i11]);
-        o[c] = v;
-        n2 += static_cast<double>(v) * v;
-      }
-      if (normalize && n2 > 0) {
+      for (std::size_t c = 0; c < C; ++c) n2 += static_cast<double>(o[c]) * o[c];
+      if (n2 > 0) {
         const float inv = static_cast<float>(1.0 / std::sqrt(n2));
-        for (int c = 0; c < a.c; ++c) o[c] *= inv;
+        for (std::size_t c = 0; c < C; ++c) o[c] *= inv;
       }
     }
   }

@@ -32,8 +32,8 @@ class MobileNetV2 : public Backbone {
   };
 
  private:
-  struct Scratch {  // per thread: expanded rows of a band, one strip's depthwise output, im2col
-    std::vector<float> expanded, dw, col;
+  struct Scratch {  // per thread: expanded rows of a band, one strip's depthwise output, im2col, a zero row
+    std::vector<float> expanded, dw, col, zero;
   };
   void run_block(const Block& b, const float* in, int cin, int h, int w, float* out);
 
