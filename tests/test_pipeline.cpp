@@ -6,6 +6,8 @@
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
 
+#include "common/stage_worker.hpp"
+#include "common/threads.hpp"
 #include "demo/synthetic.hpp"
 #include "frontier_seg/error.hpp"
 #include "frontier_seg/segmenter.hpp"
@@ -70,6 +72,44 @@ TEST(Segmenter, DeterministicUnderSeed) {
   bool differ = false;
   for (std::size_t i = 0; i < a.size(); ++i) differ |= a[i].labels != c[i].labels;
   EXPECT_TRUE(differ);
+}
+
+TEST(Segmenter, StageOverlapGivesTheSameLabels) {
+  // SLICO on the helper thread beside the backbone must not change a single label.
+  fst::TempDir t;
+  std::vector<cv::Mat> frames = demo_frames(t, 6);
+  set_threads(2);
+  PipelineParams p = small_params();
+  p.overlap_stages = 0;
+  auto serial = segment(frames, p, t / "c1");
+  p.overlap_stages = 1;
+  auto overlapped = segment(frames, p, t / "c2");
+  ASSERT_EQ(serial.size(), overlapped.size());
+  for (std::size_t i = 0; i < serial.size(); ++i) EXPECT_EQ(serial[i].labels, overlapped[i].labels) << "frame " << i;
+  p.overlap_stages = 2;
+  EXPECT_THROW(validate(p), Error);
+}
+
+TEST(StageWorker, RunsJobsInOrderAndRethrows) {
+  StageWorker w;
+  std::vector<int> seen;
+  for (int i = 0; i < 50; ++i) {
+    w.submit([&seen, i] { seen.push_back(i); });
+    w.wait();
+  }
+  ASSERT_EQ(seen.size(), 50u);
+  for (int i = 0; i < 50; ++i) EXPECT_EQ(seen[static_cast<std::size_t>(i)], i);
+  w.submit([] { throw Error(ErrorKind::Input, "frame.png", "cannot decode"); });
+  try {
+    w.wait();
+    FAIL() << "the job's exception was not rethrown";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.file(), "frame.png");
+  }
+  w.wait();  // the error is reported once
+  w.submit([&seen] { seen.push_back(99); });
+  w.wait();
+  EXPECT_EQ(seen.back(), 99);
 }
 
 TEST(Segmenter, TemporalLabelsAreConsistentAcrossFrames) {
