@@ -76,6 +76,11 @@ struct Segmenter::Impl {
   // Online mode keeps the superpixel maps of unpainted frames in memory instead of the cache.
   bool memory_sp = false;
   std::map<std::uint64_t, cv::Mat> sp_mem;
+  struct GridShape {
+    int h = 0, w = 0, extent_w = 0, extent_h = 0;
+    bool operator==(const GridShape& o) const { return h == o.h && w == o.w && extent_w == o.extent_w && extent_h == o.extent_h; }
+  };
+  GridShape last_grid;                   // feature grid of the previous frame
   std::unique_ptr<StageWorker> worker;  // runs SLICO beside the backbone (PipelineParams::overlap_stages)
   std::size_t n_frames = 0;
   bool finished = false;
@@ -162,7 +167,7 @@ struct Segmenter::Impl {
     t.decode += since(t0);
 
     Superpixels sp;
-    double sp_seconds = 0;
+    double sp_seconds = 0, pool_seconds = 0;
     auto superpixels = [&] {
       const auto ts = Clock::now();
       sp = compute_superpixels(work, p.superpixels);
@@ -177,6 +182,18 @@ struct Segmenter::Impl {
       }
       sp_seconds = since(ts);
     };
+    // The pixel-to-grid pooling weights depend only on the superpixels and the feature grid, which
+    // is the same for every frame of a run: with the grid of the previous frame they are computed
+    // beside the backbone too (and recomputed below should this frame's grid differ).
+    SegmentWeights sw;
+    bool have_sw = false;
+    const GridShape guess = last_grid;
+    auto weights = [&] {
+      if (guess.h <= 0) return;
+      sw = segment_grid_weights(work.rows, work.cols, sp.labels.ptr<std::int32_t>(), sp.count, guess.h, guess.w, guess.extent_w,
+                                guess.extent_h);
+      have_sw = true;
+    };
     const int threads = current_threads();
     const bool overlap = threads >= 2 && (p.overlap_stages == 1 || (p.overlap_stages < 0 && bb.name() != "dinov2"));
     FeatureMap fm;
@@ -185,6 +202,9 @@ struct Segmenter::Impl {
       worker->submit([&] {
         omp_set_num_threads(1);
         superpixels();
+        const auto ts = Clock::now();
+        weights();
+        pool_seconds = since(ts);
       });
       // The job reads this frame's locals: wait for it even when the backbone throws.
       struct Join {
@@ -217,13 +237,15 @@ struct Segmenter::Impl {
     CV_Assert(fm.dim == dim && fm.h > 0 && fm.w > 0 && fm.data.size() == static_cast<std::size_t>(fm.h) * fm.w * fm.dim);
 
     t0 = Clock::now();
-    SegmentWeights sw = segment_grid_weights(work.rows, work.cols, sp.labels.ptr<std::int32_t>(), sp.count, fm.h, fm.w,
-                                             fm.extent_w, fm.extent_h);
+    const GridShape grid{fm.h, fm.w, fm.extent_w, fm.extent_h};
+    if (!have_sw || !(grid == guess))
+      sw = segment_grid_weights(work.rows, work.cols, sp.labels.ptr<std::int32_t>(), sp.count, fm.h, fm.w, fm.extent_w, fm.extent_h);
+    last_grid = grid;
     const std::size_t row0 = cur_pooled.size();
     cur_pooled.resize(row0 + static_cast<std::size_t>(sp.count) * static_cast<std::size_t>(dim));
     pool_features(sw, dim, fm.data.data(), cur_pooled.data() + row0);
     rec.sp_pixels = sw.pixels;
-    t.pooling += since(t0);
+    t.pooling += since(t0) + pool_seconds;
     cur_cls.push_back(std::move(fm.cls));
     cur_reg.push_back(std::move(fm.registers));
     cur.push_back(std::move(rec));
