@@ -2,6 +2,7 @@
 
 #include <chrono>
 #include <map>
+#include <mutex>
 #include <filesystem>
 #include <opencv2/imgproc.hpp>
 
@@ -32,6 +33,17 @@ double since(Clock::time_point t0) { return std::chrono::duration<double>(Clock:
 // global stage draw independent but reproducible streams.
 std::uint64_t window_seed(std::uint64_t seed, std::uint64_t w) { return seed * 0x9E3779B97F4A7C15ull + 2 * w + 1; }
 std::uint64_t global_seed(std::uint64_t seed) { return seed * 0x9E3779B97F4A7C15ull; }
+
+// OpenCV 4.6 fills its BGR->Lab lookup tables on first use without a lock: two threads converting
+// at once for the first time race on them (LeakSanitizer saw the loser's tables leak). Fill them
+// once before SLICO and a colour backbone run side by side.
+void warm_up_opencv_tables() {
+  static std::once_flag once;
+  std::call_once(once, [] {
+    cv::Mat px(1, 1, CV_8UC3, cv::Scalar(0, 0, 0)), lab;
+    cv::cvtColor(px, lab, cv::COLOR_BGR2Lab);
+  });
+}
 
 }  // namespace
 
@@ -198,7 +210,10 @@ struct Segmenter::Impl {
     const bool overlap = threads >= 2 && (p.overlap_stages == 1 || (p.overlap_stages < 0 && bb.name() != "dinov2"));
     FeatureMap fm;
     if (overlap) {
-      if (!worker) worker = std::make_unique<StageWorker>();
+      if (!worker) {
+        warm_up_opencv_tables();
+        worker = std::make_unique<StageWorker>();
+      }
       worker->submit([&] {
         omp_set_num_threads(1);
         superpixels();
