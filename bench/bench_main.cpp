@@ -181,12 +181,16 @@ int main(int argc, char** argv) {
     for (int size : {518, 512}) {
       if (quick && size == 512) continue;
       cv::Mat img = test_frame(size);
+      // This machine's speed drifts by +-30 % over minutes (a shared host): the roofline for the
+      // ratio is an sgemm measured right before the forward, not the one of the first row.
+      const double gf_here = sgemm_gflops();
       const double s = seconds_of([&] { model.extract(view_of(img, PixelFormat::BGR8)); }, quick ? 1 : 2);
       const double flops = model.gemm_flops(size / 14, size / 14);
-      const double roof = flops / (gf * 1e9);
+      const double roof = flops / (gf_here * 1e9);
       row(std::string("DINOv2 ") + v.name + " forward " + std::to_string(size) + "^2 (4 registers)", fmt("%.0f ms/frame", 1e3 * s),
-          fmt("%.2fx the roofline", s / roof) + fmt(" (%.0f GFLOP)", flops / 1e9));
-      g_out["dinov2"][v.name][std::to_string(size)] = {{"ms", 1e3 * s}, {"gflop", flops / 1e9}, {"x_roofline", s / roof}};
+          fmt("%.2fx the roofline", s / roof) + fmt(" (%.0f GFLOP", flops / 1e9) + fmt(" at %.0f)", gf_here));
+      g_out["dinov2"][v.name][std::to_string(size)] = {{"ms", 1e3 * s}, {"gflop", flops / 1e9}, {"x_roofline", s / roof},
+                                                       {"sgemm_gflops", gf_here}};
     }
     fs::remove(path);
   }
@@ -234,7 +238,7 @@ int main(int argc, char** argv) {
     KMeansParams kp;
     kp.k = c.k;
     KMeansResult r;
-    const double s = seconds_of([&] { r = kmeans(c.n, c.d, x.data(), kp); }, 1);
+    const double s = seconds_of([&] { r = kmeans(c.n, c.d, x.data(), kp); }, 2);
     row(c.what, fmt("ours %.2f s", s) + fmt(", inertia %.4g", r.inertia), fmt("%.0f Lloyd iterations (best of 3 restarts)", r.iterations));
     g_out["kmeans"][c.what] = {{"ours_s", s}, {"ours_inertia", r.inertia}, {"npy", npy}, {"k", c.k}};
 #ifdef FS_HAVE_FAISS

@@ -17,7 +17,9 @@ for name, D in (("ViT-S/14", 384), ("ViT-B/14", 768)):
     x = torch.randn(1, 3, 518, 518)
     with torch.no_grad():
         dinov2_forward(t, x)  # warm-up
-        t0 = time.perf_counter()
-        dinov2_forward(t, x)
-        s = time.perf_counter() - t0
+        s = float("inf")
+        for _ in range(2):  # best of two, as fs_bench times ours
+            t0 = time.perf_counter()
+            dinov2_forward(t, x)
+            s = min(s, time.perf_counter() - t0)
     print(json.dumps({"model": name, "size": 518, "torch_ms": 1e3 * s}))
