@@ -90,6 +90,18 @@ TEST(Segmenter, StageOverlapGivesTheSameLabels) {
   EXPECT_THROW(validate(p), Error);
 }
 
+TEST(Segmenter, ThreadCountDoesNotChangeTheLabels) {
+  fst::TempDir t;
+  std::vector<cv::Mat> frames = demo_frames(t, 6);
+  PipelineParams p = small_params();
+  set_threads(1);
+  auto one = segment(frames, p, t / "c1");
+  set_threads(2);
+  auto two = segment(frames, p, t / "c2");
+  ASSERT_EQ(one.size(), two.size());
+  for (std::size_t i = 0; i < one.size(); ++i) EXPECT_EQ(one[i].labels, two[i].labels) << "frame " << i;
+}
+
 TEST(StageWorker, RunsJobsInOrderAndRethrows) {
   StageWorker w;
   std::vector<int> seen;

@@ -22,7 +22,8 @@ struct KMeansResult {
 };
 
 /// Clusters n points of dimension d (`x`: n x d row-major floats).
-/// Deterministic for a given params.seed and thread count. Throws Error(InvalidArgument) for
+/// Deterministic for a given params.seed, whatever the thread count (every block of work runs on one
+/// thread with its sums in a fixed order). Throws Error(InvalidArgument) for
 /// n == 0, d == 0 or k <= 0.
 KMeansResult kmeans(std::size_t n, std::size_t d, const float* x, const KMeansParams& params);
 

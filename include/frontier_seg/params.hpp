@@ -25,7 +25,7 @@ struct KMeansParams {
   int n_init = 3;            ///< restarts with different k-means++ seeds; the lowest inertia wins
   int max_iter = 50;         ///< Lloyd iterations per restart
   float tol = 1e-4f;         ///< stop when the relative inertia change falls below this
-  std::uint64_t seed = 0;    ///< with the thread count, fixes the result
+  std::uint64_t seed = 0;    ///< fixes the result, whatever the thread count
 };
 
 /// Region descriptors (paper step 3).
