@@ -15,7 +15,7 @@ struct SuperpixelParams {
   int iterations = 10;       ///< SLICO iterations
   float ruler = 10.0f;       ///< SLIC compactness (ignored by SLICO's adaptive compactness)
   int min_element_percent = 25;  ///< connectivity enforcement: merge pieces smaller than this % of region_size^2
-  /// true: our SLICO (same algorithm, ~4x faster); false: OpenCV ximgproc's SLICO.
+  /// true: our SLICO (same algorithm, 4-6x faster); false: OpenCV ximgproc's SLICO.
   bool fast_slico = true;
 };
 
