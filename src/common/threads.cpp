@@ -2,10 +2,13 @@
 
 #include <omp.h>
 
+#include <algorithm>
+
 #include <opencv2/core.hpp>
 #include <thread>
 
 extern "C" void openblas_set_num_threads(int);
+extern "C" int openblas_get_num_threads(void);
 
 namespace frontier_seg {
 
@@ -22,24 +25,22 @@ int set_threads(int threads) {
   return n;
 }
 
-ThreadShare::ThreadShare(int n) {
+ThreadShare::ThreadShare(int n) : omp_before_(omp_get_max_threads()), blas_before_(openblas_get_num_threads()) {
   // OpenBLAS's OpenMP build takes the caller's OpenMP thread count but keeps a global copy, so set
-  // both, and set both back.
+  // both, and put both back as they were.
   omp_set_num_threads(n);
   openblas_set_num_threads(n);
 }
 
 ThreadShare::~ThreadShare() {
-  const int n = current_threads();
-  omp_set_num_threads(n);
-  openblas_set_num_threads(n);
+  omp_set_num_threads(omp_before_);
+  openblas_set_num_threads(blas_before_);
 }
 
 int current_threads() {
-  if (g_threads == 0) {
-    int n = static_cast<int>(std::thread::hardware_concurrency());
-    return n > 0 ? n : 1;
-  }
+  // Before any set_threads() (a library user who manages threads): what OpenMP will use, which
+  // honours OMP_NUM_THREADS.
+  if (g_threads == 0) return std::max(1, omp_get_max_threads());
   return g_threads;
 }
 

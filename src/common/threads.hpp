@@ -3,16 +3,19 @@
 namespace frontier_seg {
 /// Sets BLAS, OpenMP and OpenCV to `threads` (0 = all cores). Returns the count in force.
 int set_threads(int threads);
-/// The count last set (all cores before any call).
+/// The count last set (before any call: OpenMP's, i.e. OMP_NUM_THREADS or all cores).
 int current_threads();
 
 /// While alive: BLAS and the calling thread's OpenMP regions use `n` threads; the destructor
-/// restores current_threads(). For a stage that shares the cores with a StageWorker job.
+/// puts back the counts it found. For a stage that shares the cores with a StageWorker job.
 class ThreadShare {
  public:
   explicit ThreadShare(int n);
   ~ThreadShare();
   ThreadShare(const ThreadShare&) = delete;
   ThreadShare& operator=(const ThreadShare&) = delete;
+
+ private:
+  int omp_before_, blas_before_;
 };
 }  // namespace frontier_seg
