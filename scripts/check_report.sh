@@ -4,7 +4,7 @@
 set -euo pipefail
 html=$(realpath "$1")
 shot=${2:-$(dirname "$html")/report-screenshot.png}
-command -v chromium >/dev/null || { echo "installing chromium"; DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends chromium >/dev/null; }
+command -v chromium >/dev/null || { echo "chromium not found: run scripts/setup.sh (it installs Debian's chromium)"; exit 1; }
 flags=(--headless --no-sandbox --disable-gpu --disable-quic --no-first-run --disable-background-networking
        --disable-component-update --disable-sync --user-data-dir="$(mktemp -d)")
 # The DOM after load: count images that decoded (naturalWidth > 0) via a tiny script run at load.

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The test command (CI runs exactly this through .ci/run):
 #   1. install what the build needs, build, run the suite (unit tests + CLI end-to-end tests);
-#   2. install into a temporary prefix and build + run examples/ against the installed package;
+#   2. install into a temporary prefix and build + run examples/ against the installed package,
+#      and render a demo report.html in headless Chromium (scripts/check_report.sh);
 #   3. the same suite under AddressSanitizer + UndefinedBehaviorSanitizer;
 #   4. every libFuzzer target for FUZZ_SECONDS (default 30) each.
 # Tests that need ../shared skip with a message when it is absent. FS_QUICK=1 runs step 1 only.
@@ -15,6 +16,10 @@ total=$(cd build && ctest -N | sed -n 's/^Total Tests: //p')
 [[ "${FS_QUICK:-0}" == 1 ]] && exit 0
 echo "== install + examples"
 bash scripts/check_install.sh
+echo "== report.html renders in headless Chromium"
+rm -rf build/report-check
+./build/frontier-seg demo -o build/report-check --frames 12 --quiet >/dev/null
+bash scripts/check_report.sh build/report-check/report.html
 echo "== sanitizers"
 bash scripts/sanitize.sh
 echo "== fuzzing"
