@@ -21,7 +21,7 @@ namespace {
 const int kBlockStride[18] = {0, 1, 2, 1, 2, 1, 1, 2, 1, 1, 1, 1, 1, 1, 2, 1, 1, 1};
 constexpr int kHyperLayers[3] = {6, 13, 17};
 
-MobileNetV2::Conv load_conv_bn(WeightLoader& wl, const std::string& conv, const std::string& bn, int k, int stride,
+MobileNetV2::Conv load_conv_bn(WeightLoader& wl, const std::string& conv, const std::string& bn, int k,
                                bool depthwise, bool relu6) {
   std::vector<std::int64_t> ws = wl.shape_of(conv + ".weight");
   if (ws.size() != 4 || ws[2] != k || ws[3] != k || (depthwise && ws[1] != 1))
@@ -32,7 +32,6 @@ MobileNetV2::Conv load_conv_bn(WeightLoader& wl, const std::string& conv, const 
   c.cout = static_cast<int>(ws[0]);
   c.cin = depthwise ? c.cout : static_cast<int>(ws[1]);
   c.k = k;
-  c.stride = stride;
   c.depthwise = depthwise;
   c.relu6 = relu6;
   c.w = wl.get(conv + ".weight", ws);
@@ -146,9 +145,8 @@ void MobileNetV2::run_block(const Block& b, const float* in, int cin, int h, int
   } else {
     dense = &b.convs[0];
   }
-  const Conv* spatial = dw ? dw : dense;
-  const int s = spatial ? spatial->stride : 1;
-  const int ho = spatial ? out_size(h, 3, s) : h, wo = spatial ? out_size(w, 3, s) : w;
+  const int s = b.stride;
+  const int ho = out_size(h, 3, s), wo = out_size(w, 3, s);
   const int cmid = dw ? dw->cout : cin;  // channels entering the depthwise filter
   const int cout = b.convs.back().cout;
   const std::size_t plane_in = static_cast<std::size_t>(h) * w, plane_out = static_cast<std::size_t>(ho) * wo;
@@ -172,7 +170,7 @@ void MobileNetV2::run_block(const Block& b, const float* in, int cin, int h, int
       const int oy1 = std::min(y_end, oy0 + sr), n_out = (oy1 - oy0) * wo;
       float* dst = out + static_cast<std::size_t>(oy0) * wo;
       if (dense) {  // stem: im2col of the strip, one sgemm
-        const int kk = dense->k * dense->k;
+        const int kk = 9;  // the 3x3 stem (its shape is checked at load)
         float* col = room(sc.col, static_cast<std::size_t>(cin) * kk * n_out);
         for (int ci = 0; ci < cin; ++ci)
           for (int ky = 0; ky < 3; ++ky)
@@ -323,20 +321,22 @@ MobileNetV2::MobileNetV2(const std::string& weights_path, int layer) : path_(wei
   parse_triplet(st.metadata(), "std", std_);
   WeightLoader wl(st, "");
   Block stem;
-  stem.convs.push_back(load_conv_bn(wl, "features.0.0", "features.0.1", 3, 2, false, true));
+  stem.stride = 2;
+  stem.convs.push_back(load_conv_bn(wl, "features.0.0", "features.0.1", 3, false, true));
   blocks_.push_back(std::move(stem));
   int cin = blocks_[0].convs[0].cout;
   for (int i = 1; i <= 17; ++i) {
     const std::string p = "features." + std::to_string(i) + ".conv.";
     Block b;
+    b.stride = kBlockStride[i];
     const bool expand = wl.has(p + "3.weight");
     if (expand) {
-      b.convs.push_back(load_conv_bn(wl, p + "0.0", p + "0.1", 1, 1, false, true));
-      b.convs.push_back(load_conv_bn(wl, p + "1.0", p + "1.1", 3, kBlockStride[i], true, true));
-      b.convs.push_back(load_conv_bn(wl, p + "2", p + "3", 1, 1, false, false));
+      b.convs.push_back(load_conv_bn(wl, p + "0.0", p + "0.1", 1, false, true));
+      b.convs.push_back(load_conv_bn(wl, p + "1.0", p + "1.1", 3, true, true));
+      b.convs.push_back(load_conv_bn(wl, p + "2", p + "3", 1, false, false));
     } else {
-      b.convs.push_back(load_conv_bn(wl, p + "0.0", p + "0.1", 3, kBlockStride[i], true, true));
-      b.convs.push_back(load_conv_bn(wl, p + "1", p + "2", 1, 1, false, false));
+      b.convs.push_back(load_conv_bn(wl, p + "0.0", p + "0.1", 3, true, true));
+      b.convs.push_back(load_conv_bn(wl, p + "1", p + "2", 1, false, false));
     }
     for (std::size_t j = 0; j < b.convs.size(); ++j) {
       const int want = j == 0 ? cin : b.convs[j - 1].cout;
@@ -350,7 +350,7 @@ MobileNetV2::MobileNetV2(const std::string& weights_path, int layer) : path_(wei
     blocks_.push_back(std::move(b));
   }
   Block head;
-  head.convs.push_back(load_conv_bn(wl, "features.18.0", "features.18.1", 1, 1, false, true));
+  head.convs.push_back(load_conv_bn(wl, "features.18.0", "features.18.1", 1, false, true));
   if (head.convs[0].cin != cin)
     throw Error(ErrorKind::Weights, weights_path, "features.18 expects " + std::to_string(cin) + " input channels");
   blocks_.push_back(std::move(head));
@@ -381,13 +381,10 @@ FeatureMap MobileNetV2::extract(const ImageView& rgb) {
   std::vector<Act> keep;
   for (int i = 0; i <= last; ++i) {
     const Block& b = blocks_[static_cast<std::size_t>(i)];
-    const Conv* spatial = nullptr;
-    for (const Conv& cv : b.convs)
-      if (cv.k == 3) spatial = &cv;
     Act y;
     y.c = b.convs.back().cout;
-    y.h = spatial ? out_size(x.h, 3, spatial->stride) : x.h;
-    y.w = spatial ? out_size(x.w, 3, spatial->stride) : x.w;
+    y.h = out_size(x.h, 3, b.stride);
+    y.w = out_size(x.w, 3, b.stride);
     int slot = -1;
     for (int j = 0; j < 3; ++j)
       if (layer_ < 0 && i == kHyperLayers[j]) slot = j;

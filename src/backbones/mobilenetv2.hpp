@@ -21,7 +21,7 @@ class MobileNetV2 : public Backbone {
   FeatureMap extract(const ImageView& rgb) override;
 
   struct Conv {
-    int cout = 0, cin = 0, k = 1, stride = 1;
+    int cout = 0, cin = 0, k = 1;
     bool depthwise = false, relu6 = true;
     std::vector<float> w;  ///< cout x (cin/groups) x k x k, BatchNorm folded
     std::vector<float> b;  ///< cout
@@ -29,6 +29,7 @@ class MobileNetV2 : public Backbone {
   struct Block {
     std::vector<Conv> convs;
     bool residual = false;
+    int stride = 1;  ///< of its 3x3 convolution (1 for the 1x1-only head): output = out_size(input, 3, stride)
   };
 
  private:

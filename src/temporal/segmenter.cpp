@@ -194,21 +194,20 @@ struct Segmenter::Impl {
       }
       sp_seconds = since(ts);
     };
-    // The pixel-to-grid pooling weights depend only on the superpixels and the feature grid, which
-    // is the same for every frame of a run: with the grid of the previous frame they are computed
-    // beside the backbone too (and recomputed below should this frame's grid differ).
-    SegmentWeights sw;
-    bool have_sw = false;
-    const GridShape guess = last_grid;
-    auto weights = [&] {
-      if (guess.h <= 0) return;
-      sw = segment_grid_weights(work.rows, work.cols, sp.labels.ptr<std::int32_t>(), sp.count, guess.h, guess.w, guess.extent_w,
-                                guess.extent_h);
-      have_sw = true;
+    FeatureMap fm;
+    auto features = [&] {
+      const auto ts = Clock::now();
+      fm = bb.extract(view_of(work, PixelFormat::BGR8));
+      t.features += since(ts);
     };
     const int threads = current_threads();
     const bool overlap = threads >= 2 && (p.overlap_stages == 1 || (p.overlap_stages < 0 && bb.name() != "dinov2"));
-    FeatureMap fm;
+    // The pixel-to-grid pooling weights depend only on the superpixels and the feature grid, which
+    // is the same for every frame of a run: with the grid of the previous frame they are computed
+    // beside the backbone too (and recomputed below should this frame's grid differ).
+    const GridShape guess = last_grid;
+    const bool early_weights = overlap && guess.h > 0;
+    SegmentWeights sw;
     if (overlap) {
       if (!worker) {
         warm_up_opencv_tables();
@@ -217,35 +216,26 @@ struct Segmenter::Impl {
       worker->submit([&] {
         omp_set_num_threads(1);
         superpixels();
+        if (!early_weights) return;
         const auto ts = Clock::now();
-        weights();
+        sw = segment_grid_weights(work.rows, work.cols, sp.labels.ptr<std::int32_t>(), sp.count, guess.h, guess.w, guess.extent_w,
+                                  guess.extent_h);
         pool_seconds = since(ts);
       });
-      // The job reads this frame's locals: wait for it even when the backbone throws.
-      struct Join {
-        StageWorker& w;
-        bool done = false;
-        ~Join() {
-          if (done) return;
-          try {
-            w.wait();
-          } catch (...) {
-          }
-        }
-      } join{*worker};
-      {
+      try {
         ThreadShare share(threads - 1);
-        t0 = Clock::now();
-        fm = bb.extract(view_of(work, PixelFormat::BGR8));
-        t.features += since(t0);
+        features();
+      } catch (...) {
+        try {  // the job reads this frame's locals: let it finish; the backbone's error wins
+          worker->wait();
+        } catch (...) {
+        }
+        throw;
       }
-      join.done = true;
       worker->wait();
     } else {
       superpixels();
-      t0 = Clock::now();
-      fm = bb.extract(view_of(work, PixelFormat::BGR8));
-      t.features += since(t0);
+      features();
     }
     t.superpixels += sp_seconds;
     if (dim == 0) dim = fm.dim;
@@ -253,7 +243,7 @@ struct Segmenter::Impl {
 
     t0 = Clock::now();
     const GridShape grid{fm.h, fm.w, fm.extent_w, fm.extent_h};
-    if (!have_sw || !(grid == guess))
+    if (!early_weights || !(grid == guess))
       sw = segment_grid_weights(work.rows, work.cols, sp.labels.ptr<std::int32_t>(), sp.count, fm.h, fm.w, fm.extent_w, fm.extent_h);
     last_grid = grid;
     const std::size_t row0 = cur_pooled.size();
