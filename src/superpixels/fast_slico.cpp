@@ -183,23 +183,19 @@ cv::Mat fast_slico(const cv::Mat& lab, int S, int iterations, int min_element_pe
           pm[k] = std::max(pm[k], dlab[i]);
         }
     }
-    std::vector<double> sl(Ku, 0), sa(sl), sb(sl), sxv(sl), syv(sl), cnt(sl);
+    // Band 0 accumulates the others, in band order: its rows become the totals.
     std::fill(maxlab.begin(), maxlab.end(), 1.0f);
-    for (int bi = 0; bi < bands; ++bi)
-      for (std::size_t k = 0; k < Ku; ++k) {
-        const double* q = part.data() + (static_cast<std::size_t>(bi) * Ku + k) * 6;
-        sl[k] += q[0];
-        sa[k] += q[1];
-        sb[k] += q[2];
-        sxv[k] += q[3];
-        syv[k] += q[4];
-        cnt[k] += q[5];
-        maxlab[k] = std::max(maxlab[k], part_max[static_cast<std::size_t>(bi) * Ku + k]);
-      }
-    for (std::size_t k = 0; k < static_cast<std::size_t>(K); ++k) {
-      if (cnt[k] == 0) continue;
-      c[k] = {static_cast<float>(sl[k] / cnt[k]), static_cast<float>(sa[k] / cnt[k]), static_cast<float>(sb[k] / cnt[k]),
-              static_cast<float>(sxv[k] / cnt[k]), static_cast<float>(syv[k] / cnt[k])};
+    for (int bi = 0; bi < bands; ++bi) {
+      const std::size_t o = static_cast<std::size_t>(bi) * Ku;
+      if (bi > 0)
+        for (std::size_t j = 0; j < Ku * 6; ++j) part[j] += part[o * 6 + j];
+      for (std::size_t k = 0; k < Ku; ++k) maxlab[k] = std::max(maxlab[k], part_max[o + k]);
+    }
+    for (std::size_t k = 0; k < Ku; ++k) {
+      const double* q = part.data() + k * 6;  // sum L, A, B, x, y; count
+      if (q[5] == 0) continue;
+      c[k] = {static_cast<float>(q[0] / q[5]), static_cast<float>(q[1] / q[5]), static_cast<float>(q[2] / q[5]),
+              static_cast<float>(q[3] / q[5]), static_cast<float>(q[4] / q[5])};
     }
   }
   const int min_size = std::max(1, S * S * min_element_percent / 100);
