@@ -69,6 +69,7 @@ add_library(frontier_seg
   src/backbones/image_tensor.cpp
   src/backbones/mobilenetv2.cpp
   src/backbones/vec_math.cpp
+  src/backbones/attention.cpp
   src/backbones/dinov2.cpp
   src/io/image_convert.cpp
   src/descriptors/pooling.cpp

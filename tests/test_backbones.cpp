@@ -2,12 +2,15 @@
 // weight loading.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstring>
+#include <iostream>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "backbones/attention.hpp"
 #include "backbones/dinov2.hpp"
 #include "backbones/mobilenetv2.hpp"
 #include "backbones/safetensors.hpp"
@@ -293,5 +296,90 @@ TEST(VecMath, SoftmaxNumeratorsMatchNaive) {
     EXPECT_LT(fst::nmse(p.data(), want.data(), static_cast<std::size_t>(n)), 1e-12) << "row " << r;
     for (std::size_t j = static_cast<std::size_t>(n); j < ld; ++j)  // the row's padding is untouched
       EXPECT_EQ(x[static_cast<std::size_t>(r) * ld + j], ref[static_cast<std::size_t>(r) * ld + j]);
+  }
+}
+
+TEST(VecMath, LayerNormRowMatchesDoubleReference) {
+  const int n = 773;  // not a multiple of the 16 lanes
+  std::vector<float> x = fst::random_floats(n, 11, -4.0f, 9.0f), g = fst::random_floats(n, 12), b = fst::random_floats(n, 13);
+  std::vector<float> y(n), want(n);
+  layer_norm_row(x.data(), n, g.data(), b.data(), 1e-6f, y.data());
+  double m = 0, v = 0;
+  for (float e : x) m += e;
+  m /= n;
+  for (float e : x) v += (e - m) * (e - m);
+  v /= n;
+  for (int c = 0; c < n; ++c) want[c] = static_cast<float>((x[c] - m) / std::sqrt(v + 1e-6) * g[c] + b[c]);
+  EXPECT_LT(fst::nmse(y.data(), want.data(), static_cast<std::size_t>(n)), 1e-12);
+  layer_norm_row(x.data(), n, g.data(), b.data(), 1e-6f, x.data());  // in place
+  EXPECT_LT(fst::nmse(x.data(), want.data(), static_cast<std::size_t>(n)), 1e-12);
+}
+
+// Multi-head attention (both kernels) against a naive double-precision softmax(QK^T/8)V.
+namespace {
+std::vector<float> naive_attention(int T, int D, const std::vector<float>& qkv) {
+  std::vector<float> out(static_cast<std::size_t>(T) * D);
+  const std::size_t ld = 3 * static_cast<std::size_t>(D);
+  std::vector<double> p(static_cast<std::size_t>(T));
+  for (int h = 0; h < D / 64; ++h)
+    for (int i = 0; i < T; ++i) {
+      double mx = -1e300, z = 0;
+      for (int j = 0; j < T; ++j) {
+        double dot = 0;
+        for (int c = 0; c < 64; ++c) dot += static_cast<double>(qkv[i * ld + h * 64 + c]) * qkv[j * ld + D + h * 64 + c];
+        p[j] = dot / 8.0;
+        mx = std::max(mx, p[j]);
+      }
+      for (int j = 0; j < T; ++j) z += (p[j] = std::exp(p[j] - mx));
+      for (int c = 0; c < 64; ++c) {
+        double acc = 0;
+        for (int j = 0; j < T; ++j) acc += p[j] * qkv[j * ld + 2 * D + h * 64 + c];
+        out[static_cast<std::size_t>(i) * D + h * 64 + c] = static_cast<float>(acc / z);
+      }
+    }
+  return out;
+}
+}  // namespace
+
+TEST(Attention, BothKernelsMatchNaive) {
+  std::vector<AttentionKernel> kernels = {AttentionKernel::Blas};
+  if (attention_avx512_available()) kernels.push_back(AttentionKernel::Avx512);
+  else std::cout << "(this CPU has no AVX-512: only the OpenBLAS kernel is checked)\n";
+  AttentionWorkspace ws;  // reused across sizes, as the forward reuses it across layers
+  // Token counts around the 32-key tiles, the 12/6-row tiles and the 128-query blocks; a large
+  // spread of logits checks the max shift (a shift by the padding keys' 0 would underflow).
+  for (int T : {1, 5, 31, 32, 33, 130, 300})
+    for (int D : {64, 192})
+      for (float spread : {1.0f, 40.0f}) {
+        std::vector<float> qkv = fst::random_floats(static_cast<std::size_t>(T) * 3 * D, static_cast<unsigned>(T * D), -spread, spread);
+        for (std::size_t i = 0; i < qkv.size(); ++i)
+          if (i % (3 * static_cast<std::size_t>(D)) >= 2 * static_cast<std::size_t>(D)) qkv[i] /= spread;  // values stay O(1)
+        const std::vector<float> want = naive_attention(T, D, qkv);
+        for (AttentionKernel k : kernels) {
+          std::vector<float> got(want.size(), -1.0f);
+          attention(T, D, qkv.data(), got.data(), ws, k);
+          EXPECT_LT(fst::nmse(got.data(), want.data(), want.size()), 1e-10)
+              << "T " << T << " D " << D << " spread " << spread << (k == AttentionKernel::Blas ? " blas" : " avx512");
+        }
+      }
+}
+
+TEST(Attention, LogitsFarBelowZeroDoNotUnderflow) {
+  // Every logit is about -1000: a softmax shifted by anything but the row's own maximum (e.g. by
+  // the zero scores of the padding keys past T) would flush every weight to 0 and return NaN.
+  const int T = 37, D = 64;
+  std::vector<float> qkv = fst::random_floats(static_cast<std::size_t>(T) * 3 * D, 5, -0.1f, 0.1f);
+  for (int t = 0; t < T; ++t)
+    for (int c = 0; c < D; ++c) {
+      qkv[static_cast<std::size_t>(t) * 3 * D + c] -= 10.0f;     // q ~ -10
+      qkv[static_cast<std::size_t>(t) * 3 * D + D + c] += 12.5f;  // k ~ 12.5: q.k / 8 ~ -1000
+    }
+  const std::vector<float> want = naive_attention(T, D, qkv);
+  AttentionWorkspace ws;
+  for (AttentionKernel k : {AttentionKernel::Blas, AttentionKernel::Auto}) {
+    std::vector<float> got(want.size());
+    attention(T, D, qkv.data(), got.data(), ws, k);
+    for (float v : got) ASSERT_TRUE(std::isfinite(v));
+    EXPECT_LT(fst::nmse(got.data(), want.data(), want.size()), 1e-8);
   }
 }

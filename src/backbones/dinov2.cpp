@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "backbones/attention.hpp"
 #include "backbones/image_tensor.hpp"
 #include "backbones/safetensors.hpp"
 #include "backbones/vec_math.hpp"
@@ -60,18 +61,8 @@ Taps aa_taps(int in, int out) {
 
 void layer_norm(std::size_t n, int D, const float* x, const float* g, const float* b, float* y) {
 #pragma omp parallel for schedule(static)
-  for (long long ii = 0; ii < static_cast<long long>(n); ++ii) {
-    const float* r = x + static_cast<std::size_t>(ii) * D;
-    float* o = y + static_cast<std::size_t>(ii) * D;
-    double m = 0, v = 0;
-    for (int c = 0; c < D; ++c) m += r[c];
-    m /= D;
-    for (int c = 0; c < D; ++c) v += (r[c] - m) * (r[c] - m);
-    v /= D;
-    const float inv = static_cast<float>(1.0 / std::sqrt(v + kLnEps));
-    const float mf = static_cast<float>(m);
-    for (int c = 0; c < D; ++c) o[c] = (r[c] - mf) * inv * g[c] + b[c];
-  }
+  for (long long i = 0; i < static_cast<long long>(n); ++i)
+    layer_norm_row(x + static_cast<std::size_t>(i) * D, D, g, b, kLnEps, y + static_cast<std::size_t>(i) * D);
 }
 
 // y (n x out) = x (n x in) * W^T + b, W row-major out x in (PyTorch Linear layout).
@@ -80,46 +71,15 @@ void linear(std::size_t n, int in, int out, const float* x, const float* W, cons
   cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasTrans, static_cast<int>(n), out, in, 1.0f, x, in, W, in, 1.0f, y, out);
 }
 
-// Multi-head attention over T tokens; qkv: T x 3D (q | k | v, heads in 64-wide column blocks).
-// One parallel loop over (head, block of query rows) tasks, each on one thread with its own
-// score block (block x T, ~350 KB for ViT at 518^2: stays in L2) and single-threaded sgemm
-// (OpenBLAS does not fork inside a parallel region). Forking a parallel sgemm per block cost
-// more than the block's work. Softmax normalisation is applied to the block x 64 product.
-void attention(int T, int D, int heads, const float* qkv, float* out) {
-  const int hd = D / heads;
-  const int ld = 3 * D;
-  const float scale = 1.0f / std::sqrt(static_cast<float>(hd));
-  const int block = 128;
-  const int nblocks = (T + block - 1) / block;
-  const int tasks = heads * nblocks;
-#pragma omp parallel
-  {
-    std::vector<float> s(static_cast<std::size_t>(block) * T), inv(static_cast<std::size_t>(block));
-#pragma omp for schedule(dynamic, 1)
-    for (int task = 0; task < tasks; ++task) {
-      const int h = task / nblocks, r0 = (task % nblocks) * block;
-      const int rows = std::min(block, T - r0);
-      const float* q = qkv + h * hd;
-      const float* k = qkv + D + h * hd;
-      const float* v = qkv + 2 * D + h * hd;
-      cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasTrans, rows, T, hd, scale, q + static_cast<std::size_t>(r0) * ld, ld, k, ld,
-                  0.0f, s.data(), T);
-      softmax_numerators(rows, T, static_cast<std::size_t>(T), s.data(), inv.data());
-      float* o = out + static_cast<std::size_t>(r0) * D + h * hd;
-      cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, rows, hd, T, 1.0f, s.data(), T, v, ld, 0.0f, o, D);
-      for (int i = 0; i < rows; ++i)
-        for (int c = 0; c < hd; ++c) o[static_cast<std::size_t>(i) * D + c] *= inv[static_cast<std::size_t>(i)];
-    }
-  }
-}
-
-// x[t, c] += scale[c] * y[t, c] over n rows of D (LayerScale residual).
-void add_scaled(std::size_t n, int D, const float* scale, const float* y, float* x) {
+// The LayerScale residual x[t, c] += scale[c] * y[t, c] over n rows of D, then, when g is given,
+// out = LayerNorm(x) (g, b; out may be x) while the row is still in L1.
+void residual_norm(std::size_t n, int D, const float* scale, const float* y, float* x, const float* g, const float* b, float* out) {
 #pragma omp parallel for schedule(static)
   for (long long t = 0; t < static_cast<long long>(n); ++t) {
     float* xr = x + static_cast<std::size_t>(t) * D;
     const float* yr = y + static_cast<std::size_t>(t) * D;
     for (int c = 0; c < D; ++c) xr[c] += scale[c] * yr[c];
+    if (g) layer_norm_row(xr, D, g, b, kLnEps, out + static_cast<std::size_t>(t) * D);
   }
 }
 
@@ -270,24 +230,38 @@ FeatureMap DinoV2::extract(const ImageView& rgb) {
   std::copy(reg_.begin(), reg_.end(), x.begin() + static_cast<std::ptrdiff_t>(d));  // registers carry no position
   for (std::size_t i = 0; i < P * d; ++i) x[patch0 * d + i] += pp[i];
 
-  std::vector<float> h(x.size()), qkv(static_cast<std::size_t>(T) * 3 * d), att(x.size()), o(x.size()),
-      m(static_cast<std::size_t>(T) * static_cast<std::size_t>(mlp_));
+  // Activations live in the workspace: the same buffers serve every layer and every frame.
+  Workspace& w = ws_;
+  w.h.resize(x.size());
+  w.qkv.resize(static_cast<std::size_t>(T) * 3 * d);
+  w.att.resize(x.size());
+  w.o.resize(x.size());
+  w.m.resize(static_cast<std::size_t>(T) * static_cast<std::size_t>(mlp_));
+  float *h = w.h.data(), *qkv = w.qkv.data(), *att = w.att.data(), *o = w.o.data(), *m = w.m.data();
   const int stop = layer_ < 0 ? depth() : layer_;
+  const std::size_t n = static_cast<std::size_t>(T);
+  if (stop > 0) layer_norm(n, D_, x.data(), layers_[0].n1w.data(), layers_[0].n1b.data(), h);
   for (int li = 0; li < stop; ++li) {
     const Layer& L = layers_[static_cast<std::size_t>(li)];
-    layer_norm(static_cast<std::size_t>(T), D_, x.data(), L.n1w.data(), L.n1b.data(), h.data());
-    linear(static_cast<std::size_t>(T), D_, 3 * D_, h.data(), L.wqkv.data(), L.bqkv.data(), qkv.data());
-    attention(T, D_, heads_, qkv.data(), att.data());
-    linear(static_cast<std::size_t>(T), D_, D_, att.data(), L.wo.data(), L.bo.data(), o.data());
-    add_scaled(static_cast<std::size_t>(T), D_, L.ls1.data(), o.data(), x.data());
-    layer_norm(static_cast<std::size_t>(T), D_, x.data(), L.n2w.data(), L.n2b.data(), h.data());
-    linear(static_cast<std::size_t>(T), D_, mlp_, h.data(), L.w1.data(), L.b1.data(), m.data());
+    linear(n, D_, 3 * D_, h, L.wqkv.data(), L.bqkv.data(), qkv);
+    attention(T, D_, qkv, att, w.attention);
+    linear(n, D_, D_, att, L.wo.data(), L.bo.data(), o);
+    residual_norm(n, D_, L.ls1.data(), o, x.data(), L.n2w.data(), L.n2b.data(), h);
+    linear(n, D_, mlp_, h, L.w1.data(), L.b1.data(), m);
 #pragma omp parallel for schedule(static)
-    for (int t = 0; t < T; ++t) gelu_erf(m.data() + static_cast<std::size_t>(t) * mlp_, static_cast<std::size_t>(mlp_));
-    linear(static_cast<std::size_t>(T), mlp_, D_, m.data(), L.w2.data(), L.b2.data(), o.data());
-    add_scaled(static_cast<std::size_t>(T), D_, L.ls2.data(), o.data(), x.data());
+    for (int t = 0; t < T; ++t) gelu_erf(m + static_cast<std::size_t>(t) * mlp_, static_cast<std::size_t>(mlp_));
+    linear(n, mlp_, D_, m, L.w2.data(), L.b2.data(), o);
+    // The second residual also normalises for what comes next: the next layer's norm1 (into h),
+    // the final LayerNorm (in place), or nothing for hidden_states[layer].
+    if (li + 1 < stop) {
+      const Layer& next = layers_[static_cast<std::size_t>(li) + 1];
+      residual_norm(n, D_, L.ls2.data(), o, x.data(), next.n1w.data(), next.n1b.data(), h);
+    } else if (layer_ < 0) {
+      residual_norm(n, D_, L.ls2.data(), o, x.data(), lnw_.data(), lnb_.data(), x.data());
+    } else {
+      residual_norm(n, D_, L.ls2.data(), o, x.data(), nullptr, nullptr, nullptr);
+    }
   }
-  if (layer_ < 0) layer_norm(static_cast<std::size_t>(T), D_, x.data(), lnw_.data(), lnb_.data(), x.data());
 
   FeatureMap fm;
   fm.h = gh;

@@ -2,6 +2,7 @@
 #include <string>
 #include <vector>
 
+#include "backbones/attention.hpp"
 #include "frontier_seg/backbone.hpp"
 
 namespace frontier_seg {
@@ -37,6 +38,11 @@ class DinoV2 : public Backbone {
   int D_ = 0, heads_ = 0, R_ = 0, mlp_ = 0, pos_grid_ = 0;
   std::vector<float> cls_, reg_, pos_, patch_w_, patch_b_, lnw_, lnb_;
   std::vector<Layer> layers_;
+  // Activation buffers kept between frames (Backbone::extract runs on one thread at a time).
+  struct Workspace {
+    std::vector<float> h, qkv, att, o, m;
+    AttentionWorkspace attention;
+  } ws_;
 };
 
 /// PyTorch interpolate(mode="bicubic", align_corners=False, antialias=True) of a row-major

@@ -64,6 +64,30 @@ __attribute__((target_clones("avx512f", "avx2", "default"))) void softmax_numera
   }
 }
 
+__attribute__((target_clones("avx512f", "avx2", "default"))) void layer_norm_row(const float* x, int n, const float* g, const float* b,
+                                                                                 float eps, float* y) {
+  float s[kLanes] = {};
+  int j = 0;
+  for (; j + kLanes <= n; j += kLanes)
+    for (int l = 0; l < kLanes; ++l) s[l] += x[j + l];
+  double total = 0;
+  for (int l = 0; l < kLanes; ++l) total += s[l];
+  for (; j < n; ++j) total += x[j];
+  const float mean = static_cast<float>(total / n);
+  float q[kLanes] = {};
+  j = 0;
+  for (; j + kLanes <= n; j += kLanes)
+    for (int l = 0; l < kLanes; ++l) {
+      const float d = x[j + l] - mean;
+      q[l] += d * d;
+    }
+  double var = 0;
+  for (int l = 0; l < kLanes; ++l) var += q[l];
+  for (; j < n; ++j) var += static_cast<double>(x[j] - mean) * (x[j] - mean);
+  const float inv = static_cast<float>(1.0 / std::sqrt(var / n + eps));
+  for (int c = 0; c < n; ++c) y[c] = (x[c] - mean) * inv * g[c] + b[c];
+}
+
 __attribute__((target_clones("avx512f", "avx2", "default"))) void gelu_erf(float* x, std::size_t n) {
   for (std::size_t i = 0; i < n; ++i) {
     const float v = x[i];

@@ -16,6 +16,11 @@ void softmax_numerators(int rows, int n, std::size_t ld, float* x, float* inv_su
 /// PyTorch's erff-based GELU.
 void gelu_erf(float* x, std::size_t n);
 
+/// LayerNorm of one row of n floats: y = (x - mean) / sqrt(var + eps) * g + b (y may alias x),
+/// mean and biased variance as two passes of lane-wise float sums combined in double: a single
+/// double accumulator is a serial dependency chain, 10x slower than the rest of the row.
+void layer_norm_row(const float* x, int n, const float* g, const float* b, float eps, float* y);
+
 /// exp(x) elementwise (y may alias x), ~1 ulp for x in [-87, 88]; below -87 the result is exp(-87).
 void exp_array(const float* x, float* y, std::size_t n);
 

@@ -1,0 +1,257 @@
+#include "backbones/attention.hpp"
+
+#include <cblas.h>
+#include <omp.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+
+#include "backbones/vec_math.hpp"
+
+#if defined(__x86_64__)
+#include <immintrin.h>
+#endif
+
+namespace frontier_seg {
+
+namespace {
+
+constexpr int kHead = 64;         // head width of every DINOv2 size
+constexpr float kScale = 0.125f;  // 1 / sqrt(64): a power of two, so scaling q first is exact
+constexpr int kQueryBlock = 128;  // query rows per task: the score block (128 x T) stays in L2
+constexpr int kKeyTile = 32;      // keys per AVX-512 score tile (two vectors)
+constexpr int kKeyChunk = 128;    // keys per P.V pass: that chunk of V (32 KB) stays in L1
+
+// Copies head h's keys and values out of qkv. Values go to [T][64]; keys to
+// [T][64] as well (BLAS path) or, blocked for the AVX-512 score tile, to [T/32][64][32] with
+// the keys past T zero.
+void pack_head(int T, int D, const float* qkv, int h, bool blocked_keys, float* k, float* v) {
+  const std::size_t ld = 3 * static_cast<std::size_t>(D);
+  for (int j = 0; j < T; ++j)
+    std::memcpy(v + static_cast<std::size_t>(j) * kHead, qkv + static_cast<std::size_t>(j) * ld + 2 * D + h * kHead, kHead * sizeof(float));
+  if (!blocked_keys) {
+    for (int j = 0; j < T; ++j)
+      std::memcpy(k + static_cast<std::size_t>(j) * kHead, qkv + static_cast<std::size_t>(j) * ld + D + h * kHead, kHead * sizeof(float));
+    return;
+  }
+  const int tiles = (T + kKeyTile - 1) / kKeyTile;
+  for (int b = 0; b < tiles; ++b) {
+    float* dst = k + static_cast<std::size_t>(b) * kKeyTile * kHead;
+    const int n = std::min(kKeyTile, T - b * kKeyTile);
+    for (int c = 0; c < kHead; ++c) {
+      float* row = dst + c * kKeyTile;
+      for (int j = 0; j < n; ++j) row[j] = qkv[static_cast<std::size_t>(b * kKeyTile + j) * ld + D + h * kHead + c];
+      for (int j = n; j < kKeyTile; ++j) row[j] = 0.0f;
+    }
+  }
+}
+
+// The task's queries times the scale, [rows][64].
+void pack_queries(int r0, int rows, int D, const float* qkv, int h, float* q) {
+  const std::size_t ld = 3 * static_cast<std::size_t>(D);
+  for (int r = 0; r < rows; ++r) {
+    const float* src = qkv + static_cast<std::size_t>(r0 + r) * ld + h * kHead;
+    for (int c = 0; c < kHead; ++c) q[r * kHead + c] = src[c] * kScale;
+  }
+}
+
+// One (head, query block) task through OpenBLAS: single-threaded sgemm inside the caller's
+// parallel loop (OpenBLAS does not fork inside a parallel region).
+void task_blas(int T, int rows, const float* q, const float* k, const float* v, float* s, float* inv, float* o) {
+  cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasTrans, rows, T, kHead, 1.0f, q, kHead, k, kHead, 0.0f, s, T);
+  softmax_numerators(rows, T, static_cast<std::size_t>(T), s, inv);
+  cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, rows, kHead, T, 1.0f, s, T, v, kHead, 0.0f, o, kHead);
+}
+
+#if defined(__x86_64__)
+// GCC 12's AVX-512 headers seed reductions, roundscale and scalef with _mm512_undefined_ps(),
+// which -Wuninitialized reports at every inlined use (a known false positive).
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wuninitialized"
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+
+// S[r][0..31] = q_r . k_j for MR query rows and one 32-key tile; vmax[r] (16 lanes) tracks
+// each row's running maximum over the valid keys (masks m0/m1 drop the zero padding keys).
+template <int MR>
+__attribute__((target("avx512f"), always_inline)) inline void score_tile(const float* q, const float* kt, float* s, std::size_t lds,
+                                                                       float* vmax, __mmask16 m0, __mmask16 m1) {
+  __m512 a0[MR], a1[MR];
+  for (int r = 0; r < MR; ++r) a0[r] = a1[r] = _mm512_setzero_ps();
+  for (int c = 0; c < kHead; ++c) {
+    const __m512 b0 = _mm512_loadu_ps(kt + c * kKeyTile), b1 = _mm512_loadu_ps(kt + c * kKeyTile + 16);
+    for (int r = 0; r < MR; ++r) {
+      const __m512 x = _mm512_set1_ps(q[r * kHead + c]);
+      a0[r] = _mm512_fmadd_ps(x, b0, a0[r]);
+      a1[r] = _mm512_fmadd_ps(x, b1, a1[r]);
+    }
+  }
+  for (int r = 0; r < MR; ++r) {
+    _mm512_storeu_ps(s + r * lds, a0[r]);
+    _mm512_storeu_ps(s + r * lds + 16, a1[r]);
+    __m512 m = _mm512_loadu_ps(vmax + 16 * r);
+    m = _mm512_mask_max_ps(m, m0, m, a0[r]);
+    m = _mm512_mask_max_ps(m, m1, m, a1[r]);
+    _mm512_storeu_ps(vmax + 16 * r, m);
+  }
+}
+
+// o[r][0..63] (+)= sum_j p[r][j] v[j][0..63] over nj keys for MR rows.
+template <int MR>
+__attribute__((target("avx512f"), always_inline)) inline void pv_tile(const float* p, std::size_t ldp, const float* v, int nj, float* o,
+                                                                    bool first) {
+  __m512 acc[MR][4];
+  for (int r = 0; r < MR; ++r)
+    for (int x = 0; x < 4; ++x) acc[r][x] = first ? _mm512_setzero_ps() : _mm512_loadu_ps(o + r * kHead + 16 * x);
+  for (int j = 0; j < nj; ++j) {
+    const float* vr = v + j * kHead;
+    const __m512 b0 = _mm512_loadu_ps(vr), b1 = _mm512_loadu_ps(vr + 16), b2 = _mm512_loadu_ps(vr + 32), b3 = _mm512_loadu_ps(vr + 48);
+    for (int r = 0; r < MR; ++r) {
+      const __m512 x = _mm512_set1_ps(p[r * ldp + j]);
+      acc[r][0] = _mm512_fmadd_ps(x, b0, acc[r][0]);
+      acc[r][1] = _mm512_fmadd_ps(x, b1, acc[r][1]);
+      acc[r][2] = _mm512_fmadd_ps(x, b2, acc[r][2]);
+      acc[r][3] = _mm512_fmadd_ps(x, b3, acc[r][3]);
+    }
+  }
+  for (int r = 0; r < MR; ++r)
+    for (int x = 0; x < 4; ++x) _mm512_storeu_ps(o + r * kHead + 16 * x, acc[r][x]);
+}
+
+// Row counts are compile-time in the tiles (accumulators stay in registers); the 12-row score
+// tile and 6-row P.V tile use 24 of the 32 vector registers, remainders get their own size.
+#define FS_ROW_TAIL(n, TILE)                                                                                 \
+  switch (n) {                                                                                             \
+    case 11: TILE(11); break;                                                                              \
+    case 10: TILE(10); break;                                                                              \
+    case 9: TILE(9); break;                                                                                \
+    case 8: TILE(8); break;                                                                                \
+    case 7: TILE(7); break;                                                                                \
+    case 6: TILE(6); break;                                                                                \
+    case 5: TILE(5); break;                                                                                \
+    case 4: TILE(4); break;                                                                                \
+    case 3: TILE(3); break;                                                                                \
+    case 2: TILE(2); break;                                                                                \
+    case 1: TILE(1); break;                                                                                \
+    default: break;                                                                                        \
+  }
+
+__attribute__((target("avx512f"))) void score_rows(int rows, const float* q, const float* kt, float* s, std::size_t lds, float* vmax,
+                                                   __mmask16 m0, __mmask16 m1) {
+  int r = 0;
+  for (; r + 12 <= rows; r += 12) score_tile<12>(q + r * kHead, kt, s + r * lds, lds, vmax + 16 * r, m0, m1);
+#define FS_SCORE(K) score_tile<K>(q + r * kHead, kt, s + r * lds, lds, vmax + 16 * r, m0, m1)
+  FS_ROW_TAIL(rows - r, FS_SCORE)
+#undef FS_SCORE
+}
+
+__attribute__((target("avx512f"))) void pv_rows(int rows, const float* p, std::size_t ldp, const float* v, int nj, float* o, bool first) {
+  int r = 0;
+  for (; r + 6 <= rows; r += 6) pv_tile<6>(p + r * ldp, ldp, v, nj, o + r * kHead, first);
+#define FS_PV(K) pv_tile<K>(p + r * ldp, ldp, v, nj, o + r * kHead, first)
+  FS_ROW_TAIL(rows - r, FS_PV)
+#undef FS_PV
+}
+
+#undef FS_ROW_TAIL
+
+// x[j] <- exp(x[j] - m) over n values; returns 1 / sum. exp as Cephes expf (Cody-Waite
+// reduction, degree-6 polynomial) with the 2^n scaling by vscalefps, which also flushes
+// arguments far below the maximum to 0 without a clamp.
+__attribute__((target("avx512f"))) float exp_shifted_row(float* x, int n, float m) {
+  const __m512 vm = _mm512_set1_ps(m), log2e = _mm512_set1_ps(1.44269504088896341f);
+  const __m512 ln2_hi = _mm512_set1_ps(0.693359375f), ln2_lo = _mm512_set1_ps(-2.12194440e-4f), one = _mm512_set1_ps(1.0f);
+  __m512 sum = _mm512_setzero_ps();
+  for (int j = 0; j < n; j += 16) {
+    const __mmask16 k = n - j >= 16 ? static_cast<__mmask16>(0xFFFF) : static_cast<__mmask16>((1u << (n - j)) - 1);
+    const __m512 d = _mm512_sub_ps(_mm512_maskz_loadu_ps(k, x + j), vm);
+    const __m512 t = _mm512_roundscale_ps(_mm512_mul_ps(d, log2e), _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+    const __m512 r = _mm512_fnmadd_ps(t, ln2_lo, _mm512_fnmadd_ps(t, ln2_hi, d));
+    __m512 p = _mm512_fmadd_ps(_mm512_set1_ps(1.9875691500e-4f), r, _mm512_set1_ps(1.3981999507e-3f));
+    p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(8.3334519073e-3f));
+    p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(4.1665795894e-2f));
+    p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(1.6666665459e-1f));
+    p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(5.0000001201e-1f));
+    p = _mm512_fmadd_ps(_mm512_mul_ps(p, r), r, _mm512_add_ps(r, one));
+    const __m512 e = _mm512_scalef_ps(p, t);
+    _mm512_mask_storeu_ps(x + j, k, e);
+    sum = _mm512_mask_add_ps(sum, k, sum, e);  // lanes past n hold exp(-m), not 0
+  }
+  return 1.0f / _mm512_reduce_add_ps(sum);
+}
+
+__attribute__((target("avx512f"))) float max16(const float* v) { return _mm512_reduce_max_ps(_mm512_loadu_ps(v)); }
+
+// One (head, query block) task with the AVX-512 tiles. s: rows x ldp scores (ldp = keys rounded
+// up to the tile), vmax: rows x 16 running maxima, o: rows x 64.
+void task_avx512(int T, int rows, const float* q, const float* kt, const float* v, float* s, std::size_t ldp, float* vmax, float* inv,
+                 float* o) {
+  const int tiles = (T + kKeyTile - 1) / kKeyTile, tail = T - (tiles - 1) * kKeyTile;
+  const __mmask16 t0 = tail >= 16 ? static_cast<__mmask16>(0xFFFF) : static_cast<__mmask16>((1u << tail) - 1);
+  const __mmask16 t1 = tail >= 32 ? static_cast<__mmask16>(0xFFFF) : tail <= 16 ? static_cast<__mmask16>(0) : static_cast<__mmask16>((1u << (tail - 16)) - 1);
+  std::fill(vmax, vmax + 16 * rows, -INFINITY);
+  for (int b = 0; b < tiles; ++b) {
+    const bool last = b == tiles - 1;
+    score_rows(rows, q, kt + static_cast<std::size_t>(b) * kKeyTile * kHead, s + b * kKeyTile, ldp, vmax, last ? t0 : 0xFFFF,
+               last ? t1 : 0xFFFF);
+  }
+  for (int r = 0; r < rows; ++r) inv[r] = exp_shifted_row(s + static_cast<std::size_t>(r) * ldp, T, max16(vmax + 16 * r));
+  for (int j0 = 0; j0 < T; j0 += kKeyChunk)
+    pv_rows(rows, s + j0, ldp, v + static_cast<std::size_t>(j0) * kHead, std::min(kKeyChunk, T - j0), o, j0 == 0);
+}
+
+#pragma GCC diagnostic pop
+#endif
+
+}  // namespace
+
+bool attention_avx512_available() {
+#if defined(__x86_64__)
+  return __builtin_cpu_supports("avx512f");
+#else
+  return false;
+#endif
+}
+
+void attention(int T, int D, const float* qkv, float* out, AttentionWorkspace& ws, AttentionKernel kernel) {
+  const bool simd = kernel != AttentionKernel::Blas && attention_avx512_available();
+  const int heads = D / kHead;
+  const int keys = simd ? (T + kKeyTile - 1) / kKeyTile * kKeyTile : T;  // padded to whole tiles
+  const std::size_t kh = static_cast<std::size_t>(keys) * kHead, vh = static_cast<std::size_t>(T) * kHead;
+  ws.k.resize(kh * static_cast<std::size_t>(heads));
+  ws.v.resize(vh * static_cast<std::size_t>(heads));
+  const int threads = std::max(1, omp_get_max_threads());
+  const std::size_t per_thread = static_cast<std::size_t>(kQueryBlock) * (static_cast<std::size_t>(keys) + 2 * kHead + 16 + 1);
+  ws.scratch.resize(per_thread * static_cast<std::size_t>(threads));
+  const int blocks = (T + kQueryBlock - 1) / kQueryBlock, tasks = heads * blocks;
+#pragma omp parallel num_threads(threads)
+  {
+#pragma omp for schedule(static)
+    for (int h = 0; h < heads; ++h) pack_head(T, D, qkv, h, simd, ws.k.data() + kh * h, ws.v.data() + vh * h);
+    float* s = ws.scratch.data() + per_thread * static_cast<std::size_t>(omp_get_thread_num());
+    float* q = s + static_cast<std::size_t>(kQueryBlock) * keys;
+    float* o = q + kQueryBlock * kHead;
+    float* vmax = o + kQueryBlock * kHead;
+    float* inv = vmax + kQueryBlock * 16;
+#pragma omp for schedule(dynamic, 1)
+    for (int task = 0; task < tasks; ++task) {
+      const int h = task / blocks, r0 = (task % blocks) * kQueryBlock;
+      const int rows = std::min(kQueryBlock, T - r0);
+      pack_queries(r0, rows, D, qkv, h, q);
+      const float* k = ws.k.data() + kh * h;
+      const float* v = ws.v.data() + vh * h;
+#if defined(__x86_64__)
+      if (simd)
+        task_avx512(T, rows, q, k, v, s, static_cast<std::size_t>(keys), vmax, inv, o);
+      else
+#endif
+        task_blas(T, rows, q, k, v, s, inv, o);
+      for (int r = 0; r < rows; ++r) {
+        float* dst = out + static_cast<std::size_t>(r0 + r) * D + h * kHead;
+        for (int c = 0; c < kHead; ++c) dst[c] = o[r * kHead + c] * inv[r];
+      }
+    }
+  }
+}
+
+}  // namespace frontier_seg
