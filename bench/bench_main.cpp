@@ -66,11 +66,29 @@ std::string fmt(const char* f, double a) {
   return b;
 }
 
-double sgemm_gflops() {
+// The sgemm rate of this machine, 1536^3 products repeated for `seconds`: `sustained` is all
+// their FLOPs over all their time, `burst` the fastest single product (~25 ms). On this shared
+// VM single products range over 100-300 GFLOP/s from one 25 ms slice to the next, so a
+// forward of ~2 s is compared with the sustained rate measured around it, not with the luckiest
+// slice; both ratios are printed.
+struct SgemmRate {
+  double sustained = 0, burst = 0;
+};
+SgemmRate sgemm_rate(double seconds) {
   const int n = 1536;
-  std::vector<float> a(static_cast<std::size_t>(n) * n, 1.0f), b(a), c(a);
-  const double s = seconds_of([&] { cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, n, n, n, 1.0f, a.data(), n, b.data(), n, 0.0f, c.data(), n); }, 3);
-  return 2.0 * n * n * n / s / 1e9;
+  static std::vector<float> a(static_cast<std::size_t>(n) * n, 1.0f), b(a), c(a);
+  const double flop = 2.0 * n * n * n;
+  const auto t0 = Clock::now();
+  double fastest = 1e30, total = 0;
+  int products = 0;
+  do {
+    const auto t = Clock::now();
+    cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, n, n, n, 1.0f, a.data(), n, b.data(), n, 0.0f, c.data(), n);
+    fastest = std::min(fastest, std::chrono::duration<double>(Clock::now() - t).count());
+    ++products;
+    total = std::chrono::duration<double>(Clock::now() - t0).count();
+  } while (total < seconds);
+  return {flop * products / total / 1e9, flop / fastest / 1e9};
 }
 
 // A random-weight DINOv2 checkpoint in HF layout (the timing does not depend on the values).
@@ -163,9 +181,10 @@ int main(int argc, char** argv) {
   std::printf("Frontier-Seg bench, %d threads%s\n\n", nt, quick ? " (quick)" : "");
   std::printf("| %-52s | %-26s | %-34s |\n|%s|%s|%s|\n", "what", "measured", "ratio", std::string(54, '-').c_str(),
               std::string(28, '-').c_str(), std::string(36, '-').c_str());
-  const double gf = sgemm_gflops();
-  row("sgemm 1536^3 (OpenBLAS): the roofline", fmt("%.1f GFLOP/s", gf), "1.00");
-  g_out["sgemm_gflops"] = gf;
+  const SgemmRate gf = sgemm_rate(quick ? 0.5 : 2.0);
+  row("sgemm 1536^3 (OpenBLAS): the roofline", fmt("%.0f GFLOP/s sustained", gf.sustained) + fmt(", %.0f best", gf.burst), "1.00");
+  g_out["sgemm_gflops"] = gf.sustained;
+  g_out["sgemm_gflops_burst"] = gf.burst;
 
   // DINOv2 forwards.
   const fs::path tmp = fs::temp_directory_path() / "fs_bench";
@@ -181,16 +200,25 @@ int main(int argc, char** argv) {
     for (int size : {518, 512}) {
       if (quick && size == 512) continue;
       cv::Mat img = test_frame(size);
-      // This machine's speed drifts by +-30 % over minutes (a shared host): the roofline for the
-      // ratio is an sgemm measured right before the forward, not the one of the first row.
-      const double gf_here = sgemm_gflops();
-      const double s = seconds_of([&] { model.extract(view_of(img, PixelFormat::BGR8)); }, quick ? 1 : 2);
+      // Forwards alternate with 1 s sgemm windows; the ratio compares the mean forward with the
+      // sustained sgemm rate of the windows around it (see sgemm_rate).
+      const int forwards = quick ? 1 : 3;
       const double flops = model.gemm_flops(size / 14, size / 14);
+      double fwd_total = 0, sg_total = 0, burst = 0;
+      for (int i = 0; i <= forwards; ++i) {
+        const SgemmRate r = sgemm_rate(1.0);
+        sg_total += r.sustained;
+        burst = std::max(burst, r.burst);
+        if (i < forwards) fwd_total += seconds_of([&] { model.extract(view_of(img, PixelFormat::BGR8)); }, 1);
+      }
+      const double s = fwd_total / forwards, gf_here = sg_total / (forwards + 1);
       const double roof = flops / (gf_here * 1e9);
       row(std::string("DINOv2 ") + v.name + " forward " + std::to_string(size) + "^2 (4 registers)", fmt("%.0f ms/frame", 1e3 * s),
-          fmt("%.2fx the roofline", s / roof) + fmt(" (%.0f GFLOP", flops / 1e9) + fmt(" at %.0f)", gf_here));
-      g_out["dinov2"][v.name][std::to_string(size)] = {{"ms", 1e3 * s}, {"gflop", flops / 1e9}, {"x_roofline", s / roof},
-                                                       {"sgemm_gflops", gf_here}};
+          fmt("%.2fx the roofline", s / roof) + fmt(" (%.0f GFLOP", flops / 1e9) + fmt(" at %.0f;", gf_here) +
+              fmt(" %.2fx at the best burst)", s * burst * 1e9 / flops));
+      g_out["dinov2"][v.name][std::to_string(size)] = {{"ms", 1e3 * s},          {"gflop", flops / 1e9},
+                                                       {"x_roofline", s / roof}, {"sgemm_gflops", gf_here},
+                                                       {"sgemm_gflops_burst", burst}, {"x_burst", s * burst * 1e9 / flops}};
     }
     fs::remove(path);
   }

@@ -19,7 +19,7 @@ namespace {
 
 constexpr int kHead = 64;         // head width of every DINOv2 size
 constexpr float kScale = 0.125f;  // 1 / sqrt(64): a power of two, so scaling q first is exact
-constexpr int kQueryBlock = 128;  // query rows per task: the score block (128 x T) stays in L2
+constexpr int kQueryBlock = 48;   // query rows per task (4 score tiles): the score block stays in L2
 constexpr int kKeyTile = 32;      // keys per AVX-512 score tile (two vectors)
 constexpr int kKeyChunk = 128;    // keys per P.V pass: that chunk of V (32 KB) stays in L1
 
