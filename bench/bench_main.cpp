@@ -205,6 +205,7 @@ int main(int argc, char** argv) {
       const int forwards = quick ? 1 : 3;
       const double flops = model.gemm_flops(size / 14, size / 14);
       double fwd_total = 0, sg_total = 0, burst = 0;
+      model.extract(view_of(img, PixelFormat::BGR8));  // steady state, as on a video: buffers allocated
       for (int i = 0; i <= forwards; ++i) {
         const SgemmRate r = sgemm_rate(1.0);
         sg_total += r.sustained;

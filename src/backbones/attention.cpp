@@ -67,9 +67,11 @@ void task_blas(int T, int rows, const float* q, const float* k, const float* v, 
 #if defined(__x86_64__)
 // GCC 12's AVX-512 headers seed reductions, roundscale and scalef with _mm512_undefined_ps(),
 // which -Wuninitialized reports at every inlined use (a known false positive).
+#if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wuninitialized"
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
 
 // S[r][0..31] = q_r . k_j for MR query rows and one 32-key tile; vmax[r] (16 lanes) tracks
 // each row's running maximum over the valid keys (masks m0/m1 drop the zero padding keys).
@@ -200,7 +202,9 @@ void task_avx512(int T, int rows, const float* q, const float* kt, const float* 
     pv_rows(rows, s + j0, ldp, v + static_cast<std::size_t>(j0) * kHead, std::min(kKeyChunk, T - j0), o, j0 == 0);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic pop
+#endif
 #endif
 
 }  // namespace
