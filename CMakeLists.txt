@@ -57,6 +57,7 @@ add_library(frontier_seg
   src/common/error.cpp
   src/common/threads.cpp
   src/common/stage_worker.cpp
+  src/common/memory.cpp
   src/io/atomic_file.cpp
   src/io/frame_source.cpp
   src/io/npy.cpp

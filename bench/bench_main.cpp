@@ -4,7 +4,6 @@
 // SLICO, k-means vs FAISS (and scikit-learn via bench/sklearn_kmeans.py when run by bench/run.sh),
 // the segment pipeline per stage, and peak RSS of a long vs a short run.
 #include <cblas.h>
-#include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -145,7 +144,10 @@ cv::Mat test_frame(int size) {
   return resize_square(m, size);
 }
 
-long peak_rss_kb_of(const std::vector<std::string>& argv) {
+// Runs `segment` and returns the peak RSS its run.json records (MiB), -1 when it failed. The
+// child's own wait4 ru_maxrss would include the resident pages this (large) process had when it
+// forked: exec keeps that high-water mark, which made 100 and 1000 frames read the same.
+double peak_rss_mib_of(const std::vector<std::string>& argv, const std::string& outdir) {
   pid_t pid = fork();
   if (pid == 0) {
     std::vector<char*> a;
@@ -158,9 +160,11 @@ long peak_rss_kb_of(const std::vector<std::string>& argv) {
     _exit(127);
   }
   int st = 0;
-  struct rusage ru{};
-  wait4(pid, &st, 0, &ru);
-  return WIFEXITED(st) && WEXITSTATUS(st) == 0 ? ru.ru_maxrss : -1;
+  waitpid(pid, &st, 0);
+  if (!WIFEXITED(st) || WEXITSTATUS(st) != 0) return -1;
+  std::ifstream in(outdir + "/run.json");
+  const nlohmann::json rj = nlohmann::json::parse(in, nullptr, false);
+  return rj.is_object() && rj.contains("peak_rss_mib") ? rj["peak_rss_mib"].get<double>() : -1;
 }
 
 }  // namespace
@@ -348,11 +352,11 @@ int main(int argc, char** argv) {
         if (on) argv_.insert(argv_.end(), {"--online", "--window", "10"});
         return argv_;
       };
-      const long a = peak_rss_kb_of(args((tmp / "rss100.txt").string(), (tmp / "rss100").string()));
-      const long b = peak_rss_kb_of(args((tmp / "rsslong.txt").string(), (tmp / "rsslong").string()));
+      const double a = peak_rss_mib_of(args((tmp / "rss100.txt").string(), (tmp / "rss100").string()), (tmp / "rss100").string());
+      const double b = peak_rss_mib_of(args((tmp / "rsslong.txt").string(), (tmp / "rsslong").string()), (tmp / "rsslong").string());
       row(std::string("peak RSS, segment") + (on ? " --online" : "") + " 100 vs " + std::to_string(longn) + " frames (color, 256^2)",
-          fmt("%.0f MB", a / 1024.0) + fmt(" vs %.0f MB", b / 1024.0), fmt("%.2fx (target <= 1.2x)", static_cast<double>(b) / a));
-      g_out[on ? "rss_kb_online" : "rss_kb"] = {{"100", a}, {std::to_string(longn), b}};
+          fmt("%.0f MiB", a) + fmt(" vs %.0f MiB", b), fmt("%.2fx (target <= 1.2x)", b / a));
+      g_out[on ? "rss_mib_online" : "rss_mib"] = {{"100", a}, {std::to_string(longn), b}};
     }
   }
   fs::remove(vits_path);

@@ -17,6 +17,7 @@
 #include "io/frame_source.hpp"
 #include "io/image_convert.hpp"
 #include "io/label_io.hpp"
+#include "common/memory.hpp"
 #include "io/run_json.hpp"
 #include "common/stage_worker.hpp"
 #include "viz/palette.hpp"
@@ -306,6 +307,7 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   run["timings_s"] = {{"decode", decode_s + t.decode}, {"superpixels", t.superpixels}, {"features", t.features},
                       {"pooling", t.pooling}, {"local_clustering", t.local_clustering},
                       {"global_clustering", t.global_clustering}, {"paint", t.paint}, {"total", total}};
+  if (const double mib = peak_rss_mib(); mib >= 0) run["peak_rss_mib"] = mib;
   run["clusters"] = online ? online->clusters() : seg.clusters();
   if (!online) run["cluster_sizes"] = seg.cluster_sizes();
   if (online) run["online"] = {{"decay", job.online_decay}, {"novelty", job.online_novelty}, {"initial_fraction", job.online_initial}, {"window", job.params.window}};

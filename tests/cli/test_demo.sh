@@ -8,6 +8,9 @@ for f in run.json metrics.json confusion.csv confusion.png labels/0000.png overl
 done
 miou=$(python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['temporal']['mIoU'])" "$out/metrics.json")
 python3 -c "import sys; sys.exit(0 if float(sys.argv[1]) > 60 else 1)" "$miou" && pass "demo mIoU $miou > 60" || fail "demo mIoU $miou too low"
+# run.json records the run's own peak memory (Linux VmHWM): a plausible size, not the test shell's.
+python3 -c "import json,sys; m=json.load(open(sys.argv[1]))['peak_rss_mib']; sys.exit(0 if 10 < m < 4096 else 1)" "$out/run.json" \
+  && pass "run.json peak_rss_mib plausible" || fail "run.json peak_rss_mib missing or implausible"
 # `report` redoes the evaluation recorded in metrics.json and rewrites the HTML.
 rm -f "$out/report.html"
 if "$FS" report "$out" > /dev/null; then pass "report ran"; else fail "report exit code $?"; fi
