@@ -315,7 +315,7 @@ TEST(VecMath, LayerNormRowMatchesDoubleReference) {
   EXPECT_LT(fst::nmse(x.data(), want.data(), static_cast<std::size_t>(n)), 1e-12);
 }
 
-// Multi-head attention (both kernels) against a naive double-precision softmax(QK^T/8)V.
+// Multi-head attention (every kernel set) against a naive double-precision softmax(QK^T/8)V.
 namespace {
 std::vector<float> naive_attention(int T, int D, const std::vector<float>& qkv) {
   std::vector<float> out(static_cast<std::size_t>(T) * D);
@@ -341,10 +341,12 @@ std::vector<float> naive_attention(int T, int D, const std::vector<float>& qkv) 
 }
 }  // namespace
 
-TEST(Attention, BothKernelsMatchNaive) {
+TEST(Attention, EveryKernelMatchesNaive) {
   std::vector<AttentionKernel> kernels = {AttentionKernel::Blas};
+  if (attention_avx2_available()) kernels.push_back(AttentionKernel::Avx2);
+  else std::cout << "(this CPU has no AVX2+FMA: that kernel set is not checked)\n";
   if (attention_avx512_available()) kernels.push_back(AttentionKernel::Avx512);
-  else std::cout << "(this CPU has no AVX-512: only the OpenBLAS kernel is checked)\n";
+  else std::cout << "(this CPU has no AVX-512: that kernel set is not checked)\n";
   AttentionWorkspace ws;  // reused across sizes, as the forward reuses it across layers
   // Token counts around the 32-key tiles, the 12/6-row tiles and the 128-query blocks; a large
   // spread of logits checks the max shift (a shift by the padding keys' 0 would underflow).
@@ -359,7 +361,7 @@ TEST(Attention, BothKernelsMatchNaive) {
           std::vector<float> got(want.size(), -1.0f);
           attention(T, D, qkv.data(), got.data(), ws, k);
           EXPECT_LT(fst::nmse(got.data(), want.data(), want.size()), 1e-10)
-              << "T " << T << " D " << D << " spread " << spread << (k == AttentionKernel::Blas ? " blas" : " avx512");
+              << "T " << T << " D " << D << " spread " << spread << " kernel " << static_cast<int>(k);
         }
       }
 }
@@ -376,7 +378,7 @@ TEST(Attention, LogitsFarBelowZeroDoNotUnderflow) {
     }
   const std::vector<float> want = naive_attention(T, D, qkv);
   AttentionWorkspace ws;
-  for (AttentionKernel k : {AttentionKernel::Blas, AttentionKernel::Auto}) {
+  for (AttentionKernel k : {AttentionKernel::Blas, AttentionKernel::Avx2, AttentionKernel::Avx512}) {
     std::vector<float> got(want.size());
     attention(T, D, qkv.data(), got.data(), ws, k);
     for (float v : got) ASSERT_TRUE(std::isfinite(v));

@@ -202,6 +202,139 @@ void task_avx512(int T, int rows, const float* q, const float* kt, const float* 
     pv_rows(rows, s + j0, ldp, v + static_cast<std::size_t>(j0) * kHead, std::min(kKeyChunk, T - j0), o, j0 == 0);
 }
 
+// The same task with AVX2 + FMA (16 vector registers of 8 floats): 6-query x 16-key score tiles
+// (each 32-key tile of the packed K in two halves), 6-query x 16-wide P.V tiles (the 64-wide head
+// in four quarters). No mask registers or vscalefps: padding keys are blended to -inf before the
+// max, and exp builds 2^n from the exponent bits after clamping the argument at -87.
+template <int MR>
+__attribute__((target("avx2,fma"), always_inline)) inline void score_tile8(const float* q, const float* kt, float* s, std::size_t lds,
+                                                                          float* vmax, __m256 valid0, __m256 valid1) {
+  __m256 a0[MR], a1[MR];
+  for (int r = 0; r < MR; ++r) a0[r] = a1[r] = _mm256_setzero_ps();
+  for (int c = 0; c < kHead; ++c) {
+    const __m256 b0 = _mm256_loadu_ps(kt + c * kKeyTile), b1 = _mm256_loadu_ps(kt + c * kKeyTile + 8);
+    for (int r = 0; r < MR; ++r) {
+      const __m256 x = _mm256_broadcast_ss(q + r * kHead + c);
+      a0[r] = _mm256_fmadd_ps(x, b0, a0[r]);
+      a1[r] = _mm256_fmadd_ps(x, b1, a1[r]);
+    }
+  }
+  const __m256 ninf = _mm256_set1_ps(-INFINITY);
+  for (int r = 0; r < MR; ++r) {
+    _mm256_storeu_ps(s + r * lds, a0[r]);
+    _mm256_storeu_ps(s + r * lds + 8, a1[r]);
+    __m256 m = _mm256_loadu_ps(vmax + 8 * r);
+    m = _mm256_max_ps(m, _mm256_blendv_ps(ninf, a0[r], valid0));
+    m = _mm256_max_ps(m, _mm256_blendv_ps(ninf, a1[r], valid1));
+    _mm256_storeu_ps(vmax + 8 * r, m);
+  }
+}
+
+template <int MR>
+__attribute__((target("avx2,fma"), always_inline)) inline void pv_tile8(const float* p, std::size_t ldp, const float* v, int nj, float* o,
+                                                                       bool first) {
+  __m256 acc[MR][2];
+  for (int r = 0; r < MR; ++r)
+    for (int x = 0; x < 2; ++x) acc[r][x] = first ? _mm256_setzero_ps() : _mm256_loadu_ps(o + r * kHead + 8 * x);
+  for (int j = 0; j < nj; ++j) {
+    const __m256 b0 = _mm256_loadu_ps(v + j * kHead), b1 = _mm256_loadu_ps(v + j * kHead + 8);
+    for (int r = 0; r < MR; ++r) {
+      const __m256 x = _mm256_broadcast_ss(p + r * ldp + j);
+      acc[r][0] = _mm256_fmadd_ps(x, b0, acc[r][0]);
+      acc[r][1] = _mm256_fmadd_ps(x, b1, acc[r][1]);
+    }
+  }
+  for (int r = 0; r < MR; ++r)
+    for (int x = 0; x < 2; ++x) _mm256_storeu_ps(o + r * kHead + 8 * x, acc[r][x]);
+}
+
+#define FS_ROW_TAIL6(n, TILE) \
+  switch (n) {                \
+    case 5: TILE(5); break;   \
+    case 4: TILE(4); break;   \
+    case 3: TILE(3); break;   \
+    case 2: TILE(2); break;   \
+    case 1: TILE(1); break;   \
+    default: break;           \
+  }
+
+__attribute__((target("avx2,fma"))) void score_rows8(int rows, const float* q, const float* kt, float* s, std::size_t lds, float* vmax,
+                                                     __m256 valid0, __m256 valid1) {
+  int r = 0;
+  for (; r + 6 <= rows; r += 6) score_tile8<6>(q + r * kHead, kt, s + r * lds, lds, vmax + 8 * r, valid0, valid1);
+#define FS_SCORE8(K) score_tile8<K>(q + r * kHead, kt, s + r * lds, lds, vmax + 8 * r, valid0, valid1)
+  FS_ROW_TAIL6(rows - r, FS_SCORE8)
+#undef FS_SCORE8
+}
+
+__attribute__((target("avx2,fma"))) void pv_rows8(int rows, const float* p, std::size_t ldp, const float* v, int nj, float* o, bool first) {
+  int r = 0;
+  for (; r + 6 <= rows; r += 6) pv_tile8<6>(p + r * ldp, ldp, v, nj, o + r * kHead, first);
+#define FS_PV8(K) pv_tile8<K>(p + r * ldp, ldp, v, nj, o + r * kHead, first)
+  FS_ROW_TAIL6(rows - r, FS_PV8)
+#undef FS_PV8
+}
+
+#undef FS_ROW_TAIL6
+
+__attribute__((target("avx2,fma"))) float exp_shifted_row8(float* x, int n, float m) {
+  const __m256 vm = _mm256_set1_ps(m), lo = _mm256_set1_ps(-87.0f), log2e = _mm256_set1_ps(1.44269504088896341f);
+  const __m256 ln2_hi = _mm256_set1_ps(0.693359375f), ln2_lo = _mm256_set1_ps(-2.12194440e-4f), one = _mm256_set1_ps(1.0f);
+  __m256 sum = _mm256_setzero_ps();
+  int j = 0;
+  for (; j + 8 <= n; j += 8) {
+    const __m256 d = _mm256_max_ps(_mm256_sub_ps(_mm256_loadu_ps(x + j), vm), lo);
+    const __m256 t = _mm256_round_ps(_mm256_mul_ps(d, log2e), _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+    const __m256 r = _mm256_fnmadd_ps(t, ln2_lo, _mm256_fnmadd_ps(t, ln2_hi, d));
+    __m256 p = _mm256_fmadd_ps(_mm256_set1_ps(1.9875691500e-4f), r, _mm256_set1_ps(1.3981999507e-3f));
+    p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(8.3334519073e-3f));
+    p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(4.1665795894e-2f));
+    p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(1.6666665459e-1f));
+    p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(5.0000001201e-1f));
+    p = _mm256_fmadd_ps(_mm256_mul_ps(p, r), r, _mm256_add_ps(r, one));
+    const __m256i bits = _mm256_slli_epi32(_mm256_add_epi32(_mm256_cvtps_epi32(t), _mm256_set1_epi32(127)), 23);
+    const __m256 e = _mm256_mul_ps(p, _mm256_castsi256_ps(bits));
+    _mm256_storeu_ps(x + j, e);
+    sum = _mm256_add_ps(sum, e);
+  }
+  float lanes[8];
+  _mm256_storeu_ps(lanes, sum);
+  double z = 0;
+  for (float l : lanes) z += l;
+  for (; j < n; ++j) z += (x[j] = std::exp(std::max(x[j] - m, -87.0f)));
+  return static_cast<float>(1.0 / z);
+}
+
+float max8(const float* v) {
+  float l[8];
+  std::memcpy(l, v, sizeof l);
+  return *std::max_element(l, l + 8);
+}
+
+__attribute__((target("avx2,fma"))) void task_avx2(int T, int rows, const float* q, const float* kt, const float* v, float* s, std::size_t ldp, float* vmax, float* inv,
+               float* o) {
+  const int tiles = (T + kKeyTile - 1) / kKeyTile, tail = T - (tiles - 1) * kKeyTile;
+  std::fill(vmax, vmax + 8 * rows, -INFINITY);
+  for (int b = 0; b < tiles; ++b)
+    for (int half = 0; half < 2; ++half) {
+      // Valid-key lanes of this 16-key half: all of them except in the last tile.
+      const int valid = b == tiles - 1 ? tail - 16 * half : 16;
+      if (valid <= 0) continue;
+      float m0[8], m1[8];
+      for (int l = 0; l < 8; ++l) {
+        m0[l] = l < valid ? -1.0f : 0.0f;  // blendv picks by the sign bit
+        m1[l] = l + 8 < valid ? -1.0f : 0.0f;
+      }
+      score_rows8(rows, q, kt + static_cast<std::size_t>(b) * kKeyTile * kHead + 16 * half, s + b * kKeyTile + 16 * half, ldp, vmax,
+                  _mm256_loadu_ps(m0), _mm256_loadu_ps(m1));
+    }
+  for (int r = 0; r < rows; ++r) inv[r] = exp_shifted_row8(s + static_cast<std::size_t>(r) * ldp, T, max8(vmax + 8 * r));
+  for (int quarter = 0; quarter < 4; ++quarter)
+    for (int j0 = 0; j0 < T; j0 += kKeyChunk)
+      pv_rows8(rows, s + j0, ldp, v + static_cast<std::size_t>(j0) * kHead + 16 * quarter, std::min(kKeyChunk, T - j0), o + 16 * quarter,
+               j0 == 0);
+}
+
 #if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic pop
 #endif
@@ -217,8 +350,18 @@ bool attention_avx512_available() {
 #endif
 }
 
+bool attention_avx2_available() {
+#if defined(__x86_64__)
+  return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+#else
+  return false;
+#endif
+}
+
 void attention(int T, int D, const float* qkv, float* out, AttentionWorkspace& ws, AttentionKernel kernel) {
-  const bool simd = kernel != AttentionKernel::Blas && attention_avx512_available();
+  const bool avx512 = (kernel == AttentionKernel::Auto || kernel == AttentionKernel::Avx512) && attention_avx512_available();
+  const bool avx2 = !avx512 && (kernel == AttentionKernel::Auto || kernel == AttentionKernel::Avx2) && attention_avx2_available();
+  const bool simd = avx512 || avx2;
   const int heads = D / kHead;
   const int keys = simd ? (T + kKeyTile - 1) / kKeyTile * kKeyTile : T;  // padded to whole tiles
   const std::size_t kh = static_cast<std::size_t>(keys) * kHead, vh = static_cast<std::size_t>(T) * kHead;
@@ -245,8 +388,10 @@ void attention(int T, int D, const float* qkv, float* out, AttentionWorkspace& w
       const float* k = ws.k.data() + kh * h;
       const float* v = ws.v.data() + vh * h;
 #if defined(__x86_64__)
-      if (simd)
+      if (avx512)
         task_avx512(T, rows, q, k, v, s, static_cast<std::size_t>(keys), vmax, inv, o);
+      else if (avx2)
+        task_avx2(T, rows, q, k, v, s, static_cast<std::size_t>(keys), vmax, inv, o);
       else
 #endif
         task_blas(T, rows, q, k, v, s, inv, o);

@@ -11,12 +11,14 @@ struct AttentionWorkspace {
   std::vector<float> k, v, scratch;
 };
 
-/// Which implementation `attention` runs: Auto (and Avx512) take the AVX-512 kernels where the
-/// CPU has them (x86-64 with AVX-512F), else the portable path over OpenBLAS; Blas forces that.
-enum class AttentionKernel { Auto, Blas, Avx512 };
+/// Which implementation `attention` runs. Auto takes the AVX-512 kernels where the CPU has them,
+/// else the AVX2+FMA kernels, else the portable path over OpenBLAS. Avx512 / Avx2 ask for one
+/// kernel set (the OpenBLAS path where the CPU lacks it); Blas forces the portable path.
+enum class AttentionKernel { Auto, Blas, Avx2, Avx512 };
 
-/// True when the AVX-512 kernels can run on this CPU.
+/// True when the AVX-512 (AVX-512F) / AVX2 (AVX2 + FMA) kernels can run on this CPU.
 bool attention_avx512_available();
+bool attention_avx2_available();
 
 /// out (T x D) = softmax(Q K^T / 8) V per head, heads = D / 64 in 64-wide column blocks.
 /// qkv: T x 3D projections (q | k | v, row-major). Each head's K and V are copied out once per
