@@ -20,12 +20,11 @@ namespace {
 constexpr int kHead = 64;         // head width of every DINOv2 size
 constexpr float kScale = 0.125f;  // 1 / sqrt(64): a power of two, so scaling q first is exact
 constexpr int kQueryBlock = 48;   // query rows per task (4 score tiles): the score block stays in L2
-constexpr int kKeyTile = 32;      // keys per AVX-512 score tile (two vectors)
+constexpr int kKeyTile = 32;      // keys per packed K tile: one AVX-512 score tile, two AVX2 ones
 constexpr int kKeyChunk = 128;    // keys per P.V pass: that chunk of V (32 KB) stays in L1
 
-// Copies head h's keys and values out of qkv. Values go to [T][64]; keys to
-// [T][64] as well (BLAS path) or, blocked for the AVX-512 score tile, to [T/32][64][32] with
-// the keys past T zero.
+// Copies head h's keys and values out of qkv. Values go to [T][64]; keys to [T][64] as well
+// (BLAS path) or, blocked for the SIMD score tiles, to [T/32][64][32] with the keys past T zero.
 void pack_head(int T, int D, const float* qkv, int h, bool blocked_keys, float* k, float* v) {
   const std::size_t ld = 3 * static_cast<std::size_t>(D);
   for (int j = 0; j < T; ++j)
