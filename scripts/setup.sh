@@ -7,7 +7,7 @@ pkgs=(build-essential cmake pkg-config
       libopenblas-dev libopenblas-openmp-dev libfaiss-dev libeigen3-dev
       nlohmann-json3-dev libcli11-dev
       libgtest-dev libgmock-dev libbenchmark-dev
-      clang libclang-rt-14-dev
+      clang libclang-rt-14-dev libomp-dev   # the libFuzzer build: clang, its fuzzer runtime, its OpenMP
       python3 chromium)   # the CLI tests' JSON checks; the headless render of report.html
 if [[ "${1:-}" == "--dev" ]]; then
   pkgs+=(python3-numpy python3-torch python3-torchvision python3-sklearn)
