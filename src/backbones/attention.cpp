@@ -119,8 +119,8 @@ __attribute__((target("avx512f"), always_inline)) inline void pv_tile(const floa
     for (int x = 0; x < 4; ++x) _mm512_storeu_ps(o + r * kHead + 16 * x, acc[r][x]);
 }
 
-// Row counts are compile-time in the tiles (accumulators stay in registers); the 12-row score
-// tile and 6-row P.V tile use 24 of the 32 vector registers, remainders get their own size.
+// Row counts are compile-time in the tiles (accumulators stay in registers): full tiles of 12 or 6
+// rows, then one tile of the remaining rows, sized by this switch (AVX-512 and AVX2 alike).
 #define FS_ROW_TAIL(n, TILE)                                                                                 \
   switch (n) {                                                                                             \
     case 11: TILE(11); break;                                                                              \
@@ -154,25 +154,20 @@ __attribute__((target("avx512f"))) void pv_rows(int rows, const float* p, std::s
 #undef FS_PV
 }
 
-#undef FS_ROW_TAIL
-
 // x[j] <- exp(x[j] - m) over n values; returns 1 / sum. exp as Cephes expf (Cody-Waite
 // reduction, degree-6 polynomial) with the 2^n scaling by vscalefps, which also flushes
 // arguments far below the maximum to 0 without a clamp.
 __attribute__((target("avx512f"))) float exp_shifted_row(float* x, int n, float m) {
-  const __m512 vm = _mm512_set1_ps(m), log2e = _mm512_set1_ps(1.44269504088896341f);
-  const __m512 ln2_hi = _mm512_set1_ps(0.693359375f), ln2_lo = _mm512_set1_ps(-2.12194440e-4f), one = _mm512_set1_ps(1.0f);
+  using namespace cephes_exp;
+  const __m512 vm = _mm512_set1_ps(m), one = _mm512_set1_ps(1.0f);
   __m512 sum = _mm512_setzero_ps();
   for (int j = 0; j < n; j += 16) {
     const __mmask16 k = n - j >= 16 ? static_cast<__mmask16>(0xFFFF) : static_cast<__mmask16>((1u << (n - j)) - 1);
     const __m512 d = _mm512_sub_ps(_mm512_maskz_loadu_ps(k, x + j), vm);
-    const __m512 t = _mm512_roundscale_ps(_mm512_mul_ps(d, log2e), _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
-    const __m512 r = _mm512_fnmadd_ps(t, ln2_lo, _mm512_fnmadd_ps(t, ln2_hi, d));
-    __m512 p = _mm512_fmadd_ps(_mm512_set1_ps(1.9875691500e-4f), r, _mm512_set1_ps(1.3981999507e-3f));
-    p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(8.3334519073e-3f));
-    p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(4.1665795894e-2f));
-    p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(1.6666665459e-1f));
-    p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(5.0000001201e-1f));
+    const __m512 t = _mm512_roundscale_ps(_mm512_mul_ps(d, _mm512_set1_ps(kLog2e)), _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+    const __m512 r = _mm512_fnmadd_ps(t, _mm512_set1_ps(kLn2Lo), _mm512_fnmadd_ps(t, _mm512_set1_ps(kLn2Hi), d));
+    __m512 p = _mm512_set1_ps(kP[0]);
+    for (int i = 1; i < 6; ++i) p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(kP[i]));
     p = _mm512_fmadd_ps(_mm512_mul_ps(p, r), r, _mm512_add_ps(r, one));
     const __m512 e = _mm512_scalef_ps(p, t);
     _mm512_mask_storeu_ps(x + j, k, e);
@@ -247,22 +242,12 @@ __attribute__((target("avx2,fma"), always_inline)) inline void pv_tile8(const fl
     for (int x = 0; x < 2; ++x) _mm256_storeu_ps(o + r * kHead + 8 * x, acc[r][x]);
 }
 
-#define FS_ROW_TAIL6(n, TILE) \
-  switch (n) {                \
-    case 5: TILE(5); break;   \
-    case 4: TILE(4); break;   \
-    case 3: TILE(3); break;   \
-    case 2: TILE(2); break;   \
-    case 1: TILE(1); break;   \
-    default: break;           \
-  }
-
 __attribute__((target("avx2,fma"))) void score_rows8(int rows, const float* q, const float* kt, float* s, std::size_t lds, float* vmax,
                                                      __m256 valid0, __m256 valid1) {
   int r = 0;
   for (; r + 6 <= rows; r += 6) score_tile8<6>(q + r * kHead, kt, s + r * lds, lds, vmax + 8 * r, valid0, valid1);
 #define FS_SCORE8(K) score_tile8<K>(q + r * kHead, kt, s + r * lds, lds, vmax + 8 * r, valid0, valid1)
-  FS_ROW_TAIL6(rows - r, FS_SCORE8)
+  FS_ROW_TAIL(rows - r, FS_SCORE8)
 #undef FS_SCORE8
 }
 
@@ -270,26 +255,23 @@ __attribute__((target("avx2,fma"))) void pv_rows8(int rows, const float* p, std:
   int r = 0;
   for (; r + 6 <= rows; r += 6) pv_tile8<6>(p + r * ldp, ldp, v, nj, o + r * kHead, first);
 #define FS_PV8(K) pv_tile8<K>(p + r * ldp, ldp, v, nj, o + r * kHead, first)
-  FS_ROW_TAIL6(rows - r, FS_PV8)
+  FS_ROW_TAIL(rows - r, FS_PV8)
 #undef FS_PV8
 }
 
-#undef FS_ROW_TAIL6
+#undef FS_ROW_TAIL
 
 __attribute__((target("avx2,fma"))) float exp_shifted_row8(float* x, int n, float m) {
-  const __m256 vm = _mm256_set1_ps(m), lo = _mm256_set1_ps(-87.0f), log2e = _mm256_set1_ps(1.44269504088896341f);
-  const __m256 ln2_hi = _mm256_set1_ps(0.693359375f), ln2_lo = _mm256_set1_ps(-2.12194440e-4f), one = _mm256_set1_ps(1.0f);
+  using namespace cephes_exp;
+  const __m256 vm = _mm256_set1_ps(m), lo = _mm256_set1_ps(-87.0f), one = _mm256_set1_ps(1.0f);
   __m256 sum = _mm256_setzero_ps();
   int j = 0;
   for (; j + 8 <= n; j += 8) {
     const __m256 d = _mm256_max_ps(_mm256_sub_ps(_mm256_loadu_ps(x + j), vm), lo);
-    const __m256 t = _mm256_round_ps(_mm256_mul_ps(d, log2e), _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
-    const __m256 r = _mm256_fnmadd_ps(t, ln2_lo, _mm256_fnmadd_ps(t, ln2_hi, d));
-    __m256 p = _mm256_fmadd_ps(_mm256_set1_ps(1.9875691500e-4f), r, _mm256_set1_ps(1.3981999507e-3f));
-    p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(8.3334519073e-3f));
-    p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(4.1665795894e-2f));
-    p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(1.6666665459e-1f));
-    p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(5.0000001201e-1f));
+    const __m256 t = _mm256_round_ps(_mm256_mul_ps(d, _mm256_set1_ps(kLog2e)), _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+    const __m256 r = _mm256_fnmadd_ps(t, _mm256_set1_ps(kLn2Lo), _mm256_fnmadd_ps(t, _mm256_set1_ps(kLn2Hi), d));
+    __m256 p = _mm256_set1_ps(kP[0]);
+    for (int i = 1; i < 6; ++i) p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(kP[i]));
     p = _mm256_fmadd_ps(_mm256_mul_ps(p, r), r, _mm256_add_ps(r, one));
     const __m256i bits = _mm256_slli_epi32(_mm256_add_epi32(_mm256_cvtps_epi32(t), _mm256_set1_epi32(127)), 23);
     const __m256 e = _mm256_mul_ps(p, _mm256_castsi256_ps(bits));
@@ -313,19 +295,17 @@ float max8(const float* v) {
 __attribute__((target("avx2,fma"))) void task_avx2(int T, int rows, const float* q, const float* kt, const float* v, float* s, std::size_t ldp, float* vmax, float* inv,
                float* o) {
   const int tiles = (T + kKeyTile - 1) / kKeyTile, tail = T - (tiles - 1) * kKeyTile;
+  // Lane masks (sign bit set = valid key) of the four 8-key quarters of the last tile.
+  float last[kKeyTile];
+  for (int l = 0; l < kKeyTile; ++l) last[l] = l < tail ? -1.0f : 0.0f;
+  const __m256 all = _mm256_set1_ps(-1.0f);
   std::fill(vmax, vmax + 8 * rows, -INFINITY);
   for (int b = 0; b < tiles; ++b)
     for (int half = 0; half < 2; ++half) {
-      // Valid-key lanes of this 16-key half: all of them except in the last tile.
-      const int valid = b == tiles - 1 ? tail - 16 * half : 16;
-      if (valid <= 0) continue;
-      float m0[8], m1[8];
-      for (int l = 0; l < 8; ++l) {
-        m0[l] = l < valid ? -1.0f : 0.0f;  // blendv picks by the sign bit
-        m1[l] = l + 8 < valid ? -1.0f : 0.0f;
-      }
+      const bool is_last = b == tiles - 1;
+      if (is_last && 16 * half >= tail) continue;  // only padding keys
       score_rows8(rows, q, kt + static_cast<std::size_t>(b) * kKeyTile * kHead + 16 * half, s + b * kKeyTile + 16 * half, ldp, vmax,
-                  _mm256_loadu_ps(m0), _mm256_loadu_ps(m1));
+                  is_last ? _mm256_loadu_ps(last + 16 * half) : all, is_last ? _mm256_loadu_ps(last + 16 * half + 8) : all);
     }
   for (int r = 0; r < rows; ++r) inv[r] = exp_shifted_row8(s + static_cast<std::size_t>(r) * ldp, T, max8(vmax + 8 * r));
   for (int quarter = 0; quarter < 4; ++quarter)

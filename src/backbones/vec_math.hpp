@@ -6,6 +6,14 @@
 
 namespace frontier_seg {
 
+/// Cephes expf, shared by the loops here and the SIMD exps of attention.cpp:
+/// exp(x) = 2^n exp(r), n = round(x log2 e), r = x - n ln 2 (ln 2 split into hi + lo, Cody-Waite),
+/// exp(r) = 1 + r + r^2 P(r) with P of degree 5 (coefficients from the highest power down).
+namespace cephes_exp {
+constexpr float kLog2e = 1.44269504088896341f, kLn2Hi = 0.693359375f, kLn2Lo = -2.12194440e-4f;
+constexpr float kP[6] = {1.9875691500e-4f, 1.3981999507e-3f, 8.3334519073e-3f, 4.1665795894e-2f, 1.6666665459e-1f, 5.0000001201e-1f};
+}  // namespace cephes_exp
+
 /// Row-wise softmax numerators, in place: for each of `rows` rows of `n` floats (row stride ld),
 /// x[j] <- exp(x[j] - max_j x) and inv_sum[r] = 1 / sum_j of the new values. The caller applies
 /// inv_sum to the (narrower) product with V instead of to the score row.
