@@ -36,6 +36,10 @@ class Backbone {
   virtual int min_input_size() const = 0;
   /// Features of an RGB8 image of any size >= min_input_size().
   virtual FeatureMap extract(const ImageView& rgb) = 0;
+  /// Whether the pipeline, left to choose (PipelineParams::overlap_stages = -1), runs a frame's
+  /// SLICO on a helper core beside extract(). False for a forward that is long next to SLICO and
+  /// uses every core well (a ViT).
+  virtual bool overlaps_superpixels() const { return true; }
 };
 
 struct BackboneOptions {

@@ -57,8 +57,9 @@ struct PipelineParams {
   int threads = 0;           ///< threads for BLAS, OpenMP and OpenCV; 0 = all cores
   /// Run a frame's SLICO on a helper thread (one core) while the backbone computes the same
   /// frame's features on the other threads. Both stages scale poorly over cores, so on 2 cores
-  /// this is ~1.4x the throughput when they take similar time. -1 = by backbone: on for color and
-  /// mobilenetv2, off for dinov2 (whose forward is 20x SLICO and wants every core); 0 off; 1 on.
+  /// this is ~1.4x the throughput when they take similar time. -1 = by backbone
+  /// (Backbone::overlaps_superpixels: on for color and mobilenetv2, off for dinov2, whose forward
+  /// is 20x SLICO and wants every core); 0 off; 1 on.
   /// Needs >= 2 threads. Labels do not change for backbones whose output is independent of the
   /// thread count (color, mobilenetv2).
   int overlap_stages = -1;

@@ -21,6 +21,7 @@ class DinoV2 : public Backbone {
   int dim() const override { return D_; }
   int min_input_size() const override { return kPatch; }
   FeatureMap extract(const ImageView& rgb) override;
+  bool overlaps_superpixels() const override { return false; }  // ~20x SLICO, scales over cores
 
   static constexpr int kPatch = 14;
   int depth() const { return static_cast<int>(layers_.size()); }

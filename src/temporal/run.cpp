@@ -9,6 +9,8 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "common/memory.hpp"
+#include "common/stage_worker.hpp"
 #include "common/threads.hpp"
 #include "frontier_seg/error.hpp"
 #include "frontier_seg/online.hpp"
@@ -17,9 +19,7 @@
 #include "io/frame_source.hpp"
 #include "io/image_convert.hpp"
 #include "io/label_io.hpp"
-#include "common/memory.hpp"
 #include "io/run_json.hpp"
-#include "common/stage_worker.hpp"
 #include "viz/palette.hpp"
 
 namespace fs = std::filesystem;

@@ -201,7 +201,7 @@ struct Segmenter::Impl {
       t.features += since(ts);
     };
     const int threads = current_threads();
-    const bool overlap = threads >= 2 && (p.overlap_stages == 1 || (p.overlap_stages < 0 && bb.name() != "dinov2"));
+    const bool overlap = threads >= 2 && (p.overlap_stages == 1 || (p.overlap_stages < 0 && bb.overlaps_superpixels()));
     // The pixel-to-grid pooling weights depend only on the superpixels and the feature grid, which
     // is the same for every frame of a run: with the grid of the previous frame they are computed
     // beside the backbone too (and recomputed below should this frame's grid differ).
