@@ -28,6 +28,7 @@ find_package(OpenMP REQUIRED)
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs videoio ximgproc)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 REQUIRED)
+find_package(PNG REQUIRED)
 find_package(PkgConfig REQUIRED)
 # OpenBLAS built on OpenMP shares libgomp's thread pool with our own parallel loops. The default
 # pthread build keeps its own threads, which fight libgomp's spinning workers for the cores and
@@ -62,6 +63,7 @@ add_library(frontier_seg
   src/io/frame_source.cpp
   src/io/npy.cpp
   src/io/label_io.cpp
+  src/io/indexed_png.cpp
   src/superpixels/slic.cpp
   src/superpixels/fast_slico.cpp
   src/backbones/backbone.cpp
@@ -100,7 +102,7 @@ if(FRONTIER_SEG_NATIVE)
 endif()
 # The public headers (include/frontier_seg) use no third-party types, so every dependency is
 # private; targets inside this tree that use the private src/ headers link OpenCV themselves.
-target_link_libraries(frontier_seg PRIVATE ${OpenCV_LIBS} OpenMP::OpenMP_CXX $<BUILD_INTERFACE:fs_blas> nlohmann_json::nlohmann_json)
+target_link_libraries(frontier_seg PRIVATE ${OpenCV_LIBS} PNG::PNG OpenMP::OpenMP_CXX $<BUILD_INTERFACE:fs_blas> nlohmann_json::nlohmann_json)
 target_include_directories(frontier_seg SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 set_target_properties(frontier_seg PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION 0)
 add_library(frontier_seg::frontier_seg ALIAS frontier_seg)

@@ -3,7 +3,7 @@
 # Usage: sudo bash scripts/setup.sh [--dev]   (--dev adds the PyTorch/sklearn references used by scripts/ and bench/)
 set -euo pipefail
 pkgs=(build-essential cmake pkg-config
-      libopencv-dev libopencv-contrib-dev
+      libopencv-dev libopencv-contrib-dev libpng-dev
       libopenblas-dev libopenblas-openmp-dev libfaiss-dev libeigen3-dev
       nlohmann-json3-dev libcli11-dev
       libgtest-dev libgmock-dev libbenchmark-dev

@@ -46,6 +46,28 @@ TEST(FrameSource, FolderInNaturalOrderSkippingNonImages) {
   EXPECT_EQ(src->size_hint(), 3u);
 }
 
+TEST(FrameSource, FolderOfFrameFoldersTakesTheRgbImages) {
+  // YCOR's layout: iidNNNNNN/{rgb.jpg,labels.png}; every stem is "rgb".
+  fst::TempDir t;
+  for (int i : {12, 3, 0}) {
+    char d[32];
+    std::snprintf(d, sizeof d, "in/iid%06d/", i);
+    write_png(t / (std::string(d) + "rgb.png"), 8, 8, i);
+    write_png(t / (std::string(d) + "labels.png"), 8, 8, 200);
+  }
+  write_png(t / "in/more/f10.png", 8, 8, 10);  // a sub-folder without rgb.*: all its images
+  write_png(t / "in/more/f9.png", 8, 8, 9);
+  auto src = FrameSource::open(t / "in");
+  const auto refs = drain(*src);
+  ASSERT_EQ(refs.size(), 5u);
+  EXPECT_EQ(refs[0].name, "iid000000_rgb");
+  EXPECT_EQ(refs[1].name, "iid000003_rgb");
+  EXPECT_EQ(refs[2].name, "iid000012_rgb");
+  EXPECT_EQ(refs[3].name, "f9");
+  EXPECT_EQ(refs[4].name, "f10");
+  for (const auto& r : refs) EXPECT_EQ(r.input.find("labels"), std::string::npos) << r.input;
+}
+
 TEST(FrameSource, ListFileRelativePathsStrideAndCollidingStems) {
   fst::TempDir t;
   write_png(t / "data/a/rgb.jpg", 8, 8, 1);

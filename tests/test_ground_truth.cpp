@@ -1,5 +1,8 @@
 #include <gtest/gtest.h>
 
+#include <png.h>
+
+#include <cstdio>
 #include <fstream>
 #include <opencv2/imgcodecs.hpp>
 
@@ -113,4 +116,89 @@ TEST(GroundTruth, GtDirMatchesByStem) {
   EXPECT_EQ(find_ground_truth(GtFormat::Ids, "/any/where/frame_7.jpg", "frame_7", t / "gt"), t / "gt/sub/frame_7.png");
   EXPECT_EQ(find_ground_truth(GtFormat::Ids, "/v.mp4#7", "frame_7", t / "gt"), t / "gt/sub/frame_7.png");
   EXPECT_EQ(find_ground_truth(GtFormat::Ids, "/any/x.jpg", "x", t / "gt"), "");
+}
+
+namespace {
+// A 4-bit palette-indexed PNG written by libpng itself (as YCOR's are): indices, not colours, are ids.
+void write_palette_png4(const std::string& path, int w, int h, const std::vector<std::uint8_t>& idx) {
+  FILE* f = std::fopen(path.c_str(), "wb");
+  ASSERT_NE(f, nullptr);
+  png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, nullptr, nullptr, nullptr);
+  png_infop info = png_create_info_struct(png);
+  png_init_io(png, f);
+  png_set_IHDR(png, info, static_cast<png_uint_32>(w), static_cast<png_uint_32>(h), 4, PNG_COLOR_TYPE_PALETTE,
+               PNG_INTERLACE_NONE, PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
+  // Palette colours deliberately unlike the ontology's (white for 0): a colour-based reader would fail.
+  png_color pal[16];
+  for (int i = 0; i < 16; ++i) pal[i] = {static_cast<png_byte>(255 - i), static_cast<png_byte>(i * 9), 7};
+  png_set_PLTE(png, info, pal, 16);
+  png_write_info(png, info);
+  png_set_packing(png);
+  for (int y = 0; y < h; ++y) png_write_row(png, const_cast<png_bytep>(idx.data() + static_cast<std::size_t>(y) * w));
+  png_write_end(png, nullptr);
+  png_destroy_write_struct(&png, &info);
+  std::fclose(f);
+}
+}  // namespace
+
+TEST(GroundTruth, YcorPaletteIndicesAreClassIds) {
+  fst::TempDir t;
+  fs::create_directories(t / "ycor/yamaha_v0/train/iid000007");
+  std::ofstream(t / "ycor/classes.txt") << "0 void 0 0 0\n1 smooth_trail 210 180 140\n2 grass 124 252 0\n"
+                                           "7 high_vegetation 0 100 0\n8 sky 135 206 235\n";
+  const std::string frame = t / "ycor/yamaha_v0/train/iid000007/rgb.jpg";
+  cv::imwrite(frame, cv::Mat(6, 5, CV_8UC3, cv::Scalar(1, 2, 3)));
+  std::vector<std::uint8_t> idx(5 * 6);
+  for (std::size_t i = 0; i < idx.size(); ++i) idx[i] = std::vector<std::uint8_t>{0, 1, 2, 7, 8}[i % 5];
+  const std::string lab = t / "ycor/yamaha_v0/train/iid000007/labels.png";
+  write_palette_png4(lab, 5, 6, idx);
+  EXPECT_EQ(detect_gt_format(frame), GtFormat::Ycor);
+  EXPECT_EQ(find_ground_truth(GtFormat::Ycor, frame, "iid000007_rgb", ""), lab);
+  EXPECT_EQ(find_ground_truth(GtFormat::Auto, frame, "iid000007_rgb", ""), lab);
+  GroundTruth gt(GtFormat::Ycor, "", -1, lab);  // classes.txt found above the frame folders
+  ASSERT_EQ(gt.class_names().size(), 4u);
+  EXPECT_EQ(gt.class_names()[3], "sky");
+  int w = 0, h = 0;
+  const std::vector<std::int32_t> g = gt.read(lab, w, h);
+  EXPECT_EQ(w, 5);
+  EXPECT_EQ(h, 6);
+  for (std::size_t i = 0; i < g.size(); ++i) EXPECT_EQ(g[i], (std::vector<std::int32_t>{-1, 0, 1, 2, 3}[i % 5])) << i;
+  // An index the ontology lacks names the file, the id and the pixel.
+  idx[13] = 5;
+  write_palette_png4(lab, 5, 6, idx);
+  try {
+    gt.read(lab, w, h);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_EQ(e.file(), lab);
+    EXPECT_NE(e.problem().find("unknown class id 5 at x=3 y=2"), std::string::npos) << e.what();
+  }
+  // A colour image is refused, not read as ids.
+  cv::imwrite(lab, cv::Mat(6, 5, CV_8UC3, cv::Scalar(0, 100, 0)));
+  EXPECT_THROW(gt.read(lab, w, h), Error);
+  std::ofstream(lab, std::ios::trunc) << "\x89PNG\r\n\x1a\n truncated";
+  EXPECT_THROW(gt.read(lab, w, h), Error);
+}
+
+TEST(GroundTruth, YcorRealFile) {
+  FS_REQUIRE_SHARED("data/ycor-train/yamaha_v0/train/iid000000/rgb.jpg");
+  EXPECT_EQ(detect_gt_format(shared_path), GtFormat::Ycor);
+  const std::string lab = find_ground_truth(GtFormat::Auto, shared_path, "", "");
+  GroundTruth gt(GtFormat::Ycor, "", -1, lab);
+  ASSERT_EQ(gt.class_names().size(), 8u);
+  EXPECT_EQ(gt.class_names()[0], "smooth_trail");
+  int w = 0, h = 0;
+  const std::vector<std::int32_t> g = gt.read(lab, w, h);
+  ASSERT_EQ(w, 1024);
+  ASSERT_EQ(h, 544);
+  // Counts of this frame's palette indices (decoded independently with Python's zlib): 0 void
+  // 5725, 1 smooth_trail 218051, 2 traversable_grass 74999, 7 high_vegetation 258281.
+  std::vector<std::size_t> count(8, 0);
+  std::size_t voids = 0;
+  for (auto c : g) c < 0 ? ++voids : ++count[static_cast<std::size_t>(c)];
+  EXPECT_EQ(voids, 5725u);
+  EXPECT_EQ(count[0], 218051u);
+  EXPECT_EQ(count[1], 74999u);
+  EXPECT_EQ(count[6], 258281u);
+  EXPECT_EQ(count[2] + count[3] + count[4] + count[5] + count[7], 0u);
 }

@@ -175,11 +175,11 @@ int main(int argc, char** argv) {
   add_pipeline_options(c_stream, st);
 
   EvalJob ev;
-  std::string ev_format = "camvid", ev_mode = "both", ev_matching = "majority";
+  std::string ev_format = "auto", ev_mode = "both", ev_matching = "majority";
   auto* c_eval = app.add_subcommand("eval", "score a segment output against ground truth");
   c_eval->add_option("--pred", ev.pred_dir, "output folder of 'frontier-seg segment'")->required();
   c_eval->add_option("--gt", ev.gt_dir, "folder of annotations matched by file stem");
-  c_eval->add_option("--format", ev_format, "camvid | rugd | rellis | ids | color")->capture_default_str();
+  c_eval->add_option("--format", ev_format, "auto | camvid | rugd | rellis | ycor | ids | color (auto: from the frame paths; camvid with --gt)")->capture_default_str();
   c_eval->add_option("--colormap", ev.colormap, "'id name R G B' file");
   c_eval->add_option("--void", ev.void_id, "void id for --format ids/color")->capture_default_str();
   c_eval->add_option("--mode", ev_mode, "temporal | zeroshot | both")->capture_default_str();

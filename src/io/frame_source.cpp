@@ -232,9 +232,29 @@ std::unique_ptr<FrameSource> FrameSource::open(const std::string& input, int str
       if (ec) throw Error(ErrorKind::Input, input, "cannot list folder: " + ec.message());
       if (it->is_regular_file(ec) && is_image_path(it->path().string())) paths.push_back(it->path().string());
     }
-    if (paths.empty()) throw Error(ErrorKind::Input, input, "folder holds no images (.png, .jpg, .jpeg, .bmp)");
-    std::sort(paths.begin(), paths.end(), [](const std::string& a, const std::string& b) {
-      return natural_less(fs::path(a).filename().string(), fs::path(b).filename().string());
+    bool nested = false;
+    if (paths.empty()) {
+      // One folder per frame (YCOR: iidNNNNNN/{rgb.jpg,labels.png}): the frames are the images of
+      // the sub-folders; where a folder holds an `rgb.*` image, only that one (the rest are labels).
+      nested = true;
+      std::map<std::string, std::vector<std::string>> by_dir;
+      for (fs::recursive_directory_iterator r(input, fs::directory_options::skip_permission_denied, ec), rend; !ec && r != rend;
+           r.increment(ec))
+        if (r->is_regular_file(ec) && is_image_path(r->path().string()))
+          by_dir[r->path().parent_path().string()].push_back(r->path().string());
+      for (auto& kv : by_dir) {
+        std::vector<std::string> rgb;
+        for (const auto& f : kv.second)
+          if (lower(fs::path(f).stem().string()) == "rgb") rgb.push_back(f);
+        const auto& take = rgb.empty() ? kv.second : rgb;
+        paths.insert(paths.end(), take.begin(), take.end());
+      }
+    }
+    if (paths.empty()) throw Error(ErrorKind::Input, input, "folder holds no images (.png, .jpg, .jpeg, .bmp), nor do its sub-folders");
+    const fs::path base(input);
+    std::sort(paths.begin(), paths.end(), [&](const std::string& a, const std::string& b) {
+      if (!nested) return natural_less(fs::path(a).filename().string(), fs::path(b).filename().string());
+      return natural_less(fs::path(a).lexically_relative(base).string(), fs::path(b).lexically_relative(base).string());
     });
     return std::make_unique<FileListSource>(std::move(paths), stride);
   }

@@ -106,12 +106,22 @@ EvalResult run_eval(const EvalJob& job) {
     if (!fs::is_directory(job.gt_dir, ec)) throw Error(ErrorKind::Input, job.gt_dir, "--gt is not a folder");
   }
   EvalResult res;
+  // One layout for the whole output: the first frame whose annotation a known layout finds.
+  GtFormat format = job.format;
+  if (format == GtFormat::Auto && !job.gt_dir.empty()) format = GtFormat::CamVid;
+  if (format == GtFormat::Auto) {
+    for (const auto& f : frames)
+      if ((format = detect_gt_format(f.input)) != GtFormat::Auto) break;
+    if (format == GtFormat::Auto)
+      throw Error(ErrorKind::Input, job.pred_dir,
+                  "no frame's annotation found in a known layout (CamVid, YCOR, RUGD, RELLIS-3D); pass --gt DIR and --format");
+  }
   std::unique_ptr<GroundTruth> gt;
   std::unique_ptr<Evaluator> ev;
   std::vector<ReportFrame> evaluated;
   for (const auto& f : frames) {
     const std::string name = fs::path(f.labels).stem().string();
-    const std::string gpath = find_ground_truth(job.format, f.input, name, job.gt_dir);
+    const std::string gpath = find_ground_truth(format, f.input, name, job.gt_dir);
     if (gpath.empty()) {
       if (!job.allow_missing)
         throw Error(ErrorKind::Input, f.input, "no ground truth found for this frame" +
@@ -121,7 +131,7 @@ EvalResult run_eval(const EvalJob& job) {
       continue;
     }
     if (!gt) {
-      gt = std::make_unique<GroundTruth>(job.format, job.colormap, job.void_id, gpath);
+      gt = std::make_unique<GroundTruth>(format, job.colormap, job.void_id, gpath);
       ev = std::make_unique<Evaluator>(gt->class_names(), job.matching);
     }
     int gw = 0, gh = 0;
@@ -151,7 +161,7 @@ EvalResult run_eval(const EvalJob& job) {
   // How this evaluation was made, so `frontier-seg report` can redo it.
   j["eval"] = {{"pred", fs::absolute(job.pred_dir).string()},
                {"gt", job.gt_dir.empty() ? "" : fs::absolute(job.gt_dir).string()},
-               {"format", format_name(job.format)}, {"colormap", job.colormap.empty() ? "" : fs::absolute(job.colormap).string()},
+               {"format", format_name(format)}, {"colormap", job.colormap.empty() ? "" : fs::absolute(job.colormap).string()},
                {"void", job.void_id}, {"allow_missing", job.allow_missing}};
   res.json_path = job.out_json.empty() ? (fs::path(job.pred_dir) / "metrics.json").string() : job.out_json;
   const fs::path out_dir = fs::absolute(res.json_path).parent_path();

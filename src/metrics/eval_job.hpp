@@ -14,7 +14,7 @@ namespace frontier_seg {
 struct EvalJob {
   std::string pred_dir;     ///< output folder of `segment` (holds run.json)
   std::string gt_dir;       ///< optional: annotations matched by file stem
-  GtFormat format = GtFormat::CamVid;
+  GtFormat format = GtFormat::Auto;  ///< Auto: recognised from the frame paths
   std::string colormap;
   int void_id = -1;
   bool temporal = true, zeroshot = true;

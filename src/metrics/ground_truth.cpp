@@ -7,6 +7,7 @@
 
 #include "frontier_seg/error.hpp"
 #include "io/atomic_file.hpp"
+#include "io/indexed_png.hpp"
 #include "viz/palette.hpp"
 
 namespace fs = std::filesystem;
@@ -42,17 +43,21 @@ std::string find_upwards(const std::string& start, const std::vector<std::string
 }  // namespace
 
 GtFormat parse_gt_format(const std::string& s) {
+  if (s == "auto") return GtFormat::Auto;
+  if (s == "ycor") return GtFormat::Ycor;
   if (s == "camvid") return GtFormat::CamVid;
   if (s == "rugd") return GtFormat::Rugd;
   if (s == "rellis") return GtFormat::Rellis;
   if (s == "ids") return GtFormat::Ids;
   if (s == "color") return GtFormat::Color;
-  throw Error(ErrorKind::InvalidArgument, "", "unknown --format '" + s + "' (camvid, rugd, rellis, ids or color)");
+  throw Error(ErrorKind::InvalidArgument, "", "unknown --format '" + s + "' (auto, camvid, rugd, rellis, ycor, ids or color)");
 }
 
 const char* format_name(GtFormat f) {
   switch (f) {
+    case GtFormat::Auto: return "auto";
     case GtFormat::CamVid: return "camvid";
+    case GtFormat::Ycor: return "ycor";
     case GtFormat::Rugd: return "rugd";
     case GtFormat::Rellis: return "rellis";
     case GtFormat::Ids: return "ids";
@@ -124,7 +129,8 @@ GroundTruth::GroundTruth(GtFormat format, const std::string& colormap, int void_
       }
       break;
     case GtFormat::Rugd:
-    case GtFormat::Rellis: {
+    case GtFormat::Rellis:
+    case GtFormat::Ycor: {
       std::string cm = colormap;
       const bool rugd = format == GtFormat::Rugd;
       if (cm.empty())
@@ -132,7 +138,8 @@ GroundTruth::GroundTruth(GtFormat format, const std::string& colormap, int void_
                                          : std::vector<std::string>{"classes.txt", "ontology.txt"});
       if (cm.empty())
         throw Error(ErrorKind::InvalidArgument, first_gt,
-                    std::string("cannot find the ") + (rugd ? "RUGD_annotation-colormap.txt" : "RELLIS-3D ontology (classes.txt)") +
+                    std::string("cannot find the ") +
+                        (rugd ? "RUGD_annotation-colormap.txt" : format == GtFormat::Ycor ? "YCOR ontology (classes.txt)" : "RELLIS-3D ontology (classes.txt)") +
                         " above the annotations; pass it with --colormap");
       from_colormap(cm, 0);
       break;
@@ -141,6 +148,8 @@ GroundTruth::GroundTruth(GtFormat format, const std::string& colormap, int void_
       if (colormap.empty()) throw Error(ErrorKind::InvalidArgument, "", "--format color needs --colormap FILE");
       from_colormap(colormap, void_id);
       break;
+    case GtFormat::Auto:
+      throw Error(ErrorKind::InvalidArgument, first_gt, "annotation layout not recognised; pass --format");
     case GtFormat::Ids:
       if (!colormap.empty()) {
         from_colormap(colormap, void_id);
@@ -166,6 +175,10 @@ std::array<int, 3> GroundTruth::class_rgb(int c) const {
 }
 
 std::vector<std::int32_t> GroundTruth::read(const std::string& path, int& width, int& height) const {
+  if (format_ == GtFormat::Ycor) {
+    const std::vector<std::uint8_t> ids = read_png_indices(path, width, height);
+    return ids_to_classes(ids.data(), width, height, path);
+  }
   const bool colour = format_ == GtFormat::Color || format_ == GtFormat::Rugd;
   cv::Mat m;
   try {
@@ -176,8 +189,8 @@ std::vector<std::int32_t> GroundTruth::read(const std::string& path, int& width,
   if (m.empty()) throw Error(ErrorKind::Input, path, "cannot read annotation image");
   width = m.cols;
   height = m.rows;
-  std::vector<std::int32_t> out(static_cast<std::size_t>(m.rows) * m.cols);
   if (colour) {
+    std::vector<std::int32_t> out(static_cast<std::size_t>(m.rows) * m.cols);
     std::uint32_t last_key = 0xffffffff;
     std::int32_t last = -2;
     for (int y = 0; y < m.rows; ++y) {
@@ -201,14 +214,21 @@ std::vector<std::int32_t> GroundTruth::read(const std::string& path, int& width,
   }
   if (m.channels() != 1 || m.depth() != CV_8U)
     throw Error(ErrorKind::Input, path, "expected an 8-bit single-channel id image");
-  for (int y = 0; y < m.rows; ++y) {
-    const std::uint8_t* r = m.ptr<std::uint8_t>(y);
-    for (int x = 0; x < m.cols; ++x) {
+  if (!m.isContinuous()) m = m.clone();
+  return ids_to_classes(m.ptr<std::uint8_t>(), m.cols, m.rows, path);
+}
+
+std::vector<std::int32_t> GroundTruth::ids_to_classes(const std::uint8_t* ids, int width, int height,
+                                                      const std::string& path) const {
+  std::vector<std::int32_t> out(static_cast<std::size_t>(width) * height);
+  for (int y = 0; y < height; ++y) {
+    const std::uint8_t* r = ids + static_cast<std::size_t>(y) * width;
+    for (int x = 0; x < width; ++x) {
       const std::int32_t c = id_to_class_[r[x]];
       if (c == -2)
         throw Error(ErrorKind::Input, path, "unknown class id " + std::to_string(r[x]) + " at x=" + std::to_string(x) +
                                                 " y=" + std::to_string(y));
-      out[static_cast<std::size_t>(y) * m.cols + x] = c;
+      out[static_cast<std::size_t>(y) * width + x] = c;
     }
   }
   return out;
@@ -253,12 +273,27 @@ std::string find_ground_truth(GtFormat format, const std::string& input, const s
     case GtFormat::Rellis:
       cands.push_back(dir.parent_path() / "pylon_camera_node_label_id" / png);
       break;
+    case GtFormat::Ycor:  // yamaha_v0/<split>/iidNNNNNN/{rgb.jpg,labels.png}
+      cands.push_back(dir / "labels.png");
+      break;
+    case GtFormat::Auto:
+      for (GtFormat f : {GtFormat::CamVid, GtFormat::Ycor, GtFormat::Rugd, GtFormat::Rellis}) {
+        std::string g = find_ground_truth(f, input, name, "");
+        if (!g.empty()) return g;
+      }
+      return "";
     default:
       break;
   }
   for (const auto& c : cands)
     if (fs::is_regular_file(c, ec)) return c.string();
   return "";
+}
+
+GtFormat detect_gt_format(const std::string& input) {
+  for (GtFormat f : {GtFormat::CamVid, GtFormat::Ycor, GtFormat::Rugd, GtFormat::Rellis})
+    if (!find_ground_truth(f, input, "", "").empty()) return f;
+  return GtFormat::Auto;
 }
 
 }  // namespace frontier_seg

@@ -9,9 +9,11 @@
 
 namespace frontier_seg {
 
-enum class GtFormat { CamVid, Rugd, Rellis, Ids, Color };
+/// Auto: the layout is recognised from the frame paths (see detect_gt_format); with --gt DIR it
+/// means camvid, the long-standing default.
+enum class GtFormat { Auto, CamVid, Rugd, Rellis, Ycor, Ids, Color };
 
-/// Parses "camvid|rugd|rellis|ids|color"; throws Error(InvalidArgument).
+/// Parses "auto|camvid|rugd|rellis|ycor|ids|color"; throws Error(InvalidArgument).
 GtFormat parse_gt_format(const std::string& s);
 const char* format_name(GtFormat f);
 
@@ -39,6 +41,7 @@ class GroundTruth {
   std::array<int, 3> class_rgb(int c) const;
 
  private:
+  std::vector<std::int32_t> ids_to_classes(const std::uint8_t* ids, int width, int height, const std::string& path) const;
   GtFormat format_;
   std::vector<std::string> names_;
   std::vector<std::array<int, 3>> rgb_;
@@ -51,5 +54,9 @@ class GroundTruth {
 /// Returns "" when none exists.
 std::string find_ground_truth(GtFormat format, const std::string& input, const std::string& name,
                               const std::string& gt_dir);
+
+/// The known layout whose annotation of `input` exists on disk (CamVid, YCOR, RUGD, RELLIS-3D, in
+/// that order), or Auto when none matches.
+GtFormat detect_gt_format(const std::string& input);
 
 }  // namespace frontier_seg
