@@ -80,6 +80,7 @@ add_library(frontier_seg
   src/clustering/kmeans.cpp
   src/temporal/window.cpp
   src/temporal/segmenter.cpp
+  src/temporal/presets.cpp
   src/temporal/run.cpp
   src/metrics/metrics.cpp
   src/metrics/ground_truth.cpp

@@ -60,6 +60,9 @@ struct Cli {
 
 void add_pipeline_options(CLI::App* c, SegmentJob& job) {
   auto& p = job.params;
+  c->add_option("--preset", p.preset,
+                "paper (the paper's method as written) | default (our measured best); options given explicitly win")
+      ->capture_default_str();
   c->add_option("--backbone", job.backbone.name, "color | mobilenetv2 | dinov2")->capture_default_str();
   c->add_option("--weights", job.backbone.weights, "safetensors file or folder holding model.safetensors");
   c->add_option("--layer", job.backbone.layer, "backbone layer (-1: default)")->capture_default_str();
@@ -73,10 +76,12 @@ void add_pipeline_options(CLI::App* c, SegmentJob& job) {
   c->add_option("--overlap-stages", p.overlap_stages, "SLICO beside the backbone on its own core: -1 by backbone, 0 off, 1 on")
       ->capture_default_str();
   c->add_option("--n-init", p.n_init, "k-means restarts")->capture_default_str();
+  c->add_option("--global-restarts", p.global_restarts, "global k-means restarts (0: --n-init; by preset)");
+  c->add_option("--weight-by-pixels", p.weight_by_pixels, "global k-means weights merged segments by pixel count: 0|1 (by preset)");
   c->add_option("--max-iter", p.max_iter, "k-means iterations")->capture_default_str();
-  c->add_option("--register-weight", p.descriptors.register_weight, "weight of the register read-out")->capture_default_str();
-  c->add_option("--cls-weight", p.descriptors.cls_weight, "weight of the CLS token")->capture_default_str();
-  c->add_option("--l2-normalize", p.descriptors.l2_normalize, "-1 by backbone, 0 off, 1 on")->capture_default_str();
+  c->add_option("--register-weight", p.descriptors.register_weight, "weight of the register read-out (by preset)");
+  c->add_option("--cls-weight", p.descriptors.cls_weight, "weight of the CLS / global token (by preset)");
+  c->add_option("--l2-normalize", p.descriptors.l2_normalize, "-1 by backbone, 0 off, 1 on (by preset)");
   c->add_flag("--per-frame", p.per_frame, "cluster each frame alone (non-temporal baseline)");
   c->add_option("--stride", job.stride, "keep every N-th input frame")->capture_default_str();
   c->add_flag("--overlay", job.overlay, "also write overlay/<name>.jpg");
@@ -90,6 +95,18 @@ void add_pipeline_options(CLI::App* c, SegmentJob& job) {
   c->add_option("--video", job.video, "also write the overlay as a video (e.g. out.mp4)");
   c->add_flag("--side-by-side", job.side_by_side, "video frames show input | overlay");
   c->add_option("--fps", job.fps, "video frame rate (default: the input video's, else 10)");
+}
+
+// The preset's values for every option it governs that the command line did not give.
+void apply_preset(const CLI::App* c, SegmentJob& job) {
+  const PipelineParams base = preset_params(job.params.preset, job.backbone.name);
+  PipelineParams& p = job.params;
+  auto given = [c](const char* name) { return c->count(name) > 0; };
+  if (!given("--l2-normalize")) p.descriptors.l2_normalize = base.descriptors.l2_normalize;
+  if (!given("--register-weight")) p.descriptors.register_weight = base.descriptors.register_weight;
+  if (!given("--cls-weight")) p.descriptors.cls_weight = base.descriptors.cls_weight;
+  if (!given("--global-restarts")) p.global_restarts = base.global_restarts;
+  if (!given("--weight-by-pixels")) p.weight_by_pixels = base.weight_by_pixels;
 }
 
 std::string joined_args(int argc, char** argv) {
@@ -208,6 +225,14 @@ int main(int argc, char** argv) {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
+  }
+  try {
+    if (c_seg->parsed()) apply_preset(c_seg, seg);
+    if (c_demo->parsed()) apply_preset(c_demo, demo);
+    if (c_stream->parsed()) apply_preset(c_stream, st);
+  } catch (const Error& e) {
+    std::fprintf(stderr, "frontier-seg: error: %s\n", e.what());
+    return static_cast<int>(e.kind());
   }
   install_signal_handlers();
   // Our own messages name the file and the problem; OpenCV's and FFmpeg's probing chatter only

@@ -24,8 +24,11 @@ struct KMeansResult {
 /// Clusters n points of dimension d (`x`: n x d row-major floats).
 /// Deterministic for a given params.seed, whatever the thread count (every block of work runs on one
 /// thread with its sums in a fixed order). Throws Error(InvalidArgument) for
-/// n == 0, d == 0 or k <= 0.
-KMeansResult kmeans(std::size_t n, std::size_t d, const float* x, const KMeansParams& params);
+/// n == 0, d == 0, k <= 0 or a negative / non-finite weight.
+/// `weights` (n entries, may be null): point i counts weights[i] times in the seeding, the centroid
+/// means and the inertia (the pipeline weights a merged segment by its pixel count).
+KMeansResult kmeans(std::size_t n, std::size_t d, const float* x, const KMeansParams& params,
+                    const float* weights = nullptr);
 
 /// Assigns each of n points to its nearest of k centroids; returns squared distances in `dist`
 /// when non-null. `labels` must hold n entries.

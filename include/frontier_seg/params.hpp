@@ -45,6 +45,8 @@ struct DescriptorParams {
 
 /// The temporal pipeline (paper steps 4-5) and run-wide settings.
 struct PipelineParams {
+  /// The named parameter set these values started from (see preset_params); recorded in run.json.
+  std::string preset = "default";
   SuperpixelParams superpixels;
   DescriptorParams descriptors;
   int window = 100;          ///< frames per local-clustering window
@@ -52,6 +54,12 @@ struct PipelineParams {
   int k_global = 50;         ///< global k-means clusters (also K of --per-frame)
   bool per_frame = false;    ///< cluster each frame alone into k_global clusters (non-temporal baseline)
   int n_init = 3;            ///< k-means restarts (local and global)
+  /// Restarts of the global k-means (0 = n_init). The global stage clusters a few thousand merged
+  /// descriptors, so extra restarts are cheap and make its result depend less on the seed.
+  int global_restarts = 0;
+  /// Global k-means weights each merged segment by its pixel count, so the clusters follow the
+  /// terrain's area rather than the number of fragments it was cut into.
+  bool weight_by_pixels = false;
   int max_iter = 50;         ///< k-means iterations
   std::uint64_t seed = 0;    ///< random seed of every k-means
   int threads = 0;           ///< threads for BLAS, OpenMP and OpenCV; 0 = all cores
@@ -64,6 +72,15 @@ struct PipelineParams {
   /// thread count (color, mobilenetv2).
   int overlap_stages = -1;
 };
+
+/// The parameters of a named preset for a backbone ("color", "mobilenetv2", "dinov2"):
+///  - "paper": the paper's text literally: masked average pooling of the backbone features (for
+///    DINOv2 the register attention and the CLS blend), no further normalisation, no global token
+///    for backbones that have none (the mean-feature token of mobilenetv2/color), unweighted k-means.
+///  - "default": our best measured method (README, "Quality"; bench/quality.sh).
+/// Fields a preset does not govern keep their struct defaults. Throws Error(InvalidArgument) for
+/// another name.
+PipelineParams preset_params(const std::string& preset, const std::string& backbone);
 
 /// Throws frontier_seg::Error(InvalidArgument) naming the first parameter out of range.
 void validate(const PipelineParams& p);

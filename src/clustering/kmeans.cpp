@@ -112,23 +112,31 @@ void few_distances(std::size_t n, std::size_t d, const float* x, const float* xn
 
 // Greedy k-means++ (as scikit-learn): each new centre is the best of 2 + log(k) candidates drawn
 // proportionally to D^2, judged by the potential it leaves.
-void seed_kmeanspp(std::size_t n, std::size_t d, const float* x, const float* xn, int k,
+void seed_kmeanspp(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k,
                    std::mt19937_64& rng, float* centroids) {
+  // With weights a point counts w times: drawn with probability w * D^2, potential sum(w * D^2).
+  auto wt = [w](std::size_t i) { return w ? static_cast<double>(w[i]) : 1.0; };
   const int trials = 2 + static_cast<int>(std::log(static_cast<double>(k)));
   std::vector<float> closest(n);
   std::vector<float> cand_dist(n * static_cast<std::size_t>(trials));
   std::vector<float> cand(static_cast<std::size_t>(trials) * d), cand_n(static_cast<std::size_t>(trials));
   std::size_t first = static_cast<std::size_t>(uniform01(rng) * n);
+  if (w) {
+    std::vector<double> cw(n);
+    double a = 0;
+    for (std::size_t i = 0; i < n; ++i) cw[i] = (a += wt(i));
+    first = static_cast<std::size_t>(std::upper_bound(cw.begin(), cw.end(), uniform01(rng) * a) - cw.begin());
+  }
   if (first >= n) first = n - 1;
   std::copy(x + first * d, x + first * d + d, centroids);
   float cn0 = xn[first];
   few_distances(n, d, x, xn, 1, centroids, &cn0, closest.data());
   double pot = 0;
-  for (std::size_t i = 0; i < n; ++i) pot += closest[i];
+  for (std::size_t i = 0; i < n; ++i) pot += wt(i) * closest[i];
   std::vector<double> cum(n);
   for (int c = 1; c < k; ++c) {
     double acc = 0;
-    for (std::size_t i = 0; i < n; ++i) cum[i] = (acc += closest[i]);
+    for (std::size_t i = 0; i < n; ++i) cum[i] = (acc += wt(i) * closest[i]);
     std::vector<std::size_t> ids(static_cast<std::size_t>(trials));
     for (int t = 0; t < trials; ++t) {
       std::size_t id;
@@ -149,7 +157,7 @@ void seed_kmeanspp(std::size_t n, std::size_t d, const float* x, const float* xn
     for (int t = 0; t < trials; ++t) {
       double p = 0;
       for (std::size_t i = 0; i < n; ++i)
-        p += std::min(closest[i], cand_dist[i * static_cast<std::size_t>(trials) + static_cast<std::size_t>(t)]);
+        p += wt(i) * std::min(closest[i], cand_dist[i * static_cast<std::size_t>(trials) + static_cast<std::size_t>(t)]);
       if (p < best_pot) {
         best_pot = p;
         best = t;
@@ -167,7 +175,7 @@ void seed_kmeanspp(std::size_t n, std::size_t d, const float* x, const float* xn
 // One parallel loop over blocks of points, each on one thread with a single-threaded sgemm
 // (OpenBLAS does not fork inside a parallel region) and the argmin while the block's distances
 // are in cache: no fork/join per block, and labels that do not depend on the thread count.
-double assign(std::size_t n, std::size_t d, const float* x, const float* xn, int k, const float* c,
+double assign(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k, const float* c,
               std::int32_t* labels, float* mind) {
   std::vector<float> cn(static_cast<std::size_t>(k));
   row_norms(static_cast<std::size_t>(k), d, c, cn.data());
@@ -189,7 +197,7 @@ double assign(std::size_t n, std::size_t d, const float* x, const float* xn, int
           if (r[j] < r[best]) best = j;
         labels[b + i] = static_cast<std::int32_t>(best);
         mind[b + i] = r[best];
-        in += r[best];
+        in += w ? static_cast<double>(w[b + i]) * r[best] : r[best];
       }
       block_inertia[static_cast<std::size_t>(bi)] = in;
     }
@@ -203,13 +211,17 @@ double assign(std::size_t n, std::size_t d, const float* x, const float* xn, int
 __attribute__((target_clones("avx512f", "avx2", "default"))) void add_row(std::size_t d, const float* r, double* s) {
   for (std::size_t j = 0; j < d; ++j) s[j] += r[j];
 }
+__attribute__((target_clones("avx512f", "avx2", "default"))) void add_row_scaled(std::size_t d, const float* r, double a,
+                                                                                  double* s) {
+  for (std::size_t j = 0; j < d; ++j) s[j] += a * r[j];
+}
 
 // Centroids as means of their points; an empty cluster takes the point farthest from its centre
 // (each such point used once), the usual re-seeding.
-void update(std::size_t n, std::size_t d, const float* x, int k, std::int32_t* labels, float* mind,
+void update(std::size_t n, std::size_t d, const float* x, const float* w, int k, std::int32_t* labels, float* mind,
             float* c) {
   const std::size_t ku = static_cast<std::size_t>(k);
-  std::vector<double> sum(ku * d, 0.0);
+  std::vector<double> sum(ku * d, 0.0), mass(ku, 0.0);
   std::vector<std::size_t> count(ku, 0);
   for (std::size_t i = 0; i < n; ++i) ++count[static_cast<std::size_t>(labels[i])];
   // Points grouped by cluster (counting sort, point order kept), then one cluster per task: its
@@ -224,7 +236,15 @@ void update(std::size_t n, std::size_t d, const float* x, int k, std::int32_t* l
 #pragma omp parallel for schedule(dynamic, 1)
   for (long long li = 0; li < static_cast<long long>(ku); ++li) {
     const std::size_t l = static_cast<std::size_t>(li);
-    for (std::size_t p = start[l]; p < start[l + 1]; ++p) add_row(d, x + order[p] * d, sum.data() + l * d);
+    if (w) {
+      for (std::size_t p = start[l]; p < start[l + 1]; ++p) {
+        add_row_scaled(d, x + order[p] * d, w[order[p]], sum.data() + l * d);
+        mass[l] += w[order[p]];
+      }
+    } else {
+      for (std::size_t p = start[l]; p < start[l + 1]; ++p) add_row(d, x + order[p] * d, sum.data() + l * d);
+      mass[l] = static_cast<double>(count[l]);
+    }
   }
   for (std::size_t l = 0; l < ku; ++l) {
     if (count[l] > 0) continue;
@@ -233,18 +253,21 @@ void update(std::size_t n, std::size_t d, const float* x, int k, std::int32_t* l
       if (mind[i] > mind[far]) far = i;
     const std::size_t old = static_cast<std::size_t>(labels[far]);
     const float* r = x + far * d;
+    const double wf = w ? static_cast<double>(w[far]) : 1.0;
     for (std::size_t j = 0; j < d; ++j) {
-      sum[old * d + j] -= r[j];
-      sum[l * d + j] = r[j];
+      sum[old * d + j] -= wf * r[j];
+      sum[l * d + j] = wf * r[j];
     }
     --count[old];
+    mass[old] -= wf;
     count[l] = 1;
+    mass[l] = wf;
     labels[far] = static_cast<std::int32_t>(l);
     mind[far] = 0;
   }
   for (std::size_t l = 0; l < ku; ++l) {
-    if (count[l] == 0) continue;  // the donor emptied by re-seeding keeps its old centre
-    for (std::size_t j = 0; j < d; ++j) c[l * d + j] = static_cast<float>(sum[l * d + j] / static_cast<double>(count[l]));
+    if (count[l] == 0 || !(mass[l] > 0)) continue;  // the donor emptied by re-seeding keeps its old centre
+    for (std::size_t j = 0; j < d; ++j) c[l * d + j] = static_cast<float>(sum[l * d + j] / mass[l]);
   }
 }
 
@@ -254,13 +277,17 @@ void assign_nearest(std::size_t n, std::size_t d, const float* x, int k, const f
                     std::int32_t* labels, float* dist) {
   std::vector<float> xn(n), md(n);
   row_norms(n, d, x, xn.data());
-  assign(n, d, x, xn.data(), k, centroids, labels, dist ? dist : md.data());
+  assign(n, d, x, xn.data(), nullptr, k, centroids, labels, dist ? dist : md.data());
 }
 
-KMeansResult kmeans(std::size_t n, std::size_t d, const float* x, const KMeansParams& p) {
+KMeansResult kmeans(std::size_t n, std::size_t d, const float* x, const KMeansParams& p, const float* weights) {
   if (n == 0) throw Error(ErrorKind::InvalidArgument, "", "k-means needs at least one point");
   if (d == 0) throw Error(ErrorKind::InvalidArgument, "", "k-means needs points of dimension >= 1");
   if (p.k <= 0) throw Error(ErrorKind::InvalidArgument, "", "k-means needs k >= 1");
+  if (weights)
+    for (std::size_t i = 0; i < n; ++i)
+      if (!(weights[i] >= 0) || !std::isfinite(weights[i]))
+        throw Error(ErrorKind::InvalidArgument, "", "k-means weights must be finite and >= 0");
   KMeansResult best;
   best.d = d;
   best.k = p.k;
@@ -280,7 +307,7 @@ KMeansResult kmeans(std::size_t n, std::size_t d, const float* x, const KMeansPa
   // run time; seeding on a random sample of max(4096, 30K) points and then running Lloyd on all
   // points reaches the same inertia (bench/: within 0.2% of scikit-learn) several times faster.
   const std::size_t sample = std::min(n, std::max<std::size_t>(4096, 30 * ku));
-  std::vector<float> xs, xsn;
+  std::vector<float> xs, xsn, ws;
   for (int run = 0; run < std::max(1, p.n_init); ++run) {
     std::mt19937_64 rng(master());
     if (sample < n) {
@@ -290,20 +317,22 @@ KMeansResult kmeans(std::size_t n, std::size_t d, const float* x, const KMeansPa
       for (std::size_t i = 0; i < sample; ++i) std::swap(idx[i], idx[i + static_cast<std::size_t>(uniform01(rng) * (n - i)) % (n - i)]);
       xs.resize(sample * d);
       xsn.resize(sample);
+      if (weights) ws.resize(sample);
       for (std::size_t i = 0; i < sample; ++i) {
         std::copy(x + idx[i] * d, x + idx[i] * d + d, xs.begin() + static_cast<std::ptrdiff_t>(i * d));
         xsn[i] = xn[idx[i]];
+        if (weights) ws[i] = weights[idx[i]];
       }
-      seed_kmeanspp(sample, d, xs.data(), xsn.data(), k, rng, c.data());
+      seed_kmeanspp(sample, d, xs.data(), xsn.data(), weights ? ws.data() : nullptr, k, rng, c.data());
     } else {
-      seed_kmeanspp(n, d, x, xn.data(), k, rng, c.data());
+      seed_kmeanspp(n, d, x, xn.data(), weights, k, rng, c.data());
     }
-    double inertia = assign(n, d, x, xn.data(), k, c.data(), labels.data(), mind.data());
+    double inertia = assign(n, d, x, xn.data(), weights, k, c.data(), labels.data(), mind.data());
     int it = 0;
     for (; it < p.max_iter; ++it) {
       prev = labels;
-      update(n, d, x, k, labels.data(), mind.data(), c.data());
-      const double next = assign(n, d, x, xn.data(), k, c.data(), labels.data(), mind.data());
+      update(n, d, x, weights, k, labels.data(), mind.data(), c.data());
+      const double next = assign(n, d, x, xn.data(), weights, k, c.data(), labels.data(), mind.data());
       const bool same = prev == labels;
       const double change = std::abs(inertia - next) / std::max(next, 1e-30);
       inertia = next;

@@ -11,6 +11,7 @@ namespace frontier_seg {
 
 nlohmann::json params_to_json(const PipelineParams& p) {
   nlohmann::json j;
+  j["preset"] = p.preset;
   j["size"] = p.superpixels.size;
   j["region_size"] = p.superpixels.region_size;
   j["blur_sigma"] = p.superpixels.blur_sigma;
@@ -26,6 +27,8 @@ nlohmann::json params_to_json(const PipelineParams& p) {
   j["k_global"] = p.k_global;
   j["per_frame"] = p.per_frame;
   j["n_init"] = p.n_init;
+  j["global_restarts"] = p.global_restarts > 0 ? p.global_restarts : p.n_init;
+  j["weight_by_pixels"] = p.weight_by_pixels;
   j["max_iter"] = p.max_iter;
   j["seed"] = p.seed;
   j["threads"] = p.threads;

@@ -63,6 +63,8 @@ void validate(const PipelineParams& p) {
   if (p.k_global > 65535 || p.k_local > 65535) bad("K must be <= 65535 (labels are 16-bit)");
   if (p.n_init <= 0) bad("k-means restarts must be > 0");
   if (p.max_iter <= 0) bad("k-means iterations must be > 0");
+  if (p.global_restarts < 0) bad("--global-restarts must be >= 0");
+  if (p.preset != "paper" && p.preset != "default") bad("--preset must be paper or default");
   if (p.threads < 0) bad("--threads must be >= 0");
   if (p.overlap_stages < -1 || p.overlap_stages > 1) bad("--overlap-stages must be -1, 0 or 1");
   const auto& d = p.descriptors;
@@ -141,13 +143,14 @@ struct Segmenter::Impl {
     return inputs;
   }
 
-  KMeansResult cluster(std::size_t n, const float* x, int k, std::uint64_t seed, const std::string& what) const {
+  KMeansResult cluster(std::size_t n, const float* x, int k, std::uint64_t seed, const std::string& what,
+                       int restarts = 0, const float* weights = nullptr) const {
     KMeansParams kp;
     kp.k = k;
-    kp.n_init = p.n_init;
+    kp.n_init = restarts > 0 ? restarts : p.n_init;
     kp.max_iter = p.max_iter;
     kp.seed = seed;
-    KMeansResult r = kmeans(n, static_cast<std::size_t>(dim), x, kp);
+    KMeansResult r = kmeans(n, static_cast<std::size_t>(dim), x, kp, weights);
     if (r.k_capped)
       log(LogLevel::Warning, what + ": K=" + std::to_string(k) + " exceeds the " + std::to_string(n) +
                                  " descriptors; using K=" + std::to_string(r.k));
@@ -351,7 +354,11 @@ struct Segmenter::Impl {
         std::copy(w.descriptors.begin(), w.descriptors.end(), x.begin() + static_cast<std::ptrdiff_t>(o * d));
         o += w.segments();
       }
-      KMeansResult km = cluster(total, x.data(), p.k_global, global_seed(p.seed), "global clustering");
+      std::vector<float> wpx;
+      if (p.weight_by_pixels)
+        for (const auto& w : windows) wpx.insert(wpx.end(), w.seg_pixels.begin(), w.seg_pixels.end());
+      KMeansResult km = cluster(total, x.data(), p.k_global, global_seed(p.seed), "global clustering", p.global_restarts,
+                                p.weight_by_pixels ? wpx.data() : nullptr);
       seg_cluster = km.labels;
       if (cb.progress) cb.progress("global", 1, 1);
     }

@@ -1,0 +1,31 @@
+#include <string>
+
+#include "frontier_seg/error.hpp"
+#include "frontier_seg/params.hpp"
+
+namespace frontier_seg {
+
+PipelineParams preset_params(const std::string& preset, const std::string& backbone) {
+  PipelineParams p;
+  p.preset = preset;
+  DescriptorParams& d = p.descriptors;
+  const bool vit = backbone == "dinov2";
+  if (preset == "paper") {
+    d.l2_normalize = 0;
+    d.register_weight = vit ? 0.25f : 0.0f;
+    d.cls_weight = vit ? 0.1f : 0.0f;
+    p.weight_by_pixels = false;
+    p.global_restarts = 0;
+  } else if (preset == "default") {
+    d.l2_normalize = backbone == "color" ? 0 : 1;
+    d.register_weight = vit ? 0.25f : 0.0f;
+    d.cls_weight = 0.1f;
+    p.weight_by_pixels = false;
+    p.global_restarts = 0;
+  } else {
+    throw Error(ErrorKind::InvalidArgument, "", "unknown --preset '" + preset + "' (paper or default)");
+  }
+  return p;
+}
+
+}  // namespace frontier_seg
