@@ -29,6 +29,7 @@ find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs videoio ximgpro
 find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(PNG REQUIRED)
+find_package(dnnl REQUIRED)
 find_package(PkgConfig REQUIRED)
 # OpenBLAS built on OpenMP shares libgomp's thread pool with our own parallel loops. The default
 # pthread build keeps its own threads, which fight libgomp's spinning workers for the cores and
@@ -72,6 +73,7 @@ add_library(frontier_seg
   src/backbones/image_tensor.cpp
   src/backbones/mobilenetv2.cpp
   src/backbones/vec_math.cpp
+  src/backbones/onednn.cpp
   src/backbones/attention.cpp
   src/backbones/dinov2.cpp
   src/io/image_convert.cpp
@@ -103,7 +105,7 @@ if(FRONTIER_SEG_NATIVE)
 endif()
 # The public headers (include/frontier_seg) use no third-party types, so every dependency is
 # private; targets inside this tree that use the private src/ headers link OpenCV themselves.
-target_link_libraries(frontier_seg PRIVATE ${OpenCV_LIBS} PNG::PNG OpenMP::OpenMP_CXX $<BUILD_INTERFACE:fs_blas> nlohmann_json::nlohmann_json)
+target_link_libraries(frontier_seg PRIVATE ${OpenCV_LIBS} PNG::PNG DNNL::dnnl OpenMP::OpenMP_CXX $<BUILD_INTERFACE:fs_blas> nlohmann_json::nlohmann_json)
 target_include_directories(frontier_seg SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 set_target_properties(frontier_seg PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION 0)
 add_library(frontier_seg::frontier_seg ALIAS frontier_seg)

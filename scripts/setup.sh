@@ -4,7 +4,7 @@
 set -euo pipefail
 pkgs=(build-essential cmake pkg-config
       libopencv-dev libopencv-contrib-dev libpng-dev
-      libopenblas-dev libopenblas-openmp-dev libfaiss-dev libeigen3-dev
+      libopenblas-dev libopenblas-openmp-dev libdnnl-dev libfaiss-dev libeigen3-dev
       nlohmann-json3-dev libcli11-dev
       libgtest-dev libgmock-dev libbenchmark-dev
       clang libclang-rt-14-dev libomp-dev   # the libFuzzer build: clang, its fuzzer runtime, its OpenMP

@@ -66,6 +66,8 @@ void add_pipeline_options(CLI::App* c, SegmentJob& job) {
   c->add_option("--backbone", job.backbone.name, "color | mobilenetv2 | dinov2")->capture_default_str();
   c->add_option("--weights", job.backbone.weights, "safetensors file or folder holding model.safetensors");
   c->add_option("--layer", job.backbone.layer, "backbone layer (-1: default)")->capture_default_str();
+  c->add_option("--precision", job.backbone.precision, "auto (bf16 where the CPU has native bf16, else fp32) | fp32 | bf16")
+      ->capture_default_str();
   c->add_option("--size", p.superpixels.size, "frames are resized to SIZE x SIZE")->capture_default_str();
   c->add_option("--region-size", p.superpixels.region_size, "SLICO region size, pixels")->capture_default_str();
   c->add_option("--window", p.window, "frames per local-clustering window")->capture_default_str();
@@ -135,6 +137,10 @@ int features_command(const std::string& image, const BackboneOptions& bo, int si
   if (bgr.empty()) throw Error(ErrorKind::Input, image, "cannot read or decode image");
   if (size > 0) bgr = resize_square(bgr, size);
   std::unique_ptr<Backbone> bb = make_backbone(bo);
+  if (bo.precision == "bf16" && !native_bf16())
+    std::fprintf(stderr, "frontier-seg: warning: --precision bf16 on a CPU without native bf16 arithmetic: emulated and slow\n");
+  std::fprintf(stderr, "frontier-seg: backbone %s, precision %s, isa %s\n", bb->name().c_str(), bb->precision().c_str(),
+               backbone_isa().c_str());
   if (bgr.cols < bb->min_input_size() || bgr.rows < bb->min_input_size())
     throw Error(ErrorKind::InvalidArgument, image, "image smaller than the backbone's minimum " + std::to_string(bb->min_input_size()));
   FeatureMap fm = bb->extract(view_of(bgr, PixelFormat::BGR8));
@@ -218,6 +224,7 @@ int main(int argc, char** argv) {
   c_feat->add_option("--weights", f_bo.weights, "safetensors file or folder");
   c_feat->add_option("--size", f_size, "resize to N x N when the image differs (0: as is)");
   c_feat->add_option("--layer", f_bo.layer, "layer (-1: default)")->capture_default_str();
+  c_feat->add_option("--precision", f_bo.precision, "auto | fp32 | bf16")->capture_default_str();
   c_feat->add_option("--threads", f_threads, "threads (0: all cores)");
   c_feat->add_option("-o,--output", f_out, "output .npy")->required();
 

@@ -40,6 +40,8 @@ class Backbone {
   /// SLICO on a helper core beside extract(). False for a forward that is long next to SLICO and
   /// uses every core well (a ViT).
   virtual bool overlaps_superpixels() const { return true; }
+  /// The arithmetic the forward runs in: "fp32" or "bf16" (BackboneOptions::precision, resolved).
+  virtual std::string precision() const { return "fp32"; }
 };
 
 struct BackboneOptions {
@@ -48,7 +50,16 @@ struct BackboneOptions {
   /// mobilenetv2: -1 = hypercolumn (default), else the output of features[layer].
   /// dinov2: -1 = last layer, else the output of encoder block `layer` (0-based) after the final LayerNorm.
   int layer = -1;
+  /// "auto" (bf16 where the CPU has native bf16 arithmetic, AVX512-BF16 or AMX-BF16, else fp32),
+  /// "fp32" or "bf16" (emulated, slow, on CPUs without it). The weight-free color backbone is fp32.
+  std::string precision = "auto";
 };
+
+/// The instruction set oneDNN dispatches to on this CPU, e.g. "avx512_core_amx", "avx512_core_bf16",
+/// "avx2" (ONEDNN_MAX_CPU_ISA caps it).
+std::string backbone_isa();
+/// Whether that instruction set has native bf16 arithmetic (what --precision auto picks bf16 on).
+bool native_bf16();
 
 /// Creates a backbone; throws Error(Weights) when weights are missing or do not match.
 std::unique_ptr<Backbone> make_backbone(const BackboneOptions& options);

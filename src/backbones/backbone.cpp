@@ -3,6 +3,7 @@
 #include <filesystem>
 
 #include "backbones/color.hpp"
+#include "backbones/onednn.hpp"
 #include "frontier_seg/backbone.hpp"
 #include "frontier_seg/error.hpp"
 
@@ -36,7 +37,11 @@ std::vector<std::string> dinov2_weight_candidates() {
   return out;
 }
 
+std::string backbone_isa() { return onednn_isa(); }
+bool native_bf16() { return cpu_has_native_bf16(); }
+
 std::unique_ptr<Backbone> make_backbone(const BackboneOptions& options) {
+  parse_precision(options.precision);  // a bad value is an error for every backbone
   if (options.name == "color") return std::make_unique<ColorBackbone>();
   if (options.name == "mobilenetv2") return make_mobilenetv2(options);
   if (options.name == "dinov2") return make_dinov2(options);

@@ -1,7 +1,5 @@
 #include "backbones/dinov2.hpp"
 
-#include <cblas.h>
-
 #include <algorithm>
 #include <cmath>
 
@@ -65,21 +63,17 @@ void layer_norm(std::size_t n, int D, const float* x, const float* g, const floa
     layer_norm_row(x + static_cast<std::size_t>(i) * D, D, g, b, kLnEps, y + static_cast<std::size_t>(i) * D);
 }
 
-// y (n x out) = x (n x in) * W^T + b, W row-major out x in (PyTorch Linear layout).
-void linear(std::size_t n, int in, int out, const float* x, const float* W, const float* b, float* y) {
-  for (std::size_t i = 0; i < n; ++i) std::copy(b, b + out, y + i * static_cast<std::size_t>(out));
-  cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasTrans, static_cast<int>(n), out, in, 1.0f, x, in, W, in, 1.0f, y, out);
-}
-
-// The LayerScale residual x[t, c] += scale[c] * y[t, c] over n rows of D, then, when g is given,
-// out = LayerNorm(x) (g, b; out may be x) while the row is still in L1.
-void residual_norm(std::size_t n, int D, const float* scale, const float* y, float* x, const float* g, const float* b, float* out) {
-#pragma omp parallel for schedule(static)
-  for (long long t = 0; t < static_cast<long long>(n); ++t) {
-    float* xr = x + static_cast<std::size_t>(t) * D;
-    const float* yr = y + static_cast<std::size_t>(t) * D;
-    for (int c = 0; c < D; ++c) xr[c] += scale[c] * yr[c];
-    if (g) layer_norm_row(xr, D, g, b, kLnEps, out + static_cast<std::size_t>(t) * D);
+// LayerNorm rows into bf16 (the next matmul's source), each row normalised in fp32 in L1 first.
+void layer_norm_bf16(std::size_t n, int D, const float* x, const float* g, const float* b, std::uint16_t* y) {
+#pragma omp parallel
+  {
+    std::vector<float> row(static_cast<std::size_t>(D));
+#pragma omp for schedule(static)
+    for (long long i = 0; i < static_cast<long long>(n); ++i) {
+      layer_norm_row(x + static_cast<std::size_t>(i) * D, D, g, b, kLnEps, row.data());
+      std::uint16_t* o = y + static_cast<std::size_t>(i) * D;
+      for (int c = 0; c < D; ++c) o[c] = dnn::to_bf16(row[static_cast<std::size_t>(c)]);
+    }
   }
 }
 
@@ -114,7 +108,8 @@ std::vector<float> resize_bicubic_aa(const float* in, int in_h, int in_w, int di
   return out;
 }
 
-DinoV2::DinoV2(const std::string& weights_path, int layer) : path_(weights_path), layer_(layer) {
+DinoV2::DinoV2(const std::string& weights_path, int layer, Precision precision)
+    : path_(weights_path), layer_(layer), bf16_(resolve_precision(precision) == Precision::BF16) {
   SafeTensors st(weights_path);
   WeightLoader wl(st, "dinov2.");
   if (!wl.has("embeddings.cls_token") || !wl.has("embeddings.patch_embeddings.projection.weight"))
@@ -143,8 +138,13 @@ DinoV2::DinoV2(const std::string& weights_path, int layer) : path_(weights_path)
   if (static_cast<std::int64_t>(pos_grid_) * pos_grid_ != npos)
     throw Error(ErrorKind::Weights, weights_path, "position embeddings for " + std::to_string(npos) + " patches are not a square grid");
   pos_ = wl.get("embeddings.position_embeddings", ps);
-  patch_w_ = wl.get("embeddings.patch_embeddings.projection.weight", {D, 3, kPatch, kPatch});
-  patch_b_ = wl.get("embeddings.patch_embeddings.projection.bias", {D});
+  {
+    const std::vector<float> pw = wl.get("embeddings.patch_embeddings.projection.weight", {D, 3, kPatch, kPatch});
+    const std::vector<float> pb = wl.get("embeddings.patch_embeddings.projection.bias", {D});
+    dnn::Linear::Options po;
+    po.bf16 = bf16_;
+    patch_ = dnn::Linear(3 * kPatch * kPatch, D_, pw.data(), pb.data(), nullptr, po);
+  }
   int depth = 0;
   while (wl.has("encoder.layer." + std::to_string(depth) + ".norm1.weight")) ++depth;
   if (depth == 0) throw Error(ErrorKind::Weights, weights_path, "no encoder.layer.0.* tensors");
@@ -159,22 +159,27 @@ DinoV2::DinoV2(const std::string& weights_path, int layer) : path_(weights_path)
     Layer L;
     L.n1w = wl.get(p + "norm1.weight", {D});
     L.n1b = wl.get(p + "norm1.bias", {D});
+    std::vector<float> wqkv, bqkv;
     for (const char* qkv : {"query", "key", "value"}) {
       std::vector<float> w = wl.get(p + "attention.attention." + qkv + ".weight", {D, D});
       std::vector<float> b = wl.get(p + "attention.attention." + qkv + ".bias", {D});
-      L.wqkv.insert(L.wqkv.end(), w.begin(), w.end());
-      L.bqkv.insert(L.bqkv.end(), b.begin(), b.end());
+      wqkv.insert(wqkv.end(), w.begin(), w.end());
+      bqkv.insert(bqkv.end(), b.begin(), b.end());
     }
-    L.wo = wl.get(p + "attention.output.dense.weight", {D, D});
-    L.bo = wl.get(p + "attention.output.dense.bias", {D});
-    L.ls1 = wl.get(p + "layer_scale1.lambda1", {D});
+    dnn::Linear::Options plain, residual, gelu;
+    plain.bf16 = residual.bf16 = gelu.bf16 = bf16_;
+    plain.dst_bf16 = bf16_;  // q, k, v feed the bf16 attention
+    residual.residual = true;
+    gelu.gelu = true;
+    gelu.dst_bf16 = bf16_;  // fc1's output is only fc2's source
+    L.qkv = dnn::Linear(D_, 3 * D_, wqkv.data(), bqkv.data(), nullptr, plain);
+    L.proj = dnn::Linear(D_, D_, wl.get(p + "attention.output.dense.weight", {D, D}).data(),
+                         wl.get(p + "attention.output.dense.bias", {D}).data(), wl.get(p + "layer_scale1.lambda1", {D}).data(), residual);
     L.n2w = wl.get(p + "norm2.weight", {D});
     L.n2b = wl.get(p + "norm2.bias", {D});
-    L.w1 = wl.get(p + "mlp.fc1.weight", {M, D});
-    L.b1 = wl.get(p + "mlp.fc1.bias", {M});
-    L.w2 = wl.get(p + "mlp.fc2.weight", {D, M});
-    L.b2 = wl.get(p + "mlp.fc2.bias", {D});
-    L.ls2 = wl.get(p + "layer_scale2.lambda1", {D});
+    L.fc1 = dnn::Linear(D_, mlp_, wl.get(p + "mlp.fc1.weight", {M, D}).data(), wl.get(p + "mlp.fc1.bias", {M}).data(), nullptr, gelu);
+    L.fc2 = dnn::Linear(mlp_, D_, wl.get(p + "mlp.fc2.weight", {D, M}).data(), wl.get(p + "mlp.fc2.bias", {D}).data(),
+                        wl.get(p + "layer_scale2.lambda1", {D}).data(), residual);
     layers_.push_back(std::move(L));
   }
   lnw_ = wl.get("layernorm.weight", {D});
@@ -185,7 +190,7 @@ DinoV2::DinoV2(const std::string& weights_path, int layer) : path_(weights_path)
 }
 
 std::string DinoV2::describe() const {
-  return "dinov2 (" + path_ + "): ViT D=" + std::to_string(D_) + ", depth " + std::to_string(depth()) + ", heads " +
+  return "dinov2 (" + path_ + "): " + (bf16_ ? "bf16" : "fp32") + " ViT D=" + std::to_string(D_) + ", depth " + std::to_string(depth()) + ", heads " +
          std::to_string(heads_) + ", registers " + std::to_string(R_) + ", pos grid " + std::to_string(pos_grid_) + "x" +
          std::to_string(pos_grid_) + (layer_ < 0 ? ", last layer" : ", hidden_states[" + std::to_string(layer_) + "]");
 }
@@ -205,20 +210,29 @@ FeatureMap DinoV2::extract(const ImageView& rgb) {
   const std::size_t P = static_cast<std::size_t>(gh) * gw, d = static_cast<std::size_t>(D_);
   const int T = 1 + R_ + static_cast<int>(P);
   const int patch_in = 3 * kPatch * kPatch;
+  // Activations live in the workspace: the same buffers serve every layer and every frame.
+  Workspace& w = ws_;
   // Patch embedding: a stride-14 convolution = (patches x 588) * W^T.
-  std::vector<float> cols(P * static_cast<std::size_t>(patch_in));
+  w.cols.resize(P * static_cast<std::size_t>(patch_in));
 #pragma omp parallel for schedule(static)
   for (int py = 0; py < gh; ++py)
     for (int px = 0; px < gw; ++px) {
-      float* c = cols.data() + (static_cast<std::size_t>(py) * gw + px) * patch_in;
+      float* c = w.cols.data() + (static_cast<std::size_t>(py) * gw + px) * patch_in;
       for (int ch = 0; ch < 3; ++ch)
         for (int ky = 0; ky < kPatch; ++ky)
           for (int kx = 0; kx < kPatch; ++kx)
             *c++ = img[static_cast<std::size_t>(ch) * H * W + static_cast<std::size_t>(py * kPatch + ky) * W + px * kPatch + kx];
     }
-  std::vector<float> x(static_cast<std::size_t>(T) * d);
+  w.x.resize(static_cast<std::size_t>(T) * d);
+  float* x = w.x.data();
   const std::size_t patch0 = static_cast<std::size_t>(1 + R_);
-  linear(P, patch_in, D_, cols.data(), patch_w_.data(), patch_b_.data(), x.data() + patch0 * d);
+  if (bf16_) {
+    w.cols16.resize(w.cols.size());
+    dnn::to_bf16(w.cols.size(), w.cols.data(), w.cols16.data());
+    patch_.run(static_cast<int>(P), w.cols16.data(), x + patch0 * d);
+  } else {
+    patch_.run(static_cast<int>(P), w.cols.data(), x + patch0 * d);
+  }
   // Position embeddings: as HF, used as they are only for the checkpoint's grid on a square image.
   std::vector<float> pos_patch;
   const float* pp = pos_.data() + d;
@@ -227,41 +241,45 @@ FeatureMap DinoV2::extract(const ImageView& rgb) {
     pp = pos_patch.data();
   }
   for (std::size_t c = 0; c < d; ++c) x[c] = cls_[c] + pos_[c];
-  std::copy(reg_.begin(), reg_.end(), x.begin() + static_cast<std::ptrdiff_t>(d));  // registers carry no position
+  std::copy(reg_.begin(), reg_.end(), x + d);  // registers carry no position
   for (std::size_t i = 0; i < P * d; ++i) x[patch0 * d + i] += pp[i];
 
-  // Activations live in the workspace: the same buffers serve every layer and every frame.
-  Workspace& w = ws_;
-  w.h.resize(x.size());
-  w.qkv.resize(static_cast<std::size_t>(T) * 3 * d);
-  w.att.resize(x.size());
-  w.o.resize(x.size());
-  w.m.resize(static_cast<std::size_t>(T) * static_cast<std::size_t>(mlp_));
-  float *h = w.h.data(), *qkv = w.qkv.data(), *att = w.att.data(), *o = w.o.data(), *m = w.m.data();
-  const int stop = layer_ < 0 ? depth() : layer_;
   const std::size_t n = static_cast<std::size_t>(T);
-  if (stop > 0) layer_norm(n, D_, x.data(), layers_[0].n1w.data(), layers_[0].n1b.data(), h);
-  for (int li = 0; li < stop; ++li) {
-    const Layer& L = layers_[static_cast<std::size_t>(li)];
-    linear(n, D_, 3 * D_, h, L.wqkv.data(), L.bqkv.data(), qkv);
-    attention(T, D_, qkv, att, w.attention);
-    linear(n, D_, D_, att, L.wo.data(), L.bo.data(), o);
-    residual_norm(n, D_, L.ls1.data(), o, x.data(), L.n2w.data(), L.n2b.data(), h);
-    linear(n, D_, mlp_, h, L.w1.data(), L.b1.data(), m);
-#pragma omp parallel for schedule(static)
-    for (int t = 0; t < T; ++t) gelu_erf(m + static_cast<std::size_t>(t) * mlp_, static_cast<std::size_t>(mlp_));
-    linear(n, mlp_, D_, m, L.w2.data(), L.b2.data(), o);
-    // The second residual also normalises for what comes next: the next layer's norm1 (into h),
-    // the final LayerNorm (in place), or nothing for hidden_states[layer].
-    if (li + 1 < stop) {
-      const Layer& next = layers_[static_cast<std::size_t>(li) + 1];
-      residual_norm(n, D_, L.ls2.data(), o, x.data(), next.n1w.data(), next.n1b.data(), h);
-    } else if (layer_ < 0) {
-      residual_norm(n, D_, L.ls2.data(), o, x.data(), lnw_.data(), lnb_.data(), x.data());
-    } else {
-      residual_norm(n, D_, L.ls2.data(), o, x.data(), nullptr, nullptr, nullptr);
-    }
+  if (bf16_) {
+    w.qkv16.resize(n * 3 * d);
+    w.h16.resize(n * d);
+    w.att16.resize(n * d);
+    w.m16.resize(n * static_cast<std::size_t>(mlp_));
+  } else {
+    w.qkv.resize(n * 3 * d);
+    w.att.resize(n * d);
+    w.h.resize(n * d);
+    w.m.resize(n * static_cast<std::size_t>(mlp_));
   }
+  void* h = bf16_ ? static_cast<void*>(w.h16.data()) : w.h.data();
+  void* m = bf16_ ? static_cast<void*>(w.m16.data()) : w.m.data();
+  void* att_src = bf16_ ? static_cast<void*>(w.att16.data()) : w.att.data();
+  auto norm = [&](const float* g, const float* b) {
+    if (bf16_) layer_norm_bf16(n, D_, x, g, b, w.h16.data());
+    else layer_norm(n, D_, x, g, b, w.h.data());
+  };
+  const int stop = layer_ < 0 ? depth() : layer_;
+  for (int li = 0; li < stop; ++li) {
+    Layer& L = layers_[static_cast<std::size_t>(li)];
+    norm(L.n1w.data(), L.n1b.data());
+    if (bf16_) {
+      L.qkv.run(T, h, w.qkv16.data());
+      w.attention16.run(T, D_, w.qkv16.data(), w.att16.data());
+    } else {
+      L.qkv.run(T, h, w.qkv.data());
+      attention(T, D_, w.qkv.data(), w.att.data(), w.attention);
+    }
+    L.proj.run(T, att_src, x);  // x += ls1 * (att Wo^T + bo)
+    norm(L.n2w.data(), L.n2b.data());
+    L.fc1.run(T, h, m);         // GELU fused
+    L.fc2.run(T, m, x);         // x += ls2 * (m W2^T + b2)
+  }
+  if (layer_ < 0) layer_norm(n, D_, x, lnw_.data(), lnb_.data(), x);
 
   FeatureMap fm;
   fm.h = gh;
@@ -269,9 +287,9 @@ FeatureMap DinoV2::extract(const ImageView& rgb) {
   fm.dim = D_;
   fm.extent_h = gh * kPatch;
   fm.extent_w = gw * kPatch;
-  fm.cls.assign(x.begin(), x.begin() + static_cast<std::ptrdiff_t>(d));
-  fm.registers.assign(x.begin() + static_cast<std::ptrdiff_t>(d), x.begin() + static_cast<std::ptrdiff_t>(patch0 * d));
-  fm.data.assign(x.begin() + static_cast<std::ptrdiff_t>(patch0 * d), x.end());
+  fm.cls.assign(x, x + d);
+  fm.registers.assign(x + d, x + patch0 * d);
+  fm.data.assign(x + patch0 * d, x + n * d);
   return fm;
 }
 
@@ -286,7 +304,7 @@ std::unique_ptr<Backbone> make_dinov2(const BackboneOptions& o) {
     if (c.empty()) throw Error(ErrorKind::Weights, "", "no DINOv2 weights found: " + hint);
     path = c.front();
   }
-  return std::make_unique<DinoV2>(resolve_weights_path(path, "dinov2", hint), o.layer);
+  return std::make_unique<DinoV2>(resolve_weights_path(path, "dinov2", hint), o.layer, parse_precision(o.precision));
 }
 
 }  // namespace frontier_seg

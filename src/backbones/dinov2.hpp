@@ -3,11 +3,13 @@
 #include <vector>
 
 #include "backbones/attention.hpp"
+#include "backbones/onednn.hpp"
 #include "frontier_seg/backbone.hpp"
 
 namespace frontier_seg {
 
-/// DINOv2 ViT (Hugging Face Dinov2Model / Dinov2WithRegistersModel) on sgemm. Size, depth, heads
+/// DINOv2 ViT (Hugging Face Dinov2Model / Dinov2WithRegistersModel) on oneDNN matmuls (fp32 or
+/// bf16, see Precision) with our fused attention. Size, depth, heads
 /// (hidden / 64), register count and the position-embedding grid come from the tensor shapes.
 /// extract() returns the patch tokens as a (H/14) x (W/14) grid, the CLS token and the registers,
 /// all after the final LayerNorm (or HF hidden_states[layer] when layer >= 0, without it).
@@ -15,13 +17,14 @@ namespace frontier_seg {
 /// the last patch column / row (FeatureMap::extent is 14 * grid).
 class DinoV2 : public Backbone {
  public:
-  DinoV2(const std::string& weights_path, int layer);
+  DinoV2(const std::string& weights_path, int layer, Precision precision = Precision::F32);
   std::string name() const override { return "dinov2"; }
   std::string describe() const override;
   int dim() const override { return D_; }
   int min_input_size() const override { return kPatch; }
   FeatureMap extract(const ImageView& rgb) override;
   bool overlaps_superpixels() const override { return false; }  // ~20x SLICO, scales over cores
+  std::string precision() const override { return bf16_ ? "bf16" : "fp32"; }
 
   static constexpr int kPatch = 14;
   int depth() const { return static_cast<int>(layers_.size()); }
@@ -30,19 +33,25 @@ class DinoV2 : public Backbone {
   double gemm_flops(int gh, int gw) const;
 
   struct Layer {
-    std::vector<float> n1w, n1b, wqkv, bqkv, wo, bo, ls1, n2w, n2b, w1, b1, w2, b2, ls2;
+    std::vector<float> n1w, n1b, n2w, n2b;
+    dnn::Linear qkv, proj, fc1, fc2;  // proj and fc2 add their LayerScale residual into x
   };
 
  private:
   std::string path_;
   int layer_;
   int D_ = 0, heads_ = 0, R_ = 0, mlp_ = 0, pos_grid_ = 0;
-  std::vector<float> cls_, reg_, pos_, patch_w_, patch_b_, lnw_, lnb_;
+  bool bf16_ = false;
+  std::vector<float> cls_, reg_, pos_, lnw_, lnb_;
+  dnn::Linear patch_;
   std::vector<Layer> layers_;
   // Activation buffers kept between frames (Backbone::extract runs on one thread at a time).
+  // With bf16 the matmul sources (h, att, m) are bf16 copies; the residual stream x stays fp32.
   struct Workspace {
-    std::vector<float> h, qkv, att, o, m;
+    std::vector<float> x, cols, h, qkv, att, m;
+    std::vector<std::uint16_t> cols16, h16, qkv16, att16, m16;
     AttentionWorkspace attention;
+    dnn::Attention attention16;
   } ws_;
 };
 

@@ -1,8 +1,5 @@
 #include "backbones/mobilenetv2.hpp"
 
-#include <cblas.h>
-#include <omp.h>
-
 #include <algorithm>
 #include <cmath>
 #include <cstring>
@@ -57,199 +54,8 @@ struct Act {
   std::size_t plane() const { return static_cast<std::size_t>(h) * w; }
 };
 
-int out_size(int n, int k, int stride) { return (n + 2 * (k / 2) - k) / stride + 1; }
-
-// Grows a buffer without shrinking or re-zeroing it: the forward reuses its buffers across frames.
-float* room(std::vector<float>& v, std::size_t n) {
-  if (v.size() < n) v.resize(n);
-  return v.data();
-}
-
-// Before an sgemm with beta = 1: each of c channels (channel stride cs) starts as its bias, plus
-// the residual (same layout, channel stride rcs) when given. Saves OpenBLAS's zeroing pass and a
-// bias pass over the output.
-__attribute__((target_clones("avx2", "default"))) void fill_bias(float* p, std::size_t cs, int c, std::size_t n,
-                                                                  const float* bias, const float* res, std::size_t rcs) {
-  for (int ch = 0; ch < c; ++ch) {
-    float* q = p + static_cast<std::size_t>(ch) * cs;
-    const float b = bias[ch];
-    if (res) {
-      const float* r = res + static_cast<std::size_t>(ch) * rcs;
-      for (std::size_t i = 0; i < n; ++i) q[i] = b + r[i];
-    } else {
-      for (std::size_t i = 0; i < n; ++i) q[i] = b;
-    }
-  }
-}
-
-__attribute__((target_clones("avx2", "default"))) void relu6_rows(float* p, std::size_t cs, int c, std::size_t n) {
-  for (int ch = 0; ch < c; ++ch) {
-    float* q = p + static_cast<std::size_t>(ch) * cs;
-    for (std::size_t i = 0; i < n; ++i) q[i] = std::min(6.0f, std::max(0.0f, q[i]));
-  }
-}
-
-// One output row of the 3x3 depthwise filter k (padding 1, stride s) over input rows r0 r1 r2 of
-// width w (a zero row stands for padding), bias added and ReLU6 applied in the same pass. Plain
-// loops the compiler vectorises; cloned for AVX2 because the library targets baseline x86-64.
-__attribute__((target_clones("arch=skylake-avx512", "arch=haswell", "default"))) void dw_out_row(float* out, const float* r0, const float* r1,
-                                                                   const float* r2, int w, int wo, int s, const float* k,
-                                                                   float bias) {
-  auto tap = [&](const float* r, int ix, const float* kr) {  // one kernel row at input column ix
-    return (ix >= 1 ? kr[0] * r[ix - 1] : 0.0f) + (ix < w ? kr[1] * r[ix] : 0.0f) + (ix + 1 < w ? kr[2] * r[ix + 1] : 0.0f);
-  };
-  auto edge = [&](int x) {
-    const int ix = x * s;
-    const float v = bias + tap(r0, ix, k) + tap(r1, ix, k + 3) + tap(r2, ix, k + 6);
-    out[x] = std::min(6.0f, std::max(0.0f, v));
-  };
-  edge(0);
-  int x = 1;
-  const float a0 = k[0], a1 = k[1], a2 = k[2], b0 = k[3], b1 = k[4], b2 = k[5], c0 = k[6], c1 = k[7], c2 = k[8];
-  if (s == 1) {
-    for (; x + 1 < w; ++x) {
-      const float v = bias + (a0 * r0[x - 1] + a1 * r0[x] + a2 * r0[x + 1]) + (b0 * r1[x - 1] + b1 * r1[x] + b2 * r1[x + 1]) +
-                      (c0 * r2[x - 1] + c1 * r2[x] + c2 * r2[x + 1]);
-      out[x] = std::min(6.0f, std::max(0.0f, v));
-    }
-  } else {
-    for (; 2 * x + 1 < w; ++x) {
-      const int i = 2 * x;
-      const float v = bias + (a0 * r0[i - 1] + a1 * r0[i] + a2 * r0[i + 1]) + (b0 * r1[i - 1] + b1 * r1[i] + b2 * r1[i + 1]) +
-                      (c0 * r2[i - 1] + c1 * r2[i] + c2 * r2[i + 1]);
-      out[x] = std::min(6.0f, std::max(0.0f, v));
-    }
-  }
-  for (; x < wo; ++x) edge(x);
-}
 
 }  // namespace
-
-// Runs one block over a band of output rows per thread, in strips small enough that the
-// expanded (6x wider) activations of a strip stay in L2: expand 1x1 -> ReLU6 -> depthwise 3x3 ->
-// ReLU6 -> project 1x1 (+ residual) per strip instead of a full-resolution pass per layer.
-// Consecutive strips of a band share their overlapping expanded rows, so only the band edges
-// compute a halo row twice. Every output value is computed by the same arithmetic whatever the
-// band split, so the result does not depend on the thread count.
-void MobileNetV2::run_block(const Block& b, const float* in, int cin, int h, int w, float* out) {
-  const Conv *ex = nullptr, *dw = nullptr, *pr = nullptr, *dense = nullptr;
-  if (b.convs.size() == 3) {
-    ex = &b.convs[0];
-    dw = &b.convs[1];
-    pr = &b.convs[2];
-  } else if (b.convs.size() == 2) {
-    dw = &b.convs[0];
-    pr = &b.convs[1];
-  } else if (b.convs[0].k == 1) {
-    pr = &b.convs[0];
-  } else {
-    dense = &b.convs[0];
-  }
-  const int s = b.stride;
-  const int ho = out_size(h, 3, s), wo = out_size(w, 3, s);
-  const int cmid = dw ? dw->cout : cin;  // channels entering the depthwise filter
-  const int cout = b.convs.back().cout;
-  const std::size_t plane_in = static_cast<std::size_t>(h) * w, plane_out = static_cast<std::size_t>(ho) * wo;
-  // Strip height: the expanded rows of one strip within ~1 MB.
-  const std::size_t budget = 256 * 1024;
-  const std::size_t per_row = static_cast<std::size_t>(std::max(cmid, cout)) * static_cast<std::size_t>(std::max(w, wo)) * s;
-  const int sr = static_cast<int>(std::max<std::size_t>(1, std::min<std::size_t>(ho, budget / std::max<std::size_t>(1, per_row))));
-  const int cap = sr * s + 2;  // input rows one strip can need
-  const float* residual = b.residual ? in : nullptr;
-  if (scratch_.size() < static_cast<std::size_t>(omp_get_max_threads())) scratch_.resize(static_cast<std::size_t>(omp_get_max_threads()));
-
-#pragma omp parallel
-  {
-    const int nt = omp_get_num_threads(), t = omp_get_thread_num();
-    Scratch& sc = scratch_[static_cast<std::size_t>(t)];
-    const int y_begin = static_cast<int>(static_cast<long>(ho) * t / nt), y_end = static_cast<int>(static_cast<long>(ho) * (t + 1) / nt);
-    int e0 = 0, e1 = 0;  // expanded input rows held
-    const std::size_t ecs = static_cast<std::size_t>(cap) * w;  // channel stride of the expanded buffer
-    float* E = ex ? room(sc.expanded, static_cast<std::size_t>(cmid) * ecs) : nullptr;
-    for (int oy0 = y_begin; oy0 < y_end; oy0 += sr) {
-      const int oy1 = std::min(y_end, oy0 + sr), n_out = (oy1 - oy0) * wo;
-      float* dst = out + static_cast<std::size_t>(oy0) * wo;
-      if (dense) {  // stem: im2col of the strip, one sgemm
-        const int kk = 9;  // the 3x3 stem (its shape is checked at load)
-        float* col = room(sc.col, static_cast<std::size_t>(cin) * kk * n_out);
-        for (int ci = 0; ci < cin; ++ci)
-          for (int ky = 0; ky < 3; ++ky)
-            for (int kx = 0; kx < 3; ++kx) {
-              float* cp = col + (static_cast<std::size_t>(ci) * kk + ky * 3 + kx) * n_out;
-              const float* src = in + static_cast<std::size_t>(ci) * plane_in;
-              for (int y = oy0; y < oy1; ++y) {
-                const int iy = y * s - 1 + ky;
-                float* row = cp + static_cast<std::size_t>(y - oy0) * wo;
-                for (int x = 0; x < wo; ++x) {
-                  const int ix = x * s - 1 + kx;
-                  row[x] = (iy >= 0 && iy < h && ix >= 0 && ix < w) ? src[static_cast<std::size_t>(iy) * w + ix] : 0.0f;
-                }
-              }
-            }
-        fill_bias(dst, plane_out, cout, static_cast<std::size_t>(n_out), dense->b.data(), nullptr, 0);
-        cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, cout, n_out, cin * kk, 1.0f, dense->w.data(), cin * kk, col,
-                    n_out, 1.0f, dst, static_cast<int>(plane_out));
-        if (dense->relu6) relu6_rows(dst, plane_out, cout, static_cast<std::size_t>(n_out));
-        continue;
-      }
-      const float* pin = in + static_cast<std::size_t>(oy0) * w;  // project's input: block input rows
-      int pin_ld = static_cast<int>(plane_in);
-      if (dw) {
-        const int r0 = std::max(0, oy0 * s - 1), r1 = std::min(h, (oy1 - 1) * s + 2);
-        const float* msrc = in;  // depthwise input: row r of channel c at msrc + c*mcs + (r - m0)*w
-        std::size_t mcs = plane_in;
-        int m0 = 0;
-        if (ex) {
-          if (r0 < e1 && r0 >= e0) {  // keep the overlap, slide it to the front
-            if (r0 > e0)
-              for (int c = 0; c < cmid; ++c) {
-                float* p = E + static_cast<std::size_t>(c) * ecs;
-                std::memmove(p, p + static_cast<std::size_t>(r0 - e0) * w, static_cast<std::size_t>(e1 - r0) * w * sizeof(float));
-              }
-          } else {
-            e1 = r0;
-          }
-          e0 = r0;
-          if (r1 > e1) {
-            float* dstE = E + static_cast<std::size_t>(e1 - e0) * w;
-            const int n_new = (r1 - e1) * w;
-            fill_bias(dstE, ecs, cmid, static_cast<std::size_t>(n_new), ex->b.data(), nullptr, 0);
-            cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, cmid, n_new, cin, 1.0f, ex->w.data(), cin,
-                        in + static_cast<std::size_t>(e1) * w, static_cast<int>(plane_in), 1.0f, dstE, static_cast<int>(ecs));
-            relu6_rows(dstE, ecs, cmid, static_cast<std::size_t>(n_new));
-            e1 = r1;
-          }
-          msrc = E;
-          mcs = ecs;
-          m0 = e0;
-        }
-        float* D = room(sc.dw, static_cast<std::size_t>(cmid) * n_out);
-        if (sc.zero.size() < static_cast<std::size_t>(w)) sc.zero.assign(static_cast<std::size_t>(w), 0.0f);
-        const float* zero = sc.zero.data();
-        for (int c = 0; c < cmid; ++c) {
-          const float* k = dw->w.data() + static_cast<std::size_t>(c) * 9;
-          const float* src = msrc + static_cast<std::size_t>(c) * mcs;
-          for (int oy = oy0; oy < oy1; ++oy) {
-            const float* rows[3];
-            for (int ky = 0; ky < 3; ++ky) {
-              const int iy = oy * s - 1 + ky;
-              rows[ky] = iy < 0 || iy >= h ? zero : src + static_cast<std::size_t>(iy - m0) * w;
-            }
-            dw_out_row(D + static_cast<std::size_t>(c) * n_out + static_cast<std::size_t>(oy - oy0) * wo, rows[0], rows[1],
-                       rows[2], w, wo, s, k, dw->b[static_cast<std::size_t>(c)]);
-          }
-        }
-        pin = D;
-        pin_ld = n_out;
-      }
-      fill_bias(dst, plane_out, cout, static_cast<std::size_t>(n_out), pr->b.data(),
-                residual ? residual + static_cast<std::size_t>(oy0) * w : nullptr, plane_in);
-      cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, cout, n_out, pr->cin, 1.0f, pr->w.data(), pr->cin, pin, pin_ld, 1.0f,
-                  dst, static_cast<int>(plane_out));
-      if (pr->relu6) relu6_rows(dst, plane_out, cout, static_cast<std::size_t>(n_out));
-    }
-  }
-}
 
 namespace {
 
@@ -309,7 +115,8 @@ void parse_triplet(const std::map<std::string, std::string>& md, const char* key
 
 }  // namespace
 
-MobileNetV2::MobileNetV2(const std::string& weights_path, int layer) : path_(weights_path), layer_(layer) {
+MobileNetV2::MobileNetV2(const std::string& weights_path, int layer, Precision precision)
+    : path_(weights_path), layer_(layer), bf16_(resolve_precision(precision) == Precision::BF16) {
   if (layer < -1 || layer > 18) throw Error(ErrorKind::InvalidArgument, "", "mobilenetv2 --layer must be -1 or 0..18");
   const float imnet_mean[3] = {0.485f, 0.456f, 0.406f}, imnet_std[3] = {0.229f, 0.224f, 0.225f};
   std::copy(imnet_mean, imnet_mean + 3, mean_);
@@ -366,35 +173,132 @@ MobileNetV2::MobileNetV2(const std::string& weights_path, int layer) : path_(wei
 }
 
 std::string MobileNetV2::describe() const {
-  std::string s = "mobilenetv2 (" + path_ + "): ";
+  std::string s = "mobilenetv2 (" + path_ + "): " + (bf16_ ? "bf16, " : "fp32, ");
   s += layer_ < 0 ? "hypercolumn of features.6/13/17, each L2-normalised, stride 8" : "features." + std::to_string(layer_);
   return s + ", D=" + std::to_string(dim_);
+}
+
+MobileNetV2::Net MobileNetV2::build_net(int h, int w) const {
+  using dnnl::memory;
+  using tag = memory::format_tag;
+  const memory::data_type adt = bf16_ ? memory::data_type::bf16 : memory::data_type::f32;
+  const memory::data_type f32 = memory::data_type::f32;
+  dnnl::engine& eng = dnn::engine();
+  dnnl::stream& st = dnn::stream();
+  Net net;
+  net.h = h;
+  net.w = w;
+  const int last = layer_ < 0 ? kHyperLayers[2] : layer_;
+  // Pass 1: primitive descriptors; each convolution's source is the previous one's destination
+  // as oneDNN laid it out, weights and destination in the layout it prefers (tag any).
+  struct Plan {
+    dnnl::convolution_forward::primitive_desc pd;
+    const Conv* conv;
+    int role;  // 0/1 ping-pong block outputs, 2/3 the mid activations
+    int block;
+    bool residual, block_end;
+  };
+  std::vector<Plan> plan;
+  memory::desc cur({1, 3, h, w}, adt, tag::any);
+  int ch = h, cw = w, out_role = 0;
+  for (int bi = 0; bi <= last; ++bi) {
+    const Block& b = blocks_[static_cast<std::size_t>(bi)];
+    const int block_out = bi == 0 ? 0 : 1 - out_role;
+    for (std::size_t j = 0; j < b.convs.size(); ++j) {
+      const Conv& c = b.convs[j];
+      const int s = c.k == 3 ? b.stride : 1, pad = c.k / 2;
+      const int oh = (ch + 2 * pad - c.k) / s + 1, ow = (cw + 2 * pad - c.k) / s + 1;
+      const memory::dims wdims = c.depthwise ? memory::dims{c.cout, 1, 1, c.k, c.k} : memory::dims{c.cout, c.cin, c.k, c.k};
+      const bool last_conv = j + 1 == b.convs.size();
+      dnnl::post_ops po;
+      if (last_conv && b.residual) po.append_sum(1.0f);
+      if (c.relu6) po.append_eltwise(1.0f, dnnl::algorithm::eltwise_clip, 0.0f, 6.0f);
+      dnnl::primitive_attr attr;
+      attr.set_post_ops(po);
+      dnnl::convolution_forward::desc d(dnnl::prop_kind::forward_inference, dnnl::algorithm::convolution_direct, cur,
+                                        memory::desc(wdims, adt, tag::any), memory::desc({c.cout}, f32, tag::a),
+                                        memory::desc({1, c.cout, oh, ow}, adt, tag::any), {s, s}, {pad, pad}, {pad, pad});
+      dnnl::convolution_forward::primitive_desc pd(d, attr, eng);
+      plan.push_back({pd, &c, last_conv ? block_out : (j == 0 ? 2 : 3), bi, last_conv && b.residual, last_conv});
+      cur = pd.dst_desc();
+      ch = oh;
+      cw = ow;
+    }
+    out_role = block_out;
+  }
+  // Pass 2: one buffer per role, as large as its largest activation.
+  std::size_t bytes[4] = {0, 0, 0, 0};
+  for (const Plan& pl : plan) bytes[pl.role] = std::max(bytes[pl.role], pl.pd.dst_desc().get_size());
+  for (std::size_t r = 0; r < 4; ++r)
+    net.buffers.push_back(memory(memory::desc({static_cast<memory::dim>(std::max<std::size_t>(bytes[r], 1))}, memory::data_type::u8, tag::a), eng));
+  net.image = memory({{1, 3, h, w}, f32, tag::nchw}, eng, DNNL_MEMORY_NONE);
+  net.input = memory(plan.front().pd.src_desc(), eng);
+  net.to_input = dnnl::reorder(net.image, net.input);
+  memory src = net.input, block_in = net.input;
+  for (const Plan& pl : plan) {
+    Net::Step step;
+    const Conv& c = *pl.conv;
+    step.conv = dnnl::convolution_forward(pl.pd);
+    step.dst = memory(pl.pd.dst_desc(), eng, net.buffers[static_cast<std::size_t>(pl.role)].get_data_handle());
+    // BatchNorm-folded fp32 weights, reordered (and converted) once into the primitive's layout.
+    const memory::dims wdims = c.depthwise ? memory::dims{c.cout, 1, 1, c.k, c.k} : memory::dims{c.cout, c.cin, c.k, c.k};
+    memory wplain({wdims, f32, c.depthwise ? tag::goihw : tag::oihw}, eng, const_cast<float*>(c.w.data()));
+    memory wts(pl.pd.weights_desc(), eng);
+    dnnl::reorder(wplain, wts).execute(st, wplain, wts);
+    memory bias({{c.cout}, f32, tag::a}, eng);
+    std::copy(c.b.begin(), c.b.end(), static_cast<float*>(bias.get_data_handle()));
+    step.args = {{DNNL_ARG_SRC, src}, {DNNL_ARG_WEIGHTS, wts}, {DNNL_ARG_BIAS, bias}, {DNNL_ARG_DST, step.dst}};
+    if (pl.pd.scratchpad_desc().get_size() > 0) step.args[DNNL_ARG_SCRATCHPAD] = memory(pl.pd.scratchpad_desc(), eng);
+    if (pl.residual) {
+      step.residual = true;
+      step.residual_src = block_in;
+      step.copy_residual = dnnl::reorder(block_in, step.dst);
+    }
+    if (pl.block_end) {
+      int slot = -1;
+      if (layer_ < 0) {
+        for (int j = 0; j < 3; ++j)
+          if (pl.block == kHyperLayers[j]) slot = j;
+      } else if (pl.block == layer_) {
+        slot = 0;
+      }
+      if (slot >= 0) {
+        const auto dims = pl.pd.dst_desc().dims();
+        net.plain.push_back(memory({dims, f32, tag::nchw}, eng));
+        step.readout = static_cast<int>(net.plain.size()) - 1;
+        step.to_plain = dnnl::reorder(step.dst, net.plain.back());
+      }
+      block_in = step.dst;
+    }
+    src = step.dst;
+    net.steps.push_back(std::move(step));
+  }
+  st.wait();
+  return net;
 }
 
 FeatureMap MobileNetV2::extract(const ImageView& rgb) {
   if (rgb.width < min_input_size() || rgb.height < min_input_size())
     throw Error(ErrorKind::InvalidArgument, "", "mobilenetv2 needs images of at least 32x32 pixels");
   const std::vector<float> image = image_to_chw(rgb, mean_, std_);
-  const int last = layer_ < 0 ? kHyperLayers[2] : layer_;
-  // Block outputs ping-pong between two buffers; the hypercolumn's layers get their own.
-  Act x{3, rgb.height, rgb.width, image.data()};
-  std::vector<Act> keep;
-  for (int i = 0; i <= last; ++i) {
-    const Block& b = blocks_[static_cast<std::size_t>(i)];
-    Act y;
-    y.c = b.convs.back().cout;
-    y.h = out_size(x.h, 3, b.stride);
-    y.w = out_size(x.w, 3, b.stride);
-    int slot = -1;
-    for (int j = 0; j < 3; ++j)
-      if (layer_ < 0 && i == kHyperLayers[j]) slot = j;
-    std::vector<float>& buf = slot >= 0 ? keep_[static_cast<std::size_t>(slot)] : act_[static_cast<std::size_t>(i % 2)];
-    float* o = room(buf, static_cast<std::size_t>(y.c) * y.plane());
-    run_block(b, x.d, x.c, x.h, x.w, o);
-    y.d = o;
-    if (slot >= 0) keep.push_back(y);
-    x = y;
+  if (!net_ || net_->h != rgb.height || net_->w != rgb.width) net_ = std::make_unique<Net>(build_net(rgb.height, rgb.width));
+  Net& net = *net_;
+  dnnl::stream& st = dnn::stream();
+  net.image.set_data_handle(const_cast<float*>(image.data()));
+  net.to_input.execute(st, net.image, net.input);
+  for (Net::Step& step : net.steps) {
+    if (step.residual) step.copy_residual.execute(st, step.residual_src, step.dst);
+    step.conv.execute(st, step.args);
+    if (step.readout >= 0) step.to_plain.execute(st, step.dst, net.plain[static_cast<std::size_t>(step.readout)]);
   }
+  st.wait();
+  std::vector<Act> keep;
+  for (std::size_t i = 0; i < net.plain.size(); ++i) {
+    const auto dims = net.plain[i].get_desc().dims();
+    keep.push_back(Act{static_cast<int>(dims[1]), static_cast<int>(dims[2]), static_cast<int>(dims[3]),
+                       static_cast<const float*>(net.plain[i].get_data_handle())});
+  }
+  const Act x = keep.back();
   FeatureMap fm;
   fm.dim = dim_;
   const Act& grid = layer_ < 0 ? keep[0] : x;
@@ -427,7 +331,7 @@ std::unique_ptr<Backbone> make_mobilenetv2(const BackboneOptions& o) {
   const std::string path = resolve_weights_path(
       o.weights, "mobilenetv2",
       "pass a torchvision mobilenet_v2 state_dict saved as safetensors (see README: two lines of Python)");
-  return std::make_unique<MobileNetV2>(path, o.layer);
+  return std::make_unique<MobileNetV2>(path, o.layer, parse_precision(o.precision));
 }
 
 }  // namespace frontier_seg

@@ -155,6 +155,9 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   if (job.overlay) ensure_writable_dir(overlay_dir);
   const int threads = set_threads(job.params.threads);
   std::unique_ptr<Backbone> backbone = make_backbone(job.backbone);
+  if (job.backbone.precision == "bf16" && !native_bf16() && cb.log)
+    cb.log(LogLevel::Warning, "--precision bf16 on a CPU without native bf16 arithmetic (oneDNN ISA " + backbone_isa() +
+                                  "): it is emulated and slow; --precision auto picks fp32 here");
   if (job.params.superpixels.size < backbone->min_input_size())
     throw Error(ErrorKind::InvalidArgument, "",
                 "--size " + std::to_string(job.params.superpixels.size) + " is too small for the " + backbone->name() +
@@ -168,7 +171,7 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
       {"input", fs::absolute(job.input).lexically_normal().string()}, {"stride", job.stride}, {"skip_bad", job.skip_bad},
       {"params", params_to_json(job.params)}, {"backbone", job.backbone.name},
       {"weights", job.backbone.weights.empty() ? "" : fs::absolute(job.backbone.weights).string()},
-      {"layer", job.backbone.layer}, {"version", 1}};
+      {"layer", job.backbone.layer}, {"precision", backbone->precision()}, {"version", 1}};
   SegmentSummary sum;
   if (job.resume) {
     if (!fs::exists(manifest_path, ec))
@@ -302,7 +305,9 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   run["params"] = params_to_json(job.params);
   run["threads_used"] = threads;
   run["backbone"] = {{"name", backbone->name()}, {"description", backbone->describe()}, {"dim", backbone->dim()},
-                     {"weights", job.backbone.weights}, {"layer", job.backbone.layer}};
+                     {"weights", job.backbone.weights}, {"layer", job.backbone.layer},
+                     {"precision", backbone->precision()}, {"precision_requested", job.backbone.precision},
+                     {"isa", backbone_isa()}};
   const double total = std::chrono::duration<double>(Clock::now() - t_start).count();
   run["timings_s"] = {{"decode", decode_s + t.decode}, {"superpixels", t.superpixels}, {"features", t.features},
                       {"pooling", t.pooling}, {"local_clustering", t.local_clustering},
