@@ -6,13 +6,14 @@
 #   bash bench/quality.sh "--l2-normalize 1" "--cls-weight 0.2"   # plus two variants
 # Environment: BACKBONE (mobilenetv2), WEIGHTS (../shared/weights/mobilenet_v2_imagenet.safetensors),
 # SEEDS ("0 1 2"), PRESETS ("paper default"), DATASETS (all: camvid-0016E5 camvid-Seq05VD camvid-0001TP
-# ycor-1 ycor-2 ycor-3 rugd), ONLINE (1: also each preset with --online --window 10), OUT (build/quality).
+# ycor-1 ycor-2 ycor-3 rugd), ONLINE (1: also each preset with --online --window 10), OUT (build/quality),
+# FRONTIER_SEG (the binary; build/frontier-seg).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$PWD
 data=$(realpath -m "${FRONTIER_SEG_SHARED:-$root/../shared}/data")
 [[ -d "$data" ]] || { echo "quality: no shared data at $data" >&2; exit 2; }
-bin=$root/build/frontier-seg
+bin=${FRONTIER_SEG:-$root/build/frontier-seg}
 [[ -x "$bin" ]] || { cmake -S . -B build -DCMAKE_BUILD_TYPE=Release >/dev/null && cmake --build build -j"$(nproc)" --target frontier-seg >/dev/null; }
 BACKBONE=${BACKBONE:-mobilenetv2}
 WEIGHTS=${WEIGHTS:-$data/../weights/mobilenet_v2_imagenet.safetensors}

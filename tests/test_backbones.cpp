@@ -2,6 +2,8 @@
 // weight loading.
 #include <gtest/gtest.h>
 
+#include <omp.h>
+
 #include <cmath>
 #include <cstring>
 #include <iostream>
@@ -13,6 +15,7 @@
 #include "backbones/attention.hpp"
 #include "backbones/dinov2.hpp"
 #include "backbones/mobilenetv2.hpp"
+#include "backbones/onednn.hpp"
 #include "backbones/safetensors.hpp"
 #include "backbones/vec_math.hpp"
 #include "frontier_seg/error.hpp"
@@ -143,6 +146,90 @@ TEST(MobileNetV2, RealImageNetWeightsOnRealFrame) {
   expect_close(fm.data, "mnv2_imagenet_camvid_layer18.npy", 1e-5);
 }
 
+// bf16 against fp32 (NMSE <= 1e-3), on every path this CPU's oneDNN can run.
+namespace {
+bool bf16_runs_here() {
+  if (native_bf16()) return true;
+  // Without native bf16 oneDNN emulates it on AVX-512; below that it has no bf16 kernels.
+  const std::string isa = backbone_isa();
+  if (isa.rfind("avx512_core", 0) == 0) {
+    std::cout << "(no native bf16 on this CPU (" << isa << "): the bf16 path runs emulated)\n";
+    return true;
+  }
+  return false;
+}
+}  // namespace
+
+TEST(Precision, ParseAndResolve) {
+  EXPECT_EQ(parse_precision("fp32"), Precision::F32);
+  EXPECT_EQ(parse_precision("bf16"), Precision::BF16);
+  EXPECT_EQ(parse_precision("auto"), Precision::Auto);
+  EXPECT_THROW(parse_precision("fp16"), Error);
+  EXPECT_EQ(resolve_precision(Precision::Auto), native_bf16() ? Precision::BF16 : Precision::F32);
+  EXPECT_EQ(resolve_precision(Precision::F32), Precision::F32);
+  BackboneOptions bo;
+  bo.precision = "half";
+  EXPECT_THROW(make_backbone(bo), Error);
+}
+
+TEST(Precision, DinoV2Bf16MatchesFp32) {
+  if (!bf16_runs_here()) GTEST_SKIP() << "skipped: oneDNN has no bf16 kernels on this CPU (" << backbone_isa() << ")";
+  for (const char* weights : {"dinov2_reg4.safetensors", "dinov2_noreg_f16.safetensors"})
+    for (const char* image : {"image_56x56.npy", "image_75x90.npy"}) {
+      DinoV2 f32(kFix + weights, -1, Precision::F32), bf16(kFix + weights, -1, Precision::BF16);
+      EXPECT_EQ(bf16.precision(), "bf16");
+      cv::Mat img = fixture_image(image);
+      const std::vector<float> a = token_sequence(f32.extract(view_of(img, PixelFormat::RGB8)));
+      const std::vector<float> b = token_sequence(bf16.extract(view_of(img, PixelFormat::RGB8)));
+      ASSERT_EQ(a.size(), b.size());
+      const double e = fst::nmse(b.data(), a.data(), a.size());
+      std::printf("[bf16] %s %s: NMSE %.3g vs fp32\n", weights, image, e);
+      EXPECT_LE(e, 1e-3) << weights << " " << image;
+      EXPECT_GT(e, 0.0) << "bf16 gave fp32's exact result: it did not run in bf16";
+    }
+}
+
+TEST(Precision, MobileNetV2Bf16MatchesFp32OnRealWeightsAndFrame) {
+  FS_REQUIRE_SHARED("weights/mobilenet_v2_imagenet.safetensors");
+  if (!bf16_runs_here()) GTEST_SKIP() << "skipped: oneDNN has no bf16 kernels on this CPU (" << backbone_isa() << ")";
+  const std::string camvid = fst::shared_dir() + "/data/camvid/CamVid/val/0016E5_07959.png";
+  const std::string ycor = fst::shared_dir() + "/data/ycor-train/yamaha_v0/train/iid000300/rgb.jpg";
+  if (!std::filesystem::exists(camvid)) GTEST_SKIP() << "skipped: CamVid frame absent";
+  for (const std::string& frame : {camvid, ycor}) {
+    if (!std::filesystem::exists(frame)) {
+      std::cout << "(" << frame << " absent: not checked)\n";
+      continue;
+    }
+    cv::Mat bgr = resize_square(cv::imread(frame), 512);
+    for (int layer : {-1, 18}) {
+      MobileNetV2 f32(shared_path, layer, Precision::F32), bf16(shared_path, layer, Precision::BF16);
+      const FeatureMap a = f32.extract(view_of(bgr, PixelFormat::BGR8)), b = bf16.extract(view_of(bgr, PixelFormat::BGR8));
+      ASSERT_EQ(a.data.size(), b.data.size());
+      const double e = fst::nmse(b.data.data(), a.data.data(), a.data.size());
+      std::printf("[bf16] mobilenetv2 layer %d, %s 512^2: NMSE %.3g vs fp32\n", layer, frame.substr(frame.rfind("/data/") + 6).c_str(), e);
+      EXPECT_LE(e, 1e-3);
+      EXPECT_GT(e, 0.0);
+    }
+  }
+}
+
+TEST(Precision, MobileNetV2SameFeaturesForEveryThreadCount) {
+  // The pipeline's labels must not depend on --threads or on the stage overlap (which gives the
+  // backbone one core fewer): the oneDNN forward has to be bitwise the same for 1 and 2 threads.
+  cv::Mat img = fixture_image("image_72x88.npy");
+  for (Precision p : {Precision::F32, Precision::BF16}) {
+    if (p == Precision::BF16 && !bf16_runs_here()) continue;
+    MobileNetV2 m(kFix + "mnv2_w035.safetensors", -1, p);
+    const int before = omp_get_max_threads();
+    omp_set_num_threads(1);
+    const std::vector<float> one = m.extract(view_of(img, PixelFormat::RGB8)).data;
+    omp_set_num_threads(2);
+    const std::vector<float> two = m.extract(view_of(img, PixelFormat::RGB8)).data;
+    omp_set_num_threads(before);
+    EXPECT_EQ(one, two) << precision_name(p);
+  }
+}
+
 TEST(SafeTensors, F16AndBF16Conversion) {
   EXPECT_EQ(half_to_float(0x3c00), 1.0f);
   EXPECT_EQ(half_to_float(0xc000), -2.0f);
@@ -263,20 +350,6 @@ TEST(VecMath, ExpMatchesLibm) {
   EXPECT_LT(worst, 3e-7) << "max relative error of exp";
 }
 
-TEST(VecMath, GeluMatchesErfReference) {
-  std::vector<float> x = fst::random_floats(100000, 8, -10.0f, 10.0f);
-  const std::vector<float> near0 = fst::random_floats(1000, 9, -1e-3f, 1e-3f);
-  x.insert(x.end(), near0.begin(), near0.end());
-  std::vector<float> y(x);
-  gelu_erf(y.data(), y.size());
-  double worst = 0;
-  for (std::size_t i = 0; i < x.size(); ++i) {
-    const double v = x[i], ref = 0.5 * v * (1.0 + std::erf(v / std::sqrt(2.0)));
-    worst = std::max(worst, std::fabs(y[i] - ref) / std::max(1.0, std::fabs(v)));
-  }
-  EXPECT_LT(worst, 3e-7) << "max error of GELU, relative to max(1, |x|)";
-}
-
 TEST(VecMath, SoftmaxNumeratorsMatchNaive) {
   const int rows = 7, n = 1374;
   const std::size_t ld = 1400;
@@ -384,4 +457,28 @@ TEST(Attention, LogitsFarBelowZeroDoNotUnderflow) {
     for (float v : got) ASSERT_TRUE(std::isfinite(v));
     EXPECT_LT(fst::nmse(got.data(), want.data(), want.size()), 1e-8);
   }
+}
+
+TEST(Attention, OneDnnBf16MatchesNaive) {
+  if (!bf16_runs_here()) GTEST_SKIP() << "skipped: oneDNN has no bf16 kernels on this CPU (" << backbone_isa() << ")";
+  dnn::Attention att;  // reused across sizes, as the forward reuses it across frames
+  for (int T : {1, 5, 63, 64, 65, 130, 300})
+    for (int D : {64, 192}) {
+      std::vector<float> qkv = fst::random_floats(static_cast<std::size_t>(T) * 3 * D, static_cast<unsigned>(T + D), -3.0f, 3.0f);
+      std::vector<std::uint16_t> q16(qkv.size());
+      dnn::to_bf16(qkv.size(), qkv.data(), q16.data());
+      for (std::size_t i = 0; i < qkv.size(); ++i) {  // the reference sees the same bf16 inputs
+        const std::uint32_t u = static_cast<std::uint32_t>(q16[i]) << 16;
+        std::memcpy(&qkv[i], &u, 4);
+      }
+      const std::vector<float> want = naive_attention(T, D, qkv);
+      std::vector<std::uint16_t> out(want.size(), 0);
+      att.run(T, D, q16.data(), out.data());
+      std::vector<float> got(out.size());
+      for (std::size_t i = 0; i < out.size(); ++i) {
+        const std::uint32_t u = static_cast<std::uint32_t>(out[i]) << 16;
+        std::memcpy(&got[i], &u, 4);
+      }
+      EXPECT_LT(fst::nmse(got.data(), want.data(), want.size()), 1e-4) << "T " << T << " D " << D;
+    }
 }

@@ -181,7 +181,6 @@ std::string MobileNetV2::describe() const {
 MobileNetV2::Net MobileNetV2::build_net(int h, int w) const {
   using dnnl::memory;
   using tag = memory::format_tag;
-  const memory::data_type adt = bf16_ ? memory::data_type::bf16 : memory::data_type::f32;
   const memory::data_type f32 = memory::data_type::f32;
   dnnl::engine& eng = dnn::engine();
   dnnl::stream& st = dnn::stream();
@@ -191,15 +190,21 @@ MobileNetV2::Net MobileNetV2::build_net(int h, int w) const {
   const int last = layer_ < 0 ? kHyperLayers[2] : layer_;
   // Pass 1: primitive descriptors; each convolution's source is the previous one's destination
   // as oneDNN laid it out, weights and destination in the layout it prefers (tag any).
+  // With bf16, the stem and the 1x1 expansions (the most arithmetic) run on the bf16 units, their
+  // fp32 sources converted; the 3x3 depthwise filters and the projections stay fp32. Measured
+  // against fp32 on real frames (CamVid, YCOR, RUGD, 512^2, hypercolumn NMSE): all-bf16 3.5e-3
+  // (a depthwise filter's 9 taps do not average the rounding out), bf16 weights alone with fp32
+  // activations 0.8-1.1e-3, depthwise fp32 with the rest bf16 0.7-0.9e-3, this split 0.9-1e-4.
   struct Plan {
     dnnl::convolution_forward::primitive_desc pd;
     const Conv* conv;
     int role;  // 0/1 ping-pong block outputs, 2/3 the mid activations
     int block;
-    bool residual, block_end;
+    bool residual, block_end, convert_src;
+    memory::desc src_f32;
   };
   std::vector<Plan> plan;
-  memory::desc cur({1, 3, h, w}, adt, tag::any);
+  memory::desc cur({1, 3, h, w}, f32, tag::nchw);
   int ch = h, cw = w, out_role = 0;
   for (int bi = 0; bi <= last; ++bi) {
     const Block& b = blocks_[static_cast<std::size_t>(bi)];
@@ -210,16 +215,22 @@ MobileNetV2::Net MobileNetV2::build_net(int h, int w) const {
       const int oh = (ch + 2 * pad - c.k) / s + 1, ow = (cw + 2 * pad - c.k) / s + 1;
       const memory::dims wdims = c.depthwise ? memory::dims{c.cout, 1, 1, c.k, c.k} : memory::dims{c.cout, c.cin, c.k, c.k};
       const bool last_conv = j + 1 == b.convs.size();
+      const bool on_bf16 = bf16_ && (bi == 0 || (j == 0 && b.convs.size() == 3));
+      const memory::data_type cdt = on_bf16 ? memory::data_type::bf16 : f32;
+      // The stem reads the image through net.input (reordered, and converted, from it).
+      const bool convert = bi > 0 && cur.data_type() != cdt;
+      const memory::desc src = bi == 0 || convert ? memory::desc(cur.dims(), cdt, tag::any) : cur;
       dnnl::post_ops po;
       if (last_conv && b.residual) po.append_sum(1.0f);
       if (c.relu6) po.append_eltwise(1.0f, dnnl::algorithm::eltwise_clip, 0.0f, 6.0f);
       dnnl::primitive_attr attr;
       attr.set_post_ops(po);
-      dnnl::convolution_forward::desc d(dnnl::prop_kind::forward_inference, dnnl::algorithm::convolution_direct, cur,
-                                        memory::desc(wdims, adt, tag::any), memory::desc({c.cout}, f32, tag::a),
-                                        memory::desc({1, c.cout, oh, ow}, adt, tag::any), {s, s}, {pad, pad}, {pad, pad});
+      dnnl::convolution_forward::desc d(dnnl::prop_kind::forward_inference, dnnl::algorithm::convolution_direct, src,
+                                        memory::desc(wdims, cdt, tag::any), memory::desc({c.cout}, f32, tag::a),
+                                        memory::desc({1, c.cout, oh, ow}, f32, tag::any), {s, s}, {pad, pad},
+                                        {pad, pad});
       dnnl::convolution_forward::primitive_desc pd(d, attr, eng);
-      plan.push_back({pd, &c, last_conv ? block_out : (j == 0 ? 2 : 3), bi, last_conv && b.residual, last_conv});
+      plan.push_back({pd, &c, last_conv ? block_out : (j == 0 ? 2 : 3), bi, last_conv && b.residual, last_conv, convert, cur});
       cur = pd.dst_desc();
       ch = oh;
       cw = ow;
@@ -227,9 +238,12 @@ MobileNetV2::Net MobileNetV2::build_net(int h, int w) const {
     out_role = block_out;
   }
   // Pass 2: one buffer per role, as large as its largest activation.
-  std::size_t bytes[4] = {0, 0, 0, 0};
-  for (const Plan& pl : plan) bytes[pl.role] = std::max(bytes[pl.role], pl.pd.dst_desc().get_size());
-  for (std::size_t r = 0; r < 4; ++r)
+  std::size_t bytes[5] = {0, 0, 0, 0, 0};
+  for (const Plan& pl : plan) {
+    bytes[pl.role] = std::max(bytes[pl.role], pl.pd.dst_desc().get_size());
+    if (pl.convert_src) bytes[4] = std::max(bytes[4], pl.pd.src_desc().get_size());
+  }
+  for (std::size_t r = 0; r < 5; ++r)
     net.buffers.push_back(memory(memory::desc({static_cast<memory::dim>(std::max<std::size_t>(bytes[r], 1))}, memory::data_type::u8, tag::a), eng));
   net.image = memory({{1, 3, h, w}, f32, tag::nchw}, eng, DNNL_MEMORY_NONE);
   net.input = memory(plan.front().pd.src_desc(), eng);
@@ -238,6 +252,12 @@ MobileNetV2::Net MobileNetV2::build_net(int h, int w) const {
   for (const Plan& pl : plan) {
     Net::Step step;
     const Conv& c = *pl.conv;
+    if (pl.convert_src) {
+      step.convert_src = true;
+      step.src_f32 = src;
+      src = memory(pl.pd.src_desc(), eng, net.buffers[4].get_data_handle());
+      step.to_src = dnnl::reorder(step.src_f32, src);
+    }
     step.conv = dnnl::convolution_forward(pl.pd);
     step.dst = memory(pl.pd.dst_desc(), eng, net.buffers[static_cast<std::size_t>(pl.role)].get_data_handle());
     // BatchNorm-folded fp32 weights, reordered (and converted) once into the primitive's layout.
@@ -287,6 +307,7 @@ FeatureMap MobileNetV2::extract(const ImageView& rgb) {
   net.image.set_data_handle(const_cast<float*>(image.data()));
   net.to_input.execute(st, net.image, net.input);
   for (Net::Step& step : net.steps) {
+    if (step.convert_src) step.to_src.execute(st, step.src_f32, step.args[DNNL_ARG_SRC]);
     if (step.residual) step.copy_residual.execute(st, step.residual_src, step.dst);
     step.conv.execute(st, step.args);
     if (step.readout >= 0) step.to_plain.execute(st, step.dst, net.plain[static_cast<std::size_t>(step.readout)]);

@@ -41,6 +41,9 @@ class MobileNetV2 : public Backbone {
   struct Net {
     int h = 0, w = 0;
     struct Step {
+      bool convert_src = false;        // bf16: the fp32 block input is first converted (reordered)
+      dnnl::memory src_f32;
+      dnnl::reorder to_src;
       dnnl::primitive conv;
       std::unordered_map<int, dnnl::memory> args;
       dnnl::memory dst;
@@ -54,7 +57,7 @@ class MobileNetV2 : public Backbone {
     dnnl::reorder to_input;
     std::vector<Step> steps;
     std::vector<dnnl::memory> plain;  // fp32 NCHW read-outs (hypercolumn layers or the chosen layer)
-    std::vector<dnnl::memory> buffers;  // ping-pong block outputs and the two mid activations
+    std::vector<dnnl::memory> buffers;  // ping-pong block outputs, the two mid activations, a bf16 input copy
   };
   Net build_net(int h, int w) const;
 

@@ -85,15 +85,4 @@ __attribute__((target_clones("avx512f", "avx2", "default"))) void layer_norm_row
   for (int c = 0; c < n; ++c) y[c] = (x[c] - mean) * inv * g[c] + b[c];
 }
 
-__attribute__((target_clones("avx512f", "avx2", "default"))) void gelu_erf(float* x, std::size_t n) {
-  for (std::size_t i = 0; i < n; ++i) {
-    const float v = x[i];
-    const float u = std::fabs(v) * 0.70710678118654752f;
-    const float t = 1.0f / (1.0f + 0.3275911f * u);
-    const float poly = t * (0.254829592f + t * (-0.284496736f + t * (1.421413741f + t * (-1.453152027f + t * 1.061405429f))));
-    const float erfc_u = poly * exp_poly(-u * u);  // erfc(|v| / sqrt 2), no cancellation for v < 0
-    x[i] = 0.5f * v * (v >= 0 ? 2.0f - erfc_u : erfc_u);
-  }
-}
-
 }  // namespace frontier_seg

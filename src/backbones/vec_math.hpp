@@ -1,6 +1,6 @@
 #pragma once
-// Vectorised elementwise kernels of the transformer forward. libm's expf/erff are scalar calls and
-// were ~12 % of a ViT forward; these are plain loops the compiler vectorises, cloned for AVX2 and
+// Vectorised elementwise kernels of the transformer forward (GELU runs fused in oneDNN's matmul).
+// libm's expf is a scalar call and was ~12 % of a ViT forward; these are plain loops the compiler vectorises, cloned for AVX2 and
 // AVX-512 at load time (the library itself is built for baseline x86-64).
 #include <cstddef>
 
@@ -18,11 +18,6 @@ constexpr float kP[6] = {1.9875691500e-4f, 1.3981999507e-3f, 8.3334519073e-3f, 4
 /// x[j] <- exp(x[j] - max_j x) and inv_sum[r] = 1 / sum_j of the new values. The caller applies
 /// inv_sum to the (narrower) product with V instead of to the score row.
 void softmax_numerators(int rows, int n, std::size_t ld, float* x, float* inv_sum);
-
-/// In place exact-erf GELU, 0.5 x (1 + erf(x / sqrt 2)), with erf to ~2e-7 absolute error
-/// (Abramowitz & Stegun 7.1.26 on a Cephes-accuracy exp), the same to float precision as
-/// PyTorch's erff-based GELU.
-void gelu_erf(float* x, std::size_t n);
 
 /// LayerNorm of one row of n floats: y = (x - mean) / sqrt(var + eps) * g + b (y may alias x),
 /// mean and biased variance as two passes of lane-wise float sums combined in double: a single
