@@ -83,6 +83,7 @@ add_library(frontier_seg
   src/temporal/window.cpp
   src/temporal/segmenter.cpp
   src/temporal/presets.cpp
+  src/temporal/online_bank.cpp
   src/temporal/run.cpp
   src/metrics/metrics.cpp
   src/metrics/ground_truth.cpp

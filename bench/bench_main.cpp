@@ -1,12 +1,14 @@
 // fs_bench: one table of speed ratios measured in one run on this machine.
 //   fs_bench [--quick] [--threads N] [--json OUT] [--frontier-seg PATH] [--mnv2 WEIGHTS]
-// Rows: sgemm roofline, DINOv2 ViT-S/B forwards (random weights) vs the roofline, MobileNetV2,
+// Rows: sgemm rate, DINOv2 ViT-S/B/L forwards (random weights, fp32 and bf16) vs oneDNN's matmul
+// rate at their layer shapes, MobileNetV2 (fp32, bf16),
 // SLICO, k-means vs FAISS (and scikit-learn via bench/sklearn_kmeans.py when run by bench/run.sh),
 // the segment pipeline per stage, and peak RSS of a long vs a short run.
 #include <cblas.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -23,6 +25,7 @@
 
 #include "backbones/dinov2.hpp"
 #include "backbones/mobilenetv2.hpp"
+#include "backbones/onednn.hpp"
 #include "common/threads.hpp"
 #include "demo/synthetic.hpp"
 #include "frontier_seg/kmeans.hpp"
@@ -181,6 +184,18 @@ int main(int argc, char** argv) {
     else if (a == "--frontier-seg" && i + 1 < argc) cli = argv[++i];
     else if (a == "--mnv2" && i + 1 < argc) mnv2 = argv[++i];
   }
+  // Child mode for the capped-ISA row: the precision auto resolves to and its forward time.
+  if (argc == 3 && std::string(argv[1]) == "--only-mnv2") {
+    BackboneOptions bo;
+    bo.name = "mobilenetv2";
+    bo.weights = argv[2];
+    std::unique_ptr<Backbone> m = make_backbone(bo);
+    cv::Mat img = test_frame(512);
+    m->extract(view_of(img, PixelFormat::BGR8));
+    const double s = seconds_of([&] { m->extract(view_of(img, PixelFormat::BGR8)); }, 10);
+    std::printf("isa %s, auto -> %s, %.1f ms/frame", backbone_isa().c_str(), m->precision().c_str(), 1e3 * s);
+    return 0;
+  }
   const int nt = set_threads(threads);
   std::printf("Frontier-Seg bench, %d threads%s\n\n", nt, quick ? " (quick)" : "");
   std::printf("| %-52s | %-26s | %-34s |\n|%s|%s|%s|\n", "what", "measured", "ratio", std::string(54, '-').c_str(),
@@ -190,51 +205,83 @@ int main(int argc, char** argv) {
   g_out["sgemm_gflops"] = gf.sustained;
   g_out["sgemm_gflops_burst"] = gf.burst;
 
-  // DINOv2 forwards.
+  // DINOv2 forwards on oneDNN, fp32 and bf16, each against its roofline: the forward's GEMM FLOPs
+  // at oneDNN's matmul rate for that precision at the layer shapes (QKV, output, fc1, fc2, patch
+  // embedding, and the attention products Q.K^T and P.V per head), measured right before.
+  std::printf("(oneDNN dispatches to %s; native bf16: %s)\n", backbone_isa().c_str(), native_bf16() ? "yes" : "no");
+  g_out["onednn_isa"] = backbone_isa();
   const fs::path tmp = fs::temp_directory_path() / "fs_bench";
   fs::create_directories(tmp);
   struct Vit { const char* name; int D, depth; };
-  std::vector<Vit> vits = {{"ViT-S/14", 384, 12}, {"ViT-B/14", 768, 12}};
+  std::vector<Vit> vits = {{"ViT-S/14", 384, 12}, {"ViT-B/14", 768, 12}, {"ViT-L/14", 1024, 24}};
+  if (quick) vits = {{"ViT-B/14", 768, 12}};
   const std::string vits_path = (tmp / "ViT-S-pipeline.safetensors").string();
   write_random_dinov2(vits_path, 384, 12, 4);
   for (const Vit& v : vits) {
     const std::string path = (tmp / (std::string(v.name).substr(0, 5) + ".safetensors")).string();
     write_random_dinov2(path, v.D, v.depth, 4);
-    DinoV2 model(path, -1);
-    for (int size : {518, 512}) {
-      if (quick && size == 512) continue;
-      cv::Mat img = test_frame(size);
-      // Forwards alternate with 1 s sgemm windows; the ratio compares the mean forward with the
-      // sustained sgemm rate of the windows around it (see sgemm_rate).
-      const int forwards = quick ? 1 : 3;
-      const double flops = model.gemm_flops(size / 14, size / 14);
-      double fwd_total = 0, sg_total = 0, burst = 0;
-      model.extract(view_of(img, PixelFormat::BGR8));  // steady state, as on a video: buffers allocated
-      for (int i = 0; i <= forwards; ++i) {
-        const SgemmRate r = sgemm_rate(1.0);
-        sg_total += r.sustained;
-        burst = std::max(burst, r.burst);
-        if (i < forwards) fwd_total += seconds_of([&] { model.extract(view_of(img, PixelFormat::BGR8)); }, 1);
+    const int size = 518, g = size / 14, T = 1 + 4 + g * g;
+    cv::Mat img = test_frame(size);
+    for (Precision prec : {Precision::F32, Precision::BF16}) {
+      if (prec == Precision::BF16 && !native_bf16() && backbone_isa().rfind("avx512_core", 0) != 0) continue;
+      const bool bf = prec == Precision::BF16;
+      // Roofline at the layer shapes: {rows, in, out, times per forward}.
+      const int D = v.D;
+      const std::vector<std::array<int, 4>> shapes = {{T, D, 3 * D, v.depth}, {T, D, D, v.depth}, {T, D, 4 * D, v.depth},
+                                                       {T, 4 * D, D, v.depth}, {g * g, 588, D, 1},
+                                                       {T, 64, T, v.depth * D / 64}, {T, T, 64, v.depth * D / 64}};
+      double roof_s = 0, flops = 0;
+      for (const auto& sh : shapes) {
+        std::vector<float> w(static_cast<std::size_t>(sh[1]) * sh[2], 0.01f), bias(static_cast<std::size_t>(sh[2]), 0.0f);
+        std::vector<float> x(static_cast<std::size_t>(sh[0]) * sh[1], 0.5f), y(static_cast<std::size_t>(sh[0]) * sh[2]);
+        std::vector<std::uint16_t> x16(x.size());
+        dnn::to_bf16(x.size(), x.data(), x16.data());
+        dnn::Linear::Options o;
+        o.bf16 = bf;
+        dnn::Linear lin(sh[1], sh[2], w.data(), bias.data(), nullptr, o);
+        const void* src = bf ? static_cast<const void*>(x16.data()) : x.data();
+        lin.run(sh[0], src, y.data());
+        const double sec = seconds_of([&] { lin.run(sh[0], src, y.data()); }, 5);
+        const double f = 2.0 * sh[0] * sh[1] * sh[2] * sh[3];
+        roof_s += sec * sh[3];
+        flops += f;
       }
-      const double s = fwd_total / forwards, gf_here = sg_total / (forwards + 1);
-      const double roof = flops / (gf_here * 1e9);
-      row(std::string("DINOv2 ") + v.name + " forward " + std::to_string(size) + "^2 (4 registers)", fmt("%.0f ms/frame", 1e3 * s),
-          fmt("%.2fx the roofline", s / roof) + fmt(" (%.0f GFLOP", flops / 1e9) + fmt(" at %.0f;", gf_here) +
-              fmt(" %.2fx at the best burst)", s * burst * 1e9 / flops));
-      g_out["dinov2"][v.name][std::to_string(size)] = {{"ms", 1e3 * s},          {"gflop", flops / 1e9},
-                                                       {"x_roofline", s / roof}, {"sgemm_gflops", gf_here},
-                                                       {"sgemm_gflops_burst", burst}, {"x_burst", s * burst * 1e9 / flops}};
+      DinoV2 model(path, -1, prec);
+      model.extract(view_of(img, PixelFormat::BGR8));  // steady state, as on a video: buffers and primitives made
+      const double s = seconds_of([&] { model.extract(view_of(img, PixelFormat::BGR8)); }, quick ? 1 : 3);
+      row(std::string("DINOv2 ") + v.name + " forward 518^2, " + precision_name(prec), fmt("%.0f ms/frame", 1e3 * s),
+          fmt("%.2fx its roofline", s / roof_s) + fmt(" (%.0f GFLOP", flops / 1e9) + fmt(" at %.0f GFLOP/s)", flops / roof_s / 1e9));
+      g_out["dinov2"][v.name][precision_name(prec)] = {{"ms", 1e3 * s}, {"gflop", flops / 1e9}, {"roofline_ms", 1e3 * roof_s},
+                                                       {"x_roofline", s / roof_s}};
     }
-    fs::remove(path);
+    if (std::string(v.name) != "ViT-B/14") fs::remove(path);
   }
+  const std::string vitb_path = (tmp / "ViT-B.safetensors").string();
 
   // MobileNetV2 at 512^2.
   if (fs::exists(mnv2)) {
-    MobileNetV2 m(mnv2, -1);
     cv::Mat img = test_frame(512);
-    const double s = seconds_of([&] { m.extract(view_of(img, PixelFormat::BGR8)); }, 3);
-    row("MobileNetV2 hypercolumn forward 512^2", fmt("%.1f ms/frame", 1e3 * s), "target <= 60 ms");
-    g_out["mobilenetv2_ms"] = 1e3 * s;
+    for (Precision prec : {Precision::F32, Precision::BF16}) {
+      MobileNetV2 m(mnv2, -1, prec);
+      m.extract(view_of(img, PixelFormat::BGR8));
+      const double s = seconds_of([&] { m.extract(view_of(img, PixelFormat::BGR8)); }, 10);
+      row(std::string("MobileNetV2 hypercolumn forward 512^2, ") + precision_name(prec), fmt("%.1f ms/frame", 1e3 * s),
+          prec == Precision::BF16 ? "target <= 12 ms" : "");
+      g_out["mobilenetv2_ms"][precision_name(prec)] = 1e3 * s;
+    }
+    // A CPU without native bf16, as oneDNN sees one under ONEDNN_MAX_CPU_ISA (read when it
+    // starts, so in a child): --precision auto must pick fp32 there.
+    if (!cli.empty()) {
+      const std::string log = (tmp / "capped.txt").string(), npy = (tmp / "capped.npy").string();
+      const std::string frame = (tmp / "capped.png").string();
+      cv::imwrite(frame, img);
+      const std::string cmd = "ONEDNN_MAX_CPU_ISA=AVX512_CORE " + std::string(argv[0]) + " --only-mnv2 " + mnv2 + " > " + log + " 2>&1";
+      const int rc = std::system(cmd.c_str());
+      std::ifstream in(log);
+      std::string line, all;
+      while (std::getline(in, line)) all += line;
+      row("MobileNetV2 512^2, ONEDNN_MAX_CPU_ISA=AVX512_CORE, auto", rc == 0 ? all : "failed", "auto picks fp32 without native bf16");
+    }
   } else {
     row("MobileNetV2 forward 512^2", "skipped: no weights", mnv2);
   }
@@ -305,6 +352,7 @@ int main(int argc, char** argv) {
       bbs.push_back({"mobilenetv2 --online", mnv2});
     }
     bbs.push_back({"dinov2 (ViT-S/14, random weights)", vits_path});
+    if (fs::exists(vitb_path)) bbs.push_back({"dinov2 (ViT-B/14 518^2, random weights)", vitb_path});
     for (const auto& bb0 : bbs) {
       const bool on = bb0.first.find("--online") != std::string::npos;
       if (bb0.first.rfind("dinov2", 0) == 0 && quick) continue;
@@ -317,6 +365,7 @@ int main(int argc, char** argv) {
       job.backbone.name = bb.first;
       job.backbone.weights = bb.second;
       job.params.threads = nt;
+      if (bb0.first.find("518") != std::string::npos) job.params.superpixels.size = 518;
       auto t0 = Clock::now();
       SegmentSummary s = run_segment(job);
       const double total = std::chrono::duration<double>(Clock::now() - t0).count();
@@ -326,7 +375,8 @@ int main(int argc, char** argv) {
       std::string stages;
       for (const char* k : {"decode", "superpixels", "features", "pooling", "local_clustering", "global_clustering", "paint"})
         stages += std::string(k).substr(0, 5) + fmt(" %.0f ", 1e3 * t[k].get<double>() / frames);
-      row("segment, " + bb0.first + ", " + std::to_string(frames) + " frames 640x480 -> 512^2",
+      row("segment, " + bb0.first + ", " + std::to_string(frames) + " frames 640x480 -> " +
+              std::to_string(job.params.superpixels.size) + "^2",
           fmt("%.2f frames/s", s.frames / total), "ms/frame: " + stages);
       g_out["pipeline"][bb0.first] = {{"fps", s.frames / total}, {"timings_s", t}};
     }
@@ -359,6 +409,20 @@ int main(int argc, char** argv) {
       g_out[on ? "rss_mib_online" : "rss_mib"] = {{"100", a}, {std::to_string(longn), b}};
     }
   }
+  // Peak RSS of `features` with ViT-B at 518^2 (it reports its own VmHWM).
+  if (!cli.empty() && fs::exists(vitb_path)) {
+    const std::string frame = (tmp / "vitb.png").string(), log = (tmp / "vitb_rss.txt").string();
+    cv::imwrite(frame, test_frame(518));
+    const std::string cmd = cli + " features " + frame + " --backbone dinov2 --weights " + vitb_path + " -o " +
+                            (tmp / "vitb.npy").string() + " > " + log + " 2>&1";
+    const int rc = std::system(cmd.c_str());
+    std::ifstream in(log);
+    std::string line, rss = "failed";
+    while (std::getline(in, line))
+      if (line.find("peak RSS") != std::string::npos) rss = line.substr(line.find("peak RSS"));
+    row("peak RSS, features, ViT-B/14 518^2 (auto precision)", rc == 0 ? rss : "failed", "target <= 800 MB");
+  }
+  fs::remove(vitb_path);
   fs::remove(vits_path);
   if (!json_out.empty()) std::ofstream(json_out) << g_out.dump(2) << "\n";
   return 0;

@@ -18,11 +18,12 @@ if /usr/bin/python3 -c "import sklearn" 2>/dev/null; then
     /usr/bin/python3 -c "import json,sys; r=json.loads(sys.argv[1]); print('| %-52s | sklearn %.2f s | ours %.1fx faster, inertia %+.2f%% vs sklearn |' % (r['what'], r['sklearn_s'], r['ours_speedup'], r['ours_inertia_vs_sklearn_pct']))" "$line"
   done
 else echo "(python3-sklearn not installed: scikit-learn rows skipped)"; fi
-if [[ "${*:-}" != *--quick* ]] && /usr/bin/python3 -c "import torch" 2>/dev/null; then
-  /usr/bin/python3 bench/torch_vit.py "$threads" | while read -r line; do
+if /usr/bin/python3 -c "import torch" 2>/dev/null; then
+  /usr/bin/python3 bench/torch_vit.py "$threads" "$@" | while read -r line; do
     /usr/bin/python3 -c "
 import json,sys; r=json.loads(sys.argv[1]); b=json.load(open(sys.argv[2]))
-ours=b['dinov2'][r['model']]['518']['ms']
-print('| DINOv2 %-45s | PyTorch %.0f ms/frame | ours %.1fx faster |' % (r['model'] + ' 518^2 (PyTorch CPU)', r['torch_ms'], r['torch_ms']/ours))" "$line" "$out"
+ours=b['dinov2'].get(r['model'], {}).get(r['precision'])
+what='DINOv2 %s 518^2, PyTorch 1.13 CPU %s' % (r['model'], 'fp32' if r['precision'] == 'fp32' else 'autocast bf16')
+print('| %-52s | %-26s | %-34s |' % (what, '%.0f ms/frame' % r['torch_ms'], 'ours %.2fx faster' % (r['torch_ms'] / ours['ms']) if ours else ''))" "$line" "$out"
   done
-else echo "(PyTorch rows skipped: --quick or python3-torch not installed)"; fi
+else echo "(PyTorch rows skipped: python3-torch not installed)"; fi

@@ -92,7 +92,7 @@ TEST(Online, RejectsBadParameters) {
   auto bb = make_backbone(BackboneOptions{});
   PipelineParams p = online_params();
   OnlineParams op;
-  op.decay = 0;
+  op.reservoir = 0;
   EXPECT_THROW(OnlineSegmenter(p, *bb, op), Error);
   p.per_frame = true;
   EXPECT_THROW(OnlineSegmenter(p, *bb), Error);

@@ -14,6 +14,7 @@
 #include <opencv2/core/utils/logger.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include "common/memory.hpp"
 #include "common/threads.hpp"
 #include "demo/synthetic.hpp"
 #include "frontier_seg/backbone.hpp"
@@ -91,7 +92,7 @@ void add_pipeline_options(CLI::App* c, SegmentJob& job) {
   c->add_flag("--keep-cache", job.keep_cache, "keep OUTDIR/cache after success");
   c->add_flag("--resume", job.resume, "continue an interrupted run from the windows cached in OUTDIR");
   c->add_flag("--online", job.online, "streaming mode: labels final one window after each frame");
-  c->add_option("--online-decay", job.online_decay, "online: decay of the centroid bank's mass per window")->capture_default_str();
+  c->add_option("--online-reservoir", job.online_reservoir, "online: recent merged segments the bank is refitted to")->capture_default_str();
   c->add_option("--online-novelty", job.online_novelty, "online: distance factor that starts a new cluster")->capture_default_str();
   c->add_option("--online-initial", job.online_initial, "online: share of K the first window may use")->capture_default_str();
   c->add_option("--video", job.video, "also write the overlay as a video (e.g. out.mp4)");
@@ -153,7 +154,8 @@ int features_command(const std::string& image, const BackboneOptions& bo, int si
   }
   seq.insert(seq.end(), fm.data.begin(), fm.data.end());
   write_npy(out, {seq.size() / D, D}, seq.data());
-  std::fprintf(stderr, "frontier-seg: wrote %s [%zu, %zu] (grid %dx%d)\n", out.c_str(), seq.size() / D, D, fm.h, fm.w);
+  std::fprintf(stderr, "frontier-seg: wrote %s [%zu, %zu] (grid %dx%d), peak RSS %.0f MiB\n", out.c_str(), seq.size() / D, D,
+               fm.h, fm.w, peak_rss_mib());
   return 0;
 }
 

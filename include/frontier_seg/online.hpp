@@ -13,18 +13,18 @@
 
 namespace frontier_seg {
 
-/// How the persistent global model follows the stream.
+/// How the persistent global model follows the stream (see OnlineSegmenter).
 struct OnlineParams {
-  /// Each window's assigned mass is added to a centroid's mass after multiplying the old mass by
-  /// this; lower values follow changing terrain faster, higher values keep labels steadier.
-  float decay = 0.95f;
+  /// Merged segments kept for refitting the bank: the most recent whole windows up to this many
+  /// segments (~10 windows of 10 frames). Bounds memory and per-window work.
+  int reservoir = 5000;
+  /// Pixel-weighted Lloyd iterations over the reservoir per window, warm-started from the bank.
+  int refit_iterations = 5;
   /// A merged segment whose squared distance to its nearest centroid exceeds `novelty` times the
-  /// bank's running mean assignment distance starts a new cluster (while fewer than K exist).
+  /// bank's mean squared distance (over the reservoir) seeds new clusters, while fewer than K exist.
   float novelty = 2.5f;
   /// Share of the K centroids the first window may create; the rest stay free for terrain that
-  /// appears later (new clusters are never taken from existing ones). 1.0 measured best on CamVid
-  /// (46.0 temporal mIoU vs 44.5 at 0.8 with novelty 2.0); lower it for long drives whose terrain
-  /// changes.
+  /// appears later.
   float initial_fraction = 1.0f;
 };
 
@@ -35,11 +35,12 @@ struct EmittedFrame {
 };
 
 /// Online segmenter. Per window of params.window frames: the same local stage as offline
-/// (superpixels, features, k-means with k_local, merge); then each merged segment is assigned to
-/// the nearest centroid of a bank that persists across windows (up to k_global centroids, created
-/// from the first window by k-means and grown by k-means over novel segments), the frames are
-/// emitted, and the bank is updated with the window's segments (mass-weighted running means
-/// with decay). Deterministic for a given seed and thread count. Not thread-safe.
+/// (superpixels, features, k-means with k_local, merge); then a bank of at most k_global
+/// centroids that persists across windows takes the window's merged segments into a bounded
+/// reservoir of recent segments, grows by k-means over the novel ones, is refitted to the
+/// reservoir (warm-started, so every id keeps its cluster), and labels the window's segments with
+/// their nearest centroid; the frames are emitted, final. Latency: one window. Deterministic for
+/// a given seed. Not thread-safe.
 class OnlineSegmenter {
  public:
   OnlineSegmenter(const PipelineParams& params, Backbone& backbone, const OnlineParams& online = {},

@@ -84,7 +84,8 @@ struct SegmentJob {
   bool resume = false;
   /// Streaming mode (OnlineSegmenter): labels are final one window after a frame arrives.
   bool online = false;
-  float online_decay = 0.95f, online_novelty = 2.5f, online_initial = 1.0f;
+  int online_reservoir = 5000;
+  float online_novelty = 2.5f, online_initial = 1.0f;
   /// Called for every frame whose labels were just written (index, seconds since the frame was read).
   std::function<void(std::size_t, double)> on_frame_written;
   std::string command_line;    ///< recorded in run.json

@@ -229,7 +229,7 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   std::map<std::size_t, std::pair<cv::Mat, Clock::time_point>> pending;  // online: frames awaiting their labels
   if (job.online) {
     OnlineParams op;
-    op.decay = job.online_decay;
+    op.reservoir = job.online_reservoir;
     op.novelty = job.online_novelty;
     op.initial_fraction = job.online_initial;
     online = std::make_unique<OnlineSegmenter>(job.params, *backbone, op, cb);
@@ -315,7 +315,7 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   if (const double mib = peak_rss_mib(); mib >= 0) run["peak_rss_mib"] = mib;
   run["clusters"] = online ? online->clusters() : seg.clusters();
   if (!online) run["cluster_sizes"] = seg.cluster_sizes();
-  if (online) run["online"] = {{"decay", job.online_decay}, {"novelty", job.online_novelty}, {"initial_fraction", job.online_initial}, {"window", job.params.window}};
+  if (online) run["online"] = {{"reservoir", job.online_reservoir}, {"refit_iterations", OnlineParams{}.refit_iterations}, {"novelty", job.online_novelty}, {"initial_fraction", job.online_initial}, {"window", job.params.window}};
   if (!job.video.empty()) run["video"] = job.video;
   run["skipped"] = sum.skipped;
   run["frames"] = frames;

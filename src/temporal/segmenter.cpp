@@ -455,20 +455,17 @@ const StageTimes& Segmenter::times() const { return impl_->t; }
 // Online segmenter: the offline local stage per window, then a persistent centroid bank.
 
 #include "frontier_seg/online.hpp"
+#include "temporal/online_bank.hpp"
 
 namespace frontier_seg {
 
 struct OnlineSegmenter::Impl {
   Segmenter seg;  // reused for the per-window local stage (superpixels, features, local k-means, merge)
   OnlineParams op;
-  int K;
-  std::vector<float> bank;       // clusters x dim
-  std::vector<double> mass;      // decayed pixel mass per cluster
-  double spread = 0;             // running mass-weighted mean squared assignment distance
+  std::unique_ptr<OnlineBank> bank;  // made when the first window's dimension is known
   std::size_t emitted = 0;
 
-  Impl(const PipelineParams& p, Backbone& bb, const OnlineParams& o, Callbacks cb)
-      : seg(p, bb, "", std::move(cb)), op(o), K(p.k_global) {
+  Impl(const PipelineParams& p, Backbone& bb, const OnlineParams& o, Callbacks cb) : seg(p, bb, "", std::move(cb)), op(o) {
     seg.impl_->memory_sp = true;
   }
   Segmenter::Impl& s() { return *seg.impl_; }
@@ -479,46 +476,9 @@ struct OnlineSegmenter::Impl {
     WindowResult w = std::move(si.windows.back());
     si.windows.clear();
     auto t0 = Clock::now();
-    const std::size_t d = static_cast<std::size_t>(si.dim), m = w.segments();
-    const int clusters_before = static_cast<int>(mass.size());
-    std::vector<std::int32_t> lab(m, 0);
-    std::vector<float> dist(m, 0.f);
-    std::vector<char> novel(m, 0);
-    if (clusters_before > 0) {
-      assign_nearest(m, d, w.descriptors.data(), clusters_before, bank.data(), lab.data(), dist.data());
-      if (clusters_before < K && spread > 0)
-        for (std::size_t i = 0; i < m; ++i) novel[i] = dist[i] > op.novelty * spread;
-    } else {
-      std::fill(novel.begin(), novel.end(), 1);
-    }
-    // New clusters from the novel segments (all of the first window's).
-    std::vector<std::size_t> nov;
-    for (std::size_t i = 0; i < m; ++i)
-      if (novel[i]) nov.push_back(i);
-    const int free_slots = K - clusters_before;
-    if (!nov.empty() && free_slots > 0) {
-      const int k_first = std::max(1, static_cast<int>(std::lround(op.initial_fraction * K)));
-      const int k_new = clusters_before == 0 ? std::min<int>(k_first, static_cast<int>(nov.size()))
-                                             : std::min<int>(free_slots, std::max<int>(1, static_cast<int>(nov.size()) / 4));
-      std::vector<float> x(nov.size() * d);
-      for (std::size_t j = 0; j < nov.size(); ++j)
-        std::copy(w.descriptors.begin() + static_cast<std::ptrdiff_t>(nov[j] * d),
-                  w.descriptors.begin() + static_cast<std::ptrdiff_t>((nov[j] + 1) * d), x.begin() + static_cast<std::ptrdiff_t>(j * d));
-      KMeansResult km = si.cluster(nov.size(), x.data(), k_new, window_seed(si.p.seed ^ 0x5bd1e995ull, static_cast<std::uint64_t>(w.window)),
-                                   "online window " + std::to_string(w.window));
-      bank.insert(bank.end(), km.centroids.begin(), km.centroids.end());
-      mass.resize(mass.size() + static_cast<std::size_t>(km.k), 0.0);
-      for (std::size_t j = 0; j < nov.size(); ++j) {
-        lab[nov[j]] = clusters_before + km.labels[j];
-        const float* c = km.centroids.data() + static_cast<std::size_t>(km.labels[j]) * d;
-        double s2 = 0;
-        for (std::size_t c2 = 0; c2 < d; ++c2) {
-          const double e = x[j * d + c2] - c[c2];
-          s2 += e * e;
-        }
-        dist[nov[j]] = static_cast<float>(s2);
-      }
-    }
+    if (!bank) bank = std::make_unique<OnlineBank>(si.p.k_global, static_cast<std::size_t>(si.dim), op, si.p.seed);
+    const std::vector<std::int32_t> lab = bank->add_window(w.segments(), w.descriptors.data(), w.seg_pixels.data());
+    si.t.global_clustering += since(t0);
     // Emit: these labels are final.
     std::vector<EmittedFrame> out;
     std::size_t off = 0;
@@ -529,30 +489,6 @@ struct OnlineSegmenter::Impl {
       off += static_cast<std::size_t>(f.n_segments);
       out.push_back(std::move(e));
     }
-    // Update the bank with this window's segments (mass-weighted running means with decay).
-    const std::size_t kc = mass.size();
-    std::vector<double> sum(kc * d, 0.0), add(kc, 0.0);
-    double wd = 0, wt = 0;
-    for (std::size_t i = 0; i < m; ++i) {
-      const std::size_t c = static_cast<std::size_t>(lab[i]);
-      const double wpx = w.seg_pixels[i];
-      add[c] += wpx;
-      for (std::size_t j = 0; j < d; ++j) sum[c * d + j] += wpx * w.descriptors[i * d + j];
-      wd += wpx * dist[i];
-      wt += wpx;
-    }
-    for (std::size_t c = 0; c < kc; ++c) {
-      if (add[c] == 0) {
-        mass[c] *= op.decay;
-        continue;
-      }
-      const double old = mass[c] * op.decay;
-      for (std::size_t j = 0; j < d; ++j)
-        bank[c * d + j] = static_cast<float>((old * bank[c * d + j] + sum[c * d + j]) / (old + add[c]));
-      mass[c] = old + add[c];
-    }
-    if (wt > 0) spread = spread == 0 ? wd / wt : op.decay * spread + (1 - op.decay) * (wd / wt);
-    si.t.global_clustering += since(t0);
     emitted += out.size();
     return out;
   }
@@ -560,7 +496,8 @@ struct OnlineSegmenter::Impl {
 
 OnlineSegmenter::OnlineSegmenter(const PipelineParams& params, Backbone& backbone, const OnlineParams& online, Callbacks cb) {
   if (params.per_frame) throw Error(ErrorKind::InvalidArgument, "", "--online and --per-frame exclude each other");
-  if (!(online.decay > 0 && online.decay <= 1)) throw Error(ErrorKind::InvalidArgument, "", "online decay must be in (0, 1]");
+  if (online.reservoir < 1) throw Error(ErrorKind::InvalidArgument, "", "online reservoir must hold >= 1 segment");
+  if (online.refit_iterations < 0) throw Error(ErrorKind::InvalidArgument, "", "online refit iterations must be >= 0");
   if (!(online.novelty > 0)) throw Error(ErrorKind::InvalidArgument, "", "online novelty must be > 0");
   if (!(online.initial_fraction > 0 && online.initial_fraction <= 1))
     throw Error(ErrorKind::InvalidArgument, "", "online initial fraction must be in (0, 1]");
@@ -578,11 +515,11 @@ std::vector<EmittedFrame> OnlineSegmenter::flush() {
   return impl_->take_window();
 }
 
-int OnlineSegmenter::clusters() const { return static_cast<int>(impl_->mass.size()); }
+int OnlineSegmenter::clusters() const { return impl_->bank ? impl_->bank->clusters() : 0; }
 
 std::size_t OnlineSegmenter::state_bytes() const {
   const Segmenter::Impl& si = *impl_->seg.impl_;
-  std::size_t b = impl_->bank.size() * sizeof(float) + impl_->mass.size() * sizeof(double) + si.cur_pooled.size() * sizeof(float);
+  std::size_t b = (impl_->bank ? impl_->bank->bytes() : 0) + si.cur_pooled.size() * sizeof(float);
   for (const auto& kv : si.sp_mem) b += kv.second.total() * kv.second.elemSize();
   for (const auto& f : si.cur) b += f.sp_pixels.size() * 8;
   return b;

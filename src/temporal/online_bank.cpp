@@ -1,0 +1,107 @@
+#include "temporal/online_bank.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "frontier_seg/kmeans.hpp"
+
+namespace frontier_seg {
+
+OnlineBank::OnlineBank(int K, std::size_t d, const OnlineParams& params, std::uint64_t seed)
+    : K_(K), d_(d), p_(params), seed_(seed) {}
+
+std::size_t OnlineBank::bytes() const {
+  std::size_t b = centroids_.size() * sizeof(float);
+  for (const Window& w : reservoir_) b += (w.x.size() + w.w.size()) * sizeof(float);
+  return b;
+}
+
+namespace {
+// Pixel-weighted k-means of `rows` (k-means++ seeding, our deterministic k-means).
+KMeansResult cluster_rows(const std::vector<float>& x, const std::vector<float>& w, std::size_t d, int k, std::uint64_t seed) {
+  KMeansParams kp;
+  kp.k = k;
+  kp.n_init = 3;
+  kp.max_iter = 50;
+  kp.seed = seed;
+  return kmeans(w.size(), d, x.data(), kp, w.data());
+}
+}  // namespace
+
+std::vector<std::int32_t> OnlineBank::add_window(std::size_t m, const float* x, const std::uint32_t* pixels) {
+  const std::uint64_t wseed = seed_ * 0x9E3779B97F4A7C15ull + 0x5bd1e995ull * (++windows_);
+  Window win;
+  win.x.assign(x, x + m * d_);
+  win.w.resize(m);
+  for (std::size_t i = 0; i < m; ++i) win.w[i] = static_cast<float>(pixels[i]);
+  if (m == 0) return {};
+  if (centroids_.empty()) {
+    // The first window opens the bank with a share of K; the rest waits for terrain to come.
+    const int k = std::max(1, std::min<int>(static_cast<int>(std::lround(p_.initial_fraction * K_)), static_cast<int>(m)));
+    centroids_ = cluster_rows(win.x, win.w, d_, k, wseed).centroids;
+  } else if (clusters() < K_ && threshold_ > 0) {
+    std::vector<std::int32_t> lab(m);
+    std::vector<float> dist(m);
+    assign_nearest(m, d_, win.x.data(), clusters(), centroids_.data(), lab.data(), dist.data());
+    std::vector<float> nx, nw;
+    for (std::size_t i = 0; i < m; ++i)
+      if (dist[i] > threshold_) {
+        nx.insert(nx.end(), win.x.begin() + static_cast<std::ptrdiff_t>(i * d_), win.x.begin() + static_cast<std::ptrdiff_t>((i + 1) * d_));
+        nw.push_back(win.w[i]);
+      }
+    // A few novel fragments are noise; new terrain shows up as several segments.
+    if (nw.size() >= 3) {
+      const int k = std::min<int>(K_ - clusters(), std::max<int>(1, static_cast<int>(nw.size()) / 8));
+      const KMeansResult km = cluster_rows(nx, nw, d_, k, wseed);
+      centroids_.insert(centroids_.end(), km.centroids.begin(), km.centroids.end());
+    }
+  }
+  reservoir_rows_ += m;
+  reservoir_.push_back(std::move(win));
+  while (reservoir_.size() > 1 && reservoir_rows_ > static_cast<std::size_t>(p_.reservoir)) {
+    reservoir_rows_ -= reservoir_.front().w.size();
+    reservoir_.pop_front();
+  }
+  refit();
+  const Window& last = reservoir_.back();
+  std::vector<std::int32_t> lab(m);
+  assign_nearest(m, d_, last.x.data(), clusters(), centroids_.data(), lab.data(), nullptr);
+  return lab;
+}
+
+void OnlineBank::refit() {
+  std::vector<float> x;
+  std::vector<float> w;
+  x.reserve(reservoir_rows_ * d_);
+  for (const Window& win : reservoir_) {
+    x.insert(x.end(), win.x.begin(), win.x.end());
+    w.insert(w.end(), win.w.begin(), win.w.end());
+  }
+  const std::size_t n = w.size();
+  const int k = clusters();
+  std::vector<std::int32_t> lab(n);
+  std::vector<float> dist(n);
+  for (int it = 0; it < p_.refit_iterations; ++it) {
+    assign_nearest(n, d_, x.data(), k, centroids_.data(), lab.data(), dist.data());
+    std::vector<double> sum(static_cast<std::size_t>(k) * d_, 0.0), mass(static_cast<std::size_t>(k), 0.0);
+    for (std::size_t i = 0; i < n; ++i) {
+      const std::size_t c = static_cast<std::size_t>(lab[i]);
+      mass[c] += w[i];
+      for (std::size_t j = 0; j < d_; ++j) sum[c * d_ + j] += static_cast<double>(w[i]) * x[i * d_ + j];
+    }
+    for (std::size_t c = 0; c < static_cast<std::size_t>(k); ++c)
+      if (mass[c] > 0)
+        for (std::size_t j = 0; j < d_; ++j) centroids_[c * d_ + j] = static_cast<float>(sum[c * d_ + j] / mass[c]);
+  }
+  // Novelty threshold: a multiple of the pixel-weighted mean squared distance of the reservoir's
+  // segments to their centroids (the bank's own spread).
+  assign_nearest(n, d_, x.data(), k, centroids_.data(), lab.data(), dist.data());
+  double wd = 0, wt = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    wd += static_cast<double>(w[i]) * dist[i];
+    wt += w[i];
+  }
+  threshold_ = wt > 0 ? p_.novelty * wd / wt : 0;
+}
+
+}  // namespace frontier_seg
