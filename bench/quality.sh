@@ -6,7 +6,9 @@
 #   bash bench/quality.sh "--l2-normalize 1" "--cls-weight 0.2"   # plus two variants
 # Environment: BACKBONE (mobilenetv2), WEIGHTS (../shared/weights/mobilenet_v2_imagenet.safetensors),
 # SEEDS ("0 1 2"), PRESETS ("paper default"), DATASETS (all: camvid-0016E5 camvid-Seq05VD camvid-0001TP
-# ycor-1 ycor-2 ycor-3 rugd), ONLINE (1: also each preset with --online --window 10), OUT (build/quality),
+# ycor-1 ycor-2 ycor-3 rugd), ONLINE (1: also the default preset with --online --window 10, and two long
+# streams whose terrain changes mid-stream: camvid-all = the three CamVid drives one after another,
+# ycor-all = the three YCOR chunks), OUT (build/quality),
 # FRONTIER_SEG (the binary; build/frontier-seg).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -20,6 +22,7 @@ WEIGHTS=${WEIGHTS:-$data/../weights/mobilenet_v2_imagenet.safetensors}
 SEEDS=${SEEDS:-0 1 2}
 PRESETS=${PRESETS-paper default}
 DATASETS=${DATASETS:-camvid-0016E5 camvid-Seq05VD camvid-0001TP ycor-1 ycor-2 ycor-3 rugd}
+[[ "${ONLINE:-0}" == 1 && "$DATASETS" != *-all* ]] && DATASETS="$DATASETS camvid-all ycor-all"
 OUT=${OUT:-$root/build/quality}
 mkdir -p "$OUT/lists"
 export OMP_WAIT_POLICY=${OMP_WAIT_POLICY:-PASSIVE}
@@ -35,6 +38,8 @@ for ds in $DATASETS; do
     camvid-0001TP) camvid 0001TP test ;;
     ycor-[123]) n=${ds#ycor-}; ls -d "$data"/ycor-train/yamaha_v0/train/iid* | sort | sed -n "$(( (n-1)*100+1 )),$(( n*100 ))p" | sed 's|$|/rgb.jpg|' ;;
     rugd) ls "$data"/rugd-sample/RUGD_sample-data/images/*.png | sort ;;
+    camvid-all) camvid 0016E5 val; camvid Seq05VD test; camvid 0001TP test ;;
+    ycor-all) ls -d "$data"/ycor-train/yamaha_v0/train/iid* | sort | sed 's|$|/rgb.jpg|' ;;
     *) echo "quality: unknown dataset $ds" >&2; exit 2 ;;
   esac > "$OUT/lists/$ds.txt"
 done
@@ -42,9 +47,7 @@ done
 variants=()
 for p in $PRESETS; do variants+=("--preset $p"); done
 for v in "$@"; do variants+=("--preset default $v"); done
-if [[ "${ONLINE:-0}" == 1 ]]; then
-  for p in $PRESETS; do variants+=("--preset $p --online --window 10"); done
-fi
+[[ "${ONLINE:-0}" == 1 ]] && variants+=("--preset default --online --window 10")
 results=$OUT/results.jsonl
 : > "$results"
 start=$(date +%s)
@@ -64,8 +67,12 @@ import json, sys
 o, v, ds, s, t0, t1 = sys.argv[1:]
 m = json.load(open(o + "/metrics.json")); r = json.load(open(o + "/run.json"))
 t, z = m["temporal"], m["zeroshot"]
-print(json.dumps({"variant": v, "dataset": ds, "seed": int(s), "frames": len(r["frames"]), "seconds": float(t1) - float(t0),
-                  "miou": t["mIoU"], "zs_miou": z["mIoU"], "ose": t["OSE"], "use": t["USE"], "flicker": t["flicker"]}))
+n = len(r["frames"])
+# Frames between a frame's capture and its final label: a window online, the whole sequence offline.
+latency = r["online"]["window"] if r.get("mode") == "online" else n
+print(json.dumps({"variant": v, "dataset": ds, "seed": int(s), "frames": n, "seconds": float(t1) - float(t0),
+                  "miou": t["mIoU"], "zs_miou": z["mIoU"], "ose": t["OSE"], "use": t["USE"], "flicker": t["flicker"],
+                  "latency": latency, "rss_mib": r.get("peak_rss_mib", 0)}))
 PY
       rm -rf "$o/labels" "$o/cache"
     done

@@ -10,15 +10,16 @@ for r in rows:
 def sd(x):
     return statistics.pstdev(x) if len(x) > 1 else 0.0
 
-print("| variant | dataset | temporal mIoU (mean ± std) | zero-shot mIoU | OSE | USE | label-change rate | frames/s |")
-print("|---|---|--:|--:|--:|--:|--:|--:|")
+print("| variant | dataset | temporal mIoU (mean ± std) | zero-shot mIoU | OSE | USE | label-change rate | frames/s | latency (frames) | peak RSS MiB |")
+print("|---|---|--:|--:|--:|--:|--:|--:|--:|--:|")
 summary = collections.OrderedDict()
 for (v, d), rs in by.items():
     mi = [r["miou"] for r in rs]
     fps = sum(r["frames"] for r in rs) / sum(r["seconds"] for r in rs)
     mean = lambda k: statistics.mean(r[k] for r in rs)
     print(f"| {v} | {d} | {statistics.mean(mi):.1f} ± {sd(mi):.1f} | {mean('zs_miou'):.1f} | {mean('ose'):.3f} | "
-          f"{mean('use'):.3f} | {mean('flicker'):.3f} | {fps:.1f} |")
+          f"{mean('use'):.3f} | {mean('flicker'):.3f} | {fps:.1f} | {max(r.get('latency', 0) for r in rs)} | "
+          f"{max(r.get('rss_mib', 0) for r in rs):.0f} |")
     s = summary.setdefault(v, {"miou": [], "zs": [], "sd": [], "flicker": [], "frames": 0, "seconds": 0.0})
     s["miou"].append(statistics.mean(mi)); s["zs"].append(mean("zs_miou")); s["sd"].append(sd(mi))
     s["flicker"].append(mean("flicker")); s["frames"] += sum(r["frames"] for r in rs); s["seconds"] += sum(r["seconds"] for r in rs)

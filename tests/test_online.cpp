@@ -21,9 +21,9 @@ PipelineParams online_params() { return fst::small_params(3, 12, 8); }
 std::vector<cv::Mat> frames(const fst::TempDir& t, int n) { return fst::demo_frames(t / "demo", n, 9); }
 
 std::vector<EmittedFrame> run_all(const std::vector<cv::Mat>& f, const PipelineParams& p, std::vector<std::size_t>* state = nullptr,
-                                  std::vector<std::size_t>* emitted_at = nullptr) {
+                                  std::vector<std::size_t>* emitted_at = nullptr, const OnlineParams& op = {}) {
   auto bb = make_backbone(BackboneOptions{});
-  OnlineSegmenter os(p, *bb);
+  OnlineSegmenter os(p, *bb, op);
   std::vector<EmittedFrame> all;
   for (std::size_t i = 0; i < f.size(); ++i) {
     for (auto& e : os.push(view_of(f[i], PixelFormat::BGR8))) {
@@ -62,7 +62,9 @@ TEST(Online, StateIsBoundedAndDoesNotGrowWithTheStream) {
   std::vector<cv::Mat> longer;
   for (int r = 0; r < 8; ++r) longer.insert(longer.end(), f.begin(), f.end());  // 32 frames
   std::vector<std::size_t> state;
-  run_all(longer, online_params(), &state);
+  OnlineParams op;
+  op.reservoir = 60;  // reached within the first windows: the state must stop growing there
+  run_all(longer, online_params(), &state, nullptr, op);
   std::size_t early = 0, late = 0;
   for (std::size_t i = 0; i < 9; ++i) early = std::max(early, state[i]);
   for (std::size_t i = 20; i < state.size(); ++i) late = std::max(late, state[i]);
@@ -86,6 +88,39 @@ TEST(Online, RepeatedSceneKeepsItsLabelsAcrossWindows) {
   std::size_t agree = 0;
   for (std::size_t p = 0; p < out[0].labels.labels.size(); ++p) agree += out[0].labels.labels[p] == out[8].labels.labels[p];
   EXPECT_GT(static_cast<double>(agree) / out[0].labels.labels.size(), 0.9);
+}
+
+TEST(Online, TerrainThatAppearsLaterGetsItsOwnClusters) {
+  // Two windows of one scene, then the same scene with inverted colours (new "terrain"): with room
+  // left in the bank the new terrain must take new ids instead of being merged into the old ones.
+  fst::TempDir t;
+  auto f = frames(t, 6);
+  std::vector<cv::Mat> stream(f);
+  for (const cv::Mat& m : f) stream.push_back(cv::Scalar(255, 255, 255) - m);
+  PipelineParams p = online_params();
+  OnlineParams op;
+  op.initial_fraction = 0.5;
+  auto bb = make_backbone(BackboneOptions{});
+  OnlineSegmenter os(p, *bb, op);
+  std::vector<EmittedFrame> out;
+  int after_first_scene = 0;
+  for (std::size_t i = 0; i < stream.size(); ++i) {
+    for (auto& e : os.push(view_of(stream[i], PixelFormat::BGR8))) out.push_back(std::move(e));
+    if (i == 5) after_first_scene = os.clusters();
+  }
+  for (auto& e : os.flush()) out.push_back(std::move(e));
+  ASSERT_EQ(out.size(), 12u);
+  EXPECT_GE(after_first_scene, 4);  // the first window opens half of K = 8
+  ASSERT_LT(after_first_scene, p.k_global);
+  EXPECT_GT(os.clusters(), after_first_scene);
+  EXPECT_LE(os.clusters(), p.k_global);
+  std::size_t new_ids = 0, total = 0;
+  for (std::size_t i = 6; i < 12; ++i)
+    for (auto l : out[i].labels.labels) {
+      new_ids += l >= after_first_scene;
+      ++total;
+    }
+  EXPECT_GT(static_cast<double>(new_ids) / total, 0.5) << "the inverted scene was mostly merged into the old clusters";
 }
 
 TEST(Online, RejectsBadParameters) {

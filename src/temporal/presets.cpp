@@ -17,11 +17,14 @@ PipelineParams preset_params(const std::string& preset, const std::string& backb
     p.weight_by_pixels = false;
     p.global_restarts = 0;
   } else if (preset == "default") {
+    // Measured with bench/quality.sh (README, "Quality"): pixel-weighted global k-means raised the
+    // 7-set mean by ~2.4 points (RUGD +11, YCOR +1.5..2.4, CamVid within the seed spread); L2
+    // normalisation of learned features and the 0.1 global-token blend each won with it.
     d.l2_normalize = backbone == "color" ? 0 : 1;
     d.register_weight = vit ? 0.25f : 0.0f;
     d.cls_weight = 0.1f;
-    p.weight_by_pixels = false;
-    p.global_restarts = 0;
+    p.weight_by_pixels = true;
+    p.global_restarts = 10;
   } else {
     throw Error(ErrorKind::InvalidArgument, "", "unknown --preset '" + preset + "' (paper or default)");
   }
