@@ -3,10 +3,10 @@
 #include <png.h>
 
 #include <csetjmp>
-#include <cstdio>
-#include <memory>
+#include <cstring>
 
 #include "frontier_seg/error.hpp"
+#include "io/atomic_file.hpp"
 
 namespace frontier_seg {
 
@@ -16,6 +16,8 @@ struct PngRead {
   png_structp png = nullptr;
   png_infop info = nullptr;
   std::string message;
+  const std::uint8_t* data = nullptr;
+  std::size_t size = 0, pos = 0;
   ~PngRead() { png_destroy_read_struct(&png, info ? &info : nullptr, nullptr); }
 };
 
@@ -25,17 +27,34 @@ extern "C" void on_png_error(png_structp png, png_const_charp msg) {
   std::longjmp(png_jmpbuf(png), 1);
 }
 extern "C" void on_png_warning(png_structp, png_const_charp) {}
+extern "C" void on_png_read(png_structp png, png_bytep out, png_size_t n) {
+  auto* r = static_cast<PngRead*>(png_get_io_ptr(png));
+  if (n > r->size - r->pos) png_error(png, "file ends early (truncated)");
+  std::memcpy(out, r->data + r->pos, n);
+  r->pos += n;
+}
 
 }  // namespace
 
 std::vector<std::uint8_t> read_png_indices(const std::string& path, int& width, int& height,
                                            std::vector<std::uint8_t>* palette) {
-  std::unique_ptr<std::FILE, int (*)(std::FILE*)> f(std::fopen(path.c_str(), "rb"), &std::fclose);
-  if (!f) throw Error(ErrorKind::Input, path, "cannot open annotation image");
-  unsigned char sig[8];
-  if (std::fread(sig, 1, 8, f.get()) != 8 || png_sig_cmp(sig, 0, 8) != 0)
+  std::string bytes;
+  try {
+    bytes = read_file(path);
+  } catch (const Error&) {
+    throw Error(ErrorKind::Input, path, "cannot open annotation image");
+  }
+  return parse_png_indices(reinterpret_cast<const std::uint8_t*>(bytes.data()), bytes.size(), path, width, height, palette);
+}
+
+std::vector<std::uint8_t> parse_png_indices(const std::uint8_t* data, std::size_t size, const std::string& path, int& width,
+                                            int& height, std::vector<std::uint8_t>* palette) {
+  if (size < 8 || png_sig_cmp(data, 0, 8) != 0)
     throw Error(ErrorKind::Input, path, "not a PNG file (expected a palette-indexed or 8-bit grey PNG)");
   PngRead r;
+  r.data = data;
+  r.size = size;
+  r.pos = 8;
   r.png = png_create_read_struct(PNG_LIBPNG_VER_STRING, &r, on_png_error, on_png_warning);
   if (!r.png) throw Error(ErrorKind::Input, path, "libpng could not start");
   r.info = png_create_info_struct(r.png);
@@ -44,15 +63,17 @@ std::vector<std::uint8_t> read_png_indices(const std::string& path, int& width, 
   std::vector<png_bytep> rows;
   // Nothing with a destructor is created between setjmp and a longjmp back to it.
   if (setjmp(png_jmpbuf(r.png))) throw Error(ErrorKind::Input, path, "damaged PNG: " + r.message);
-  png_init_io(r.png, f.get());
+  png_set_read_fn(r.png, &r, on_png_read);
   png_set_sig_bytes(r.png, 8);
+  // Bounded by what a label image can be: a damaged header must not ask for gigabytes.
+  png_set_user_limits(r.png, 1u << 16, 1u << 16);
   png_read_info(r.png, r.info);
   const png_uint_32 w = png_get_image_width(r.png, r.info), h = png_get_image_height(r.png, r.info);
   const int depth = png_get_bit_depth(r.png, r.info), type = png_get_color_type(r.png, r.info);
   if (!(type == PNG_COLOR_TYPE_PALETTE || (type == PNG_COLOR_TYPE_GRAY && depth <= 8)))
     png_error(r.png, type == PNG_COLOR_TYPE_GRAY ? "expected palette indices or 8-bit grey ids, got a 16-bit grey image"
                                                  : "expected palette indices or 8-bit grey ids, got a colour image");
-  if (static_cast<unsigned long long>(w) * h > (1ull << 31)) png_error(r.png, "image too large");
+  if (static_cast<unsigned long long>(w) * h > (1ull << 28)) png_error(r.png, "image too large for an annotation");
   if (palette) {
     palette->clear();
     png_colorp plte = nullptr;

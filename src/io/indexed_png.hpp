@@ -12,5 +12,8 @@ namespace frontier_seg {
 /// 16-bit, alpha) or a damaged file. `palette` (may be null) receives the PLTE entries as RGB.
 std::vector<std::uint8_t> read_png_indices(const std::string& path, int& width, int& height,
                                            std::vector<std::uint8_t>* palette = nullptr);
+/// The same for a PNG held in memory; `name` is the file errors name.
+std::vector<std::uint8_t> parse_png_indices(const std::uint8_t* data, std::size_t size, const std::string& name, int& width,
+                                            int& height, std::vector<std::uint8_t>* palette = nullptr);
 
 }  // namespace frontier_seg
