@@ -20,9 +20,13 @@ for (v, d), rs in by.items():
     print(f"| {v} | {d} | {statistics.mean(mi):.1f} ± {sd(mi):.1f} | {mean('zs_miou'):.1f} | {mean('ose'):.3f} | "
           f"{mean('use'):.3f} | {mean('flicker'):.3f} | {fps:.1f} | {max(r.get('latency', 0) for r in rs)} | "
           f"{max(r.get('rss_mib', 0) for r in rs):.0f} |")
+    if d.endswith("-all"):  # the long streams are summarised apart from the visible sets
+        continue
     s = summary.setdefault(v, {"miou": [], "zs": [], "sd": [], "flicker": [], "frames": 0, "seconds": 0.0})
     s["miou"].append(statistics.mean(mi)); s["zs"].append(mean("zs_miou")); s["sd"].append(sd(mi))
     s["flicker"].append(mean("flicker")); s["frames"] += sum(r["frames"] for r in rs); s["seconds"] += sum(r["seconds"] for r in rs)
+print()
+print("Means over the visible sets (the long *-all streams excluded):")
 print()
 print("| variant | mean temporal mIoU | mean zero-shot mIoU | largest seed std | mean label-change rate | frames/s |")
 print("|---|--:|--:|--:|--:|--:|")

@@ -175,9 +175,20 @@ TEST(GroundTruth, YcorPaletteIndicesAreClassIds) {
   }
   // A colour image is refused, not read as ids.
   cv::imwrite(lab, cv::Mat(6, 5, CV_8UC3, cv::Scalar(0, 100, 0)));
-  EXPECT_THROW(gt.read(lab, w, h), Error);
+  try {
+    gt.read(lab, w, h);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_EQ(e.file(), lab);
+    EXPECT_NE(e.problem().find("expected palette indices or 8-bit grey ids, got a colour image"), std::string::npos) << e.what();
+  }
   std::ofstream(lab, std::ios::trunc) << "\x89PNG\r\n\x1a\n truncated";
-  EXPECT_THROW(gt.read(lab, w, h), Error);
+  try {
+    gt.read(lab, w, h);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(e.problem().find("damaged PNG"), std::string::npos) << e.what();
+  }
 }
 
 TEST(GroundTruth, YcorRealFile) {

@@ -18,6 +18,7 @@ struct PngRead {
   std::string message;
   const std::uint8_t* data = nullptr;
   std::size_t size = 0, pos = 0;
+  bool wrong_kind = false;  // a valid PNG of a kind we do not read (colour, 16-bit), not a damaged one
   ~PngRead() { png_destroy_read_struct(&png, info ? &info : nullptr, nullptr); }
 };
 
@@ -62,7 +63,7 @@ std::vector<std::uint8_t> parse_png_indices(const std::uint8_t* data, std::size_
   std::vector<std::uint8_t> out;
   std::vector<png_bytep> rows;
   // Nothing with a destructor is created between setjmp and a longjmp back to it.
-  if (setjmp(png_jmpbuf(r.png))) throw Error(ErrorKind::Input, path, "damaged PNG: " + r.message);
+  if (setjmp(png_jmpbuf(r.png))) throw Error(ErrorKind::Input, path, r.wrong_kind ? r.message : "damaged PNG: " + r.message);
   png_set_read_fn(r.png, &r, on_png_read);
   png_set_sig_bytes(r.png, 8);
   // Bounded by what a label image can be: a damaged header must not ask for gigabytes.
@@ -70,9 +71,11 @@ std::vector<std::uint8_t> parse_png_indices(const std::uint8_t* data, std::size_
   png_read_info(r.png, r.info);
   const png_uint_32 w = png_get_image_width(r.png, r.info), h = png_get_image_height(r.png, r.info);
   const int depth = png_get_bit_depth(r.png, r.info), type = png_get_color_type(r.png, r.info);
-  if (!(type == PNG_COLOR_TYPE_PALETTE || (type == PNG_COLOR_TYPE_GRAY && depth <= 8)))
+  if (!(type == PNG_COLOR_TYPE_PALETTE || (type == PNG_COLOR_TYPE_GRAY && depth <= 8))) {
+    r.wrong_kind = true;
     png_error(r.png, type == PNG_COLOR_TYPE_GRAY ? "expected palette indices or 8-bit grey ids, got a 16-bit grey image"
                                                  : "expected palette indices or 8-bit grey ids, got a colour image");
+  }
   if (static_cast<unsigned long long>(w) * h > (1ull << 28)) png_error(r.png, "image too large for an annotation");
   if (palette) {
     palette->clear();
