@@ -74,7 +74,6 @@ void to_bf16(std::size_t n, const float* x, std::uint16_t* y) {
 }
 
 Linear::Linear(int in, int out, const float* W, const float* b, const float* scale, Options o) : in_(in), out_(out), o_(o) {
-  w_plain_.assign(W, W + static_cast<std::size_t>(in) * out);
   // Bias and scale stay fp32: oneDNN adds them to the fp32 accumulator.
   b_ = memory({{1, out}, dt::f32, tag::ab}, engine());
   std::memcpy(b_.get_data_handle(), b, sizeof(float) * static_cast<std::size_t>(out));
@@ -82,16 +81,16 @@ Linear::Linear(int in, int out, const float* W, const float* b, const float* sca
     scale_ = memory({{1, out}, dt::f32, tag::ab}, engine());
     std::memcpy(scale_.get_data_handle(), scale, sizeof(float) * static_cast<std::size_t>(out));
   }
+  // The weights go into the layout oneDNN picks for a typical row count now, at load, so no fp32
+  // copy outlives the constructor (ViT-B: 344 MB); every shape then uses that layout as it is.
+  prims_.emplace(kLayoutRows, make_prim(kLayoutRows, W));
 }
 
-Linear::Prim& Linear::prim_for(int n) {
-  auto it = prims_.find(n);
-  if (it != prims_.end()) return it->second;
+Linear::Prim Linear::make_prim(int n, const float* W) {
   const dt wdt = o_.bf16 ? dt::bf16 : dt::f32;
   const dt ddt = o_.dst_bf16 ? dt::bf16 : dt::f32;
   memory::desc src({n, in_}, wdt, tag::ab), dst({n, out_}, ddt, tag::ab), bias({1, out_}, dt::f32, tag::ab);
-  // The first shape picks the weights' layout (any); later shapes reuse it as it is.
-  memory::desc wmd = w_ ? w_.get_desc() : memory::desc({in_, out_}, wdt, tag::any);
+  const memory::desc wmd = w_ ? w_.get_desc() : memory::desc({in_, out_}, wdt, tag::any);
   dnnl::post_ops po;
   if (o_.gelu) po.append_eltwise(1.0f, dnnl::algorithm::eltwise_gelu_erf, 0.0f, 0.0f);
   if (o_.residual) {
@@ -104,17 +103,22 @@ Linear::Prim& Linear::prim_for(int n) {
   dnnl::matmul::primitive_desc pd(dnnl::matmul::desc(src, wmd, bias, dst), attr, engine());
   if (!w_) {
     // PyTorch's out x in row-major is the in x out matrix in column-major (tag ba).
-    memory plain({{in_, out_}, dt::f32, tag::ba}, engine(), w_plain_.data());
+    memory plain({{in_, out_}, dt::f32, tag::ba}, engine(), const_cast<float*>(W));
     w_ = memory(pd.weights_desc(), engine());
     dnnl::reorder(plain, w_).execute(stream(), plain, w_);
     stream().wait();
-    std::vector<float>().swap(w_plain_);
   }
   Prim p{dnnl::matmul(pd), memory(src, engine(), DNNL_MEMORY_NONE), memory(dst, engine(), DNNL_MEMORY_NONE),
          memory(pd.scratchpad_desc(), engine()), {}};
   p.args = {{DNNL_ARG_SRC, p.src}, {DNNL_ARG_WEIGHTS, w_}, {DNNL_ARG_BIAS, b_}, {DNNL_ARG_DST, p.dst}, {DNNL_ARG_SCRATCHPAD, p.scratch}};
   if (o_.residual) p.args[DNNL_ARG_ATTR_MULTIPLE_POST_OP(o_.gelu ? 1 : 0) | DNNL_ARG_SRC_1] = scale_;
-  return prims_.emplace(n, std::move(p)).first->second;
+  return p;
+}
+
+Linear::Prim& Linear::prim_for(int n) {
+  auto it = prims_.find(n);
+  if (it != prims_.end()) return it->second;
+  return prims_.emplace(n, make_prim(n, nullptr)).first->second;
 }
 
 void Linear::run(int n, const void* x, void* y) {

@@ -67,10 +67,11 @@ class Linear {
     dnnl::memory src, dst, scratch;  // src/dst wrap the caller's buffers (set_data_handle per call)
     std::unordered_map<int, dnnl::memory> args;
   };
+  static constexpr int kLayoutRows = 1024;
+  Prim make_prim(int n, const float* W);  // W: the plain weights, only for the first primitive
   Prim& prim_for(int n);
   int in_ = 0, out_ = 0;
   Options o_;
-  std::vector<float> w_plain_;  // the weights until the first primitive fixes their layout
   dnnl::memory w_, b_, scale_;
   std::map<int, Prim> prims_;
 };

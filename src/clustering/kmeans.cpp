@@ -1,12 +1,12 @@
 #include "frontier_seg/kmeans.hpp"
 
-#include <cblas.h>
-
 #include <algorithm>
+#include <memory>
 #include <cmath>
 #include <limits>
 #include <random>
 
+#include "backbones/onednn.hpp"
 #include "frontier_seg/error.hpp"
 
 namespace frontier_seg {
@@ -30,12 +30,62 @@ void row_norms(std::size_t n, std::size_t d, const float* x, float* out) {
   }
 }
 
-// Squared distances of a block of `rows` points to `m` centres: dist[i*m + j].
-void block_distances(std::size_t rows, std::size_t d, const float* x, const float* xn, std::size_t m,
-                     const float* c, const float* cn, float* dist) {
-  cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasTrans, static_cast<int>(rows), static_cast<int>(m),
-              static_cast<int>(d), -2.0f, x, static_cast<int>(d), c, static_cast<int>(d), 0.0f, dist,
-              static_cast<int>(m));
+// The products -2 x_i . c_j of a block of points with all centres, as one oneDNN matmul executed
+// on the calling thread (inside our parallel loop oneDNN runs single-threaded), so a block's result
+// does not depend on which thread runs it. oneDNN measured 1.8x OpenBLAS's single-threaded sgemm
+// at the window's shape (29 blocks of 1024 x 448 by 100 centres: 9.5 vs 17.2 ms).
+class BlockProducts {
+ public:
+  BlockProducts(std::size_t d, std::size_t m, const float* c) : d_(d), m_(m), c_(c) {}
+  // dist (rows x m) = -2 x c^T. Each thread passes its own scratchpad (concurrent executions of
+  // one primitive must not share oneDNN's).
+  void run(std::size_t rows, const float* x, float* dist, std::vector<std::uint8_t>& scratch) {
+    const Prim& p = rows == kBlock ? full() : tail(rows);
+    using dnnl::memory;
+    if (scratch.size() < p.scratch.get_size()) scratch.resize(p.scratch.get_size());
+    memory src(p.src, dnn::engine(), const_cast<float*>(x)), wei(p.wei, dnn::engine(), const_cast<float*>(c_));
+    memory dst(p.dst, dnn::engine(), dist), sp(p.scratch, dnn::engine(), scratch.data());
+    p.prim.execute(dnn::stream(), {{DNNL_ARG_SRC, src}, {DNNL_ARG_WEIGHTS, wei}, {DNNL_ARG_DST, dst}, {DNNL_ARG_SCRATCHPAD, sp}});
+    dnn::stream().wait();
+  }
+  // Built before the parallel loop (creation is not safe to race).
+  void prepare(std::size_t n) {
+    if (n >= kBlock) full();
+    if (n % kBlock) tail(n % kBlock);
+  }
+
+ private:
+  struct Prim {
+    dnnl::matmul prim;
+    dnnl::memory::desc src, wei, dst, scratch;
+  };
+  Prim make(std::size_t rows) const {
+    using dnnl::memory;
+    using tag = memory::format_tag;
+    const auto r = static_cast<memory::dim>(rows), d = static_cast<memory::dim>(d_), m = static_cast<memory::dim>(m_);
+    const memory::desc src({r, d}, memory::data_type::f32, tag::ab), wei({d, m}, memory::data_type::f32, tag::ba),
+        dst({r, m}, memory::data_type::f32, tag::ab);
+    dnnl::primitive_attr attr;
+    attr.set_output_scales(0, {-2.0f});
+    attr.set_scratchpad_mode(dnnl::scratchpad_mode::user);
+    dnnl::matmul::primitive_desc pd(dnnl::matmul::desc(src, wei, dst), attr, dnn::engine());
+    return {dnnl::matmul(pd), src, wei, dst, pd.scratchpad_desc()};
+  }
+  const Prim& full() {
+    if (!full_) full_ = std::make_unique<Prim>(make(kBlock));
+    return *full_;
+  }
+  const Prim& tail(std::size_t rows) {
+    if (!tail_) tail_ = std::make_unique<Prim>(make(rows));
+    return *tail_;
+  }
+  std::size_t d_, m_;
+  const float* c_;
+  std::unique_ptr<Prim> full_, tail_;
+};
+
+// Squared distances from the products: dist[i*m + j] = max(0, |x_i|^2 + |c_j|^2 - 2 x_i . c_j).
+void add_norms(std::size_t rows, std::size_t m, const float* xn, const float* cn, float* dist) {
   for (std::size_t i = 0; i < rows; ++i) {
     float* r = dist + i * m;
     for (std::size_t j = 0; j < m; ++j) r[j] = std::max(0.0f, r[j] + xn[i] + cn[j]);
@@ -182,13 +232,17 @@ double assign(std::size_t n, std::size_t d, const float* x, const float* xn, con
   const std::size_t ku = static_cast<std::size_t>(k);
   const long long blocks = static_cast<long long>((n + kBlock - 1) / kBlock);
   std::vector<double> block_inertia(static_cast<std::size_t>(blocks), 0.0);
+  BlockProducts products(d, ku, c);
+  products.prepare(n);
 #pragma omp parallel
   {
     std::vector<float> dist(std::min(kBlock, n) * ku);
+    std::vector<std::uint8_t> scratch;
 #pragma omp for schedule(dynamic, 1)
     for (long long bi = 0; bi < blocks; ++bi) {
       const std::size_t b = static_cast<std::size_t>(bi) * kBlock, rows = std::min(kBlock, n - b);
-      block_distances(rows, d, x + b * d, xn + b, ku, c, cn.data(), dist.data());
+      products.run(rows, x + b * d, dist.data(), scratch);
+      add_norms(rows, ku, xn + b, cn.data(), dist.data());
       double in = 0;
       for (std::size_t i = 0; i < rows; ++i) {
         const float* r = dist.data() + i * ku;
