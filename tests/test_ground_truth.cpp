@@ -163,32 +163,24 @@ TEST(GroundTruth, YcorPaletteIndicesAreClassIds) {
   EXPECT_EQ(w, 5);
   EXPECT_EQ(h, 6);
   for (std::size_t i = 0; i < g.size(); ++i) EXPECT_EQ(g[i], (std::vector<std::int32_t>{-1, 0, 1, 2, 3}[i % 5])) << i;
+  auto expect_refused = [&](const std::string& needle) {
+    try {
+      gt.read(lab, w, h);
+      FAIL() << "accepted; expected an error mentioning '" << needle << "'";
+    } catch (const Error& e) {
+      EXPECT_EQ(e.file(), lab);
+      EXPECT_NE(e.problem().find(needle), std::string::npos) << e.what();
+    }
+  };
   // An index the ontology lacks names the file, the id and the pixel.
   idx[13] = 5;
   write_palette_png4(lab, 5, 6, idx);
-  try {
-    gt.read(lab, w, h);
-    FAIL();
-  } catch (const Error& e) {
-    EXPECT_EQ(e.file(), lab);
-    EXPECT_NE(e.problem().find("unknown class id 5 at x=3 y=2"), std::string::npos) << e.what();
-  }
-  // A colour image is refused, not read as ids.
+  expect_refused("unknown class id 5 at x=3 y=2");
+  // A colour image is refused, not read as ids; a truncated one is called damaged.
   cv::imwrite(lab, cv::Mat(6, 5, CV_8UC3, cv::Scalar(0, 100, 0)));
-  try {
-    gt.read(lab, w, h);
-    FAIL();
-  } catch (const Error& e) {
-    EXPECT_EQ(e.file(), lab);
-    EXPECT_NE(e.problem().find("expected palette indices or 8-bit grey ids, got a colour image"), std::string::npos) << e.what();
-  }
+  expect_refused("expected palette indices or 8-bit grey ids, got a colour image");
   std::ofstream(lab, std::ios::trunc) << "\x89PNG\r\n\x1a\n truncated";
-  try {
-    gt.read(lab, w, h);
-    FAIL();
-  } catch (const Error& e) {
-    EXPECT_NE(e.problem().find("damaged PNG"), std::string::npos) << e.what();
-  }
+  expect_refused("damaged PNG");
 }
 
 TEST(GroundTruth, YcorRealFile) {
