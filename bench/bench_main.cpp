@@ -201,7 +201,7 @@ int main(int argc, char** argv) {
   std::printf("| %-52s | %-26s | %-34s |\n|%s|%s|%s|\n", "what", "measured", "ratio", std::string(54, '-').c_str(),
               std::string(28, '-').c_str(), std::string(36, '-').c_str());
   const SgemmRate gf = sgemm_rate(quick ? 0.5 : 2.0);
-  row("sgemm 1536^3 (OpenBLAS): the roofline", fmt("%.0f GFLOP/s sustained", gf.sustained) + fmt(", %.0f best", gf.burst), "1.00");
+  row("sgemm 1536^3 (OpenBLAS), for reference", fmt("%.0f GFLOP/s sustained", gf.sustained) + fmt(", %.0f best", gf.burst), "");
   g_out["sgemm_gflops"] = gf.sustained;
   g_out["sgemm_gflops_burst"] = gf.burst;
 
