@@ -1,7 +1,8 @@
 #pragma once
 /// @file params.hpp
 /// Every tunable of the pipeline as plain structs with defaults. All of them are written into
-/// run.json so a run can be reproduced from it.
+/// run.json so a run can be reproduced from it. The defaults are the `default` preset (see
+/// preset_params), so a library user gets what the command line runs.
 #include <cstdint>
 #include <string>
 
@@ -56,10 +57,10 @@ struct PipelineParams {
   int n_init = 3;            ///< k-means restarts (local and global)
   /// Restarts of the global k-means (0 = n_init). The global stage clusters a few thousand merged
   /// descriptors, so extra restarts are cheap and make its result depend less on the seed.
-  int global_restarts = 0;
+  int global_restarts = 10;
   /// Global k-means weights each merged segment by its pixel count, so the clusters follow the
   /// terrain's area rather than the number of fragments it was cut into.
-  bool weight_by_pixels = false;
+  bool weight_by_pixels = true;
   int max_iter = 50;         ///< k-means iterations
   std::uint64_t seed = 0;    ///< random seed of every k-means
   int threads = 0;           ///< threads for BLAS, OpenMP and OpenCV; 0 = all cores

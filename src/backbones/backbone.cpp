@@ -37,9 +37,6 @@ std::vector<std::string> dinov2_weight_candidates() {
   return out;
 }
 
-std::string backbone_isa() { return onednn_isa(); }
-bool native_bf16() { return cpu_has_native_bf16(); }
-
 std::unique_ptr<Backbone> make_backbone(const BackboneOptions& options) {
   parse_precision(options.precision);  // a bad value is an error for every backbone
   if (options.name == "color") return std::make_unique<ColorBackbone>();

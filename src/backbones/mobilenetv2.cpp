@@ -201,7 +201,6 @@ MobileNetV2::Net MobileNetV2::build_net(int h, int w) const {
     int role;  // 0/1 ping-pong block outputs, 2/3 the mid activations
     int block;
     bool residual, block_end, convert_src;
-    memory::desc src_f32;
   };
   std::vector<Plan> plan;
   memory::desc cur({1, 3, h, w}, f32, tag::nchw);
@@ -230,7 +229,7 @@ MobileNetV2::Net MobileNetV2::build_net(int h, int w) const {
                                         memory::desc({1, c.cout, oh, ow}, f32, tag::any), {s, s}, {pad, pad},
                                         {pad, pad});
       dnnl::convolution_forward::primitive_desc pd(d, attr, eng);
-      plan.push_back({pd, &c, last_conv ? block_out : (j == 0 ? 2 : 3), bi, last_conv && b.residual, last_conv, convert, cur});
+      plan.push_back({pd, &c, last_conv ? block_out : (j == 0 ? 2 : 3), bi, last_conv && b.residual, last_conv, convert});
       cur = pd.dst_desc();
       ch = oh;
       cw = ow;

@@ -29,12 +29,12 @@ const char* precision_name(Precision p) {
   return "?";
 }
 
-bool cpu_has_native_bf16() {
+bool native_bf16() {
   const dnnl::cpu_isa isa = dnnl::get_effective_cpu_isa();
   return isa == dnnl::cpu_isa::avx512_core_bf16 || isa == dnnl::cpu_isa::avx512_core_amx;
 }
 
-std::string onednn_isa() {
+std::string backbone_isa() {
   switch (dnnl::get_effective_cpu_isa()) {
     case dnnl::cpu_isa::sse41: return "sse41";
     case dnnl::cpu_isa::avx: return "avx";
@@ -52,7 +52,7 @@ std::string onednn_isa() {
 
 Precision resolve_precision(Precision p) {
   if (p != Precision::Auto) return p;
-  return cpu_has_native_bf16() ? Precision::BF16 : Precision::F32;
+  return native_bf16() ? Precision::BF16 : Precision::F32;
 }
 
 namespace dnn {
@@ -83,13 +83,17 @@ Linear::Linear(int in, int out, const float* W, const float* b, const float* sca
   }
   // The weights go into the layout oneDNN picks for a typical row count now, at load, so no fp32
   // copy outlives the constructor (ViT-B: 344 MB); every shape then uses that layout as it is.
-  prims_.emplace(kLayoutRows, make_prim(kLayoutRows, W));
+  const dnnl::matmul::primitive_desc pd = describe(kLayoutRows);
+  memory plain({{in_, out_}, dt::f32, tag::ba}, engine(), const_cast<float*>(W));  // PyTorch's out x in = in x out, column-major
+  w_ = memory(pd.weights_desc(), engine());
+  dnnl::reorder(plain, w_).execute(stream(), plain, w_);
+  stream().wait();
 }
 
-Linear::Prim Linear::make_prim(int n, const float* W) {
+dnnl::matmul::primitive_desc Linear::describe(int n) const {
   const dt wdt = o_.bf16 ? dt::bf16 : dt::f32;
   const dt ddt = o_.dst_bf16 ? dt::bf16 : dt::f32;
-  memory::desc src({n, in_}, wdt, tag::ab), dst({n, out_}, ddt, tag::ab), bias({1, out_}, dt::f32, tag::ab);
+  const memory::desc src({n, in_}, wdt, tag::ab), dst({n, out_}, ddt, tag::ab), bias({1, out_}, dt::f32, tag::ab);
   const memory::desc wmd = w_ ? w_.get_desc() : memory::desc({in_, out_}, wdt, tag::any);
   dnnl::post_ops po;
   if (o_.gelu) po.append_eltwise(1.0f, dnnl::algorithm::eltwise_gelu_erf, 0.0f, 0.0f);
@@ -100,25 +104,18 @@ Linear::Prim Linear::make_prim(int n, const float* W) {
   dnnl::primitive_attr attr;
   attr.set_post_ops(po);
   attr.set_scratchpad_mode(dnnl::scratchpad_mode::user);
-  dnnl::matmul::primitive_desc pd(dnnl::matmul::desc(src, wmd, bias, dst), attr, engine());
-  if (!w_) {
-    // PyTorch's out x in row-major is the in x out matrix in column-major (tag ba).
-    memory plain({{in_, out_}, dt::f32, tag::ba}, engine(), const_cast<float*>(W));
-    w_ = memory(pd.weights_desc(), engine());
-    dnnl::reorder(plain, w_).execute(stream(), plain, w_);
-    stream().wait();
-  }
-  Prim p{dnnl::matmul(pd), memory(src, engine(), DNNL_MEMORY_NONE), memory(dst, engine(), DNNL_MEMORY_NONE),
-         memory(pd.scratchpad_desc(), engine()), {}};
-  p.args = {{DNNL_ARG_SRC, p.src}, {DNNL_ARG_WEIGHTS, w_}, {DNNL_ARG_BIAS, b_}, {DNNL_ARG_DST, p.dst}, {DNNL_ARG_SCRATCHPAD, p.scratch}};
-  if (o_.residual) p.args[DNNL_ARG_ATTR_MULTIPLE_POST_OP(o_.gelu ? 1 : 0) | DNNL_ARG_SRC_1] = scale_;
-  return p;
+  return dnnl::matmul::primitive_desc(dnnl::matmul::desc(src, wmd, bias, dst), attr, engine());
 }
 
 Linear::Prim& Linear::prim_for(int n) {
   auto it = prims_.find(n);
   if (it != prims_.end()) return it->second;
-  return prims_.emplace(n, make_prim(n, nullptr)).first->second;
+  const dnnl::matmul::primitive_desc pd = describe(n);
+  Prim p{dnnl::matmul(pd), memory(pd.src_desc(), engine(), DNNL_MEMORY_NONE), memory(pd.dst_desc(), engine(), DNNL_MEMORY_NONE),
+         memory(pd.scratchpad_desc(), engine()), {}};
+  p.args = {{DNNL_ARG_SRC, p.src}, {DNNL_ARG_WEIGHTS, w_}, {DNNL_ARG_BIAS, b_}, {DNNL_ARG_DST, p.dst}, {DNNL_ARG_SCRATCHPAD, p.scratch}};
+  if (o_.residual) p.args[DNNL_ARG_ATTR_MULTIPLE_POST_OP(o_.gelu ? 1 : 0) | DNNL_ARG_SRC_1] = scale_;
+  return prims_.emplace(n, std::move(p)).first->second;
 }
 
 void Linear::run(int n, const void* x, void* y) {
@@ -180,15 +177,18 @@ void Attention::run(int T, int D, const std::uint16_t* qkv, std::uint16_t* out) 
   const int H = D / 64;
   const std::size_t ld = 3 * static_cast<std::size_t>(D);
   auto* qkv_mut = const_cast<std::uint16_t*>(qkv);
+  for (Prims* p : {&full_, &tail_}) {  // what every block shares
+    if (!p->qk) continue;
+    p->k.set_data_handle(qkv_mut + D);
+    p->v.set_data_handle(qkv_mut + 2 * static_cast<std::size_t>(D));
+    p->s.set_data_handle(scores_.data());
+    p->p.set_data_handle(probs_.data());
+  }
   for (int q0 = 0; q0 < T; q0 += block_) {
     const int rows = std::min(block_, T - q0);
     Prims& p = rows == block_ ? full_ : tail_;
     p.q.set_data_handle(qkv_mut + static_cast<std::size_t>(q0) * ld);
-    p.k.set_data_handle(qkv_mut + D);
-    p.v.set_data_handle(qkv_mut + 2 * static_cast<std::size_t>(D));
     p.o.set_data_handle(out + static_cast<std::size_t>(q0) * D);
-    p.s.set_data_handle(scores_.data());
-    p.p.set_data_handle(probs_.data());
     p.qk.execute(stream(), {{DNNL_ARG_SRC, p.q}, {DNNL_ARG_WEIGHTS, p.k}, {DNNL_ARG_DST, p.s}});
     stream().wait();
     const long long n_rows = static_cast<long long>(H) * rows;

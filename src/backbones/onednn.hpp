@@ -10,6 +10,8 @@
 
 #include <oneapi/dnnl/dnnl.hpp>
 
+#include "frontier_seg/backbone.hpp"
+
 namespace frontier_seg {
 
 /// How a backbone computes: fp32 throughout, or bfloat16 weights and activations on the CPU's
@@ -19,12 +21,7 @@ enum class Precision { Auto, F32, BF16 };
 /// "auto" | "fp32" | "bf16"; throws Error(InvalidArgument) for anything else.
 Precision parse_precision(const std::string& s);
 const char* precision_name(Precision p);
-/// Whether the CPU oneDNN dispatches to has native bf16 arithmetic (AVX512-BF16 or AMX-BF16);
-/// ONEDNN_MAX_CPU_ISA can cap it below.
-bool cpu_has_native_bf16();
-/// oneDNN's effective ISA, e.g. "avx512_core_amx", "avx512_core_bf16", "avx2".
-std::string onednn_isa();
-/// Auto -> bf16 when native, else fp32.
+/// Auto -> bf16 when native (native_bf16() of backbone.hpp), else fp32.
 Precision resolve_precision(Precision p);
 
 namespace dnn {
@@ -68,7 +65,7 @@ class Linear {
     std::unordered_map<int, dnnl::memory> args;
   };
   static constexpr int kLayoutRows = 1024;
-  Prim make_prim(int n, const float* W);  // W: the plain weights, only for the first primitive
+  dnnl::matmul::primitive_desc describe(int n) const;  // n rows; the weights' layout once fixed
   Prim& prim_for(int n);
   int in_ = 0, out_ = 0;
   Options o_;

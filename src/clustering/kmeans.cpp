@@ -1,7 +1,6 @@
 #include "frontier_seg/kmeans.hpp"
 
 #include <algorithm>
-#include <memory>
 #include <cmath>
 #include <limits>
 #include <random>
@@ -36,22 +35,21 @@ void row_norms(std::size_t n, std::size_t d, const float* x, float* out) {
 // at the window's shape (29 blocks of 1024 x 448 by 100 centres: 9.5 vs 17.2 ms).
 class BlockProducts {
  public:
-  BlockProducts(std::size_t d, std::size_t m, const float* c) : d_(d), m_(m), c_(c) {}
+  // For n points in blocks of kBlock: one primitive for the full blocks, one for the last.
+  BlockProducts(std::size_t n, std::size_t d, std::size_t m, const float* c) : d_(d), m_(m), c_(c) {
+    if (n >= kBlock) full_ = make(kBlock);
+    if (n % kBlock) tail_ = make(n % kBlock);
+  }
   // dist (rows x m) = -2 x c^T. Each thread passes its own scratchpad (concurrent executions of
   // one primitive must not share oneDNN's).
-  void run(std::size_t rows, const float* x, float* dist, std::vector<std::uint8_t>& scratch) {
-    const Prim& p = rows == kBlock ? full() : tail(rows);
+  void run(std::size_t rows, const float* x, float* dist, std::vector<std::uint8_t>& scratch) const {
+    const Prim& p = rows == kBlock ? full_ : tail_;
     using dnnl::memory;
     if (scratch.size() < p.scratch.get_size()) scratch.resize(p.scratch.get_size());
     memory src(p.src, dnn::engine(), const_cast<float*>(x)), wei(p.wei, dnn::engine(), const_cast<float*>(c_));
     memory dst(p.dst, dnn::engine(), dist), sp(p.scratch, dnn::engine(), scratch.data());
     p.prim.execute(dnn::stream(), {{DNNL_ARG_SRC, src}, {DNNL_ARG_WEIGHTS, wei}, {DNNL_ARG_DST, dst}, {DNNL_ARG_SCRATCHPAD, sp}});
     dnn::stream().wait();
-  }
-  // Built before the parallel loop (creation is not safe to race).
-  void prepare(std::size_t n) {
-    if (n >= kBlock) full();
-    if (n % kBlock) tail(n % kBlock);
   }
 
  private:
@@ -71,17 +69,9 @@ class BlockProducts {
     dnnl::matmul::primitive_desc pd(dnnl::matmul::desc(src, wei, dst), attr, dnn::engine());
     return {dnnl::matmul(pd), src, wei, dst, pd.scratchpad_desc()};
   }
-  const Prim& full() {
-    if (!full_) full_ = std::make_unique<Prim>(make(kBlock));
-    return *full_;
-  }
-  const Prim& tail(std::size_t rows) {
-    if (!tail_) tail_ = std::make_unique<Prim>(make(rows));
-    return *tail_;
-  }
   std::size_t d_, m_;
   const float* c_;
-  std::unique_ptr<Prim> full_, tail_;
+  Prim full_, tail_;
 };
 
 // Squared distances from the products: dist[i*m + j] = max(0, |x_i|^2 + |c_j|^2 - 2 x_i . c_j).
@@ -232,8 +222,7 @@ double assign(std::size_t n, std::size_t d, const float* x, const float* xn, con
   const std::size_t ku = static_cast<std::size_t>(k);
   const long long blocks = static_cast<long long>((n + kBlock - 1) / kBlock);
   std::vector<double> block_inertia(static_cast<std::size_t>(blocks), 0.0);
-  BlockProducts products(d, ku, c);
-  products.prepare(n);
+  const BlockProducts products(n, d, ku, c);
 #pragma omp parallel
   {
     std::vector<float> dist(std::min(kBlock, n) * ku);

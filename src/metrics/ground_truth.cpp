@@ -26,6 +26,9 @@ std::uint32_t pack(int r, int g, int b) {
   return (static_cast<std::uint32_t>(r) << 16) | (static_cast<std::uint32_t>(g) << 8) | static_cast<std::uint32_t>(b);
 }
 
+// The layouts whose annotation is found from the frame's own path, in the order they are tried.
+constexpr GtFormat kKnownLayouts[] = {GtFormat::CamVid, GtFormat::Ycor, GtFormat::Rugd, GtFormat::Rellis};
+
 // Looks for `file` in the folders above `start` (up to 5 levels).
 std::string find_upwards(const std::string& start, const std::vector<std::string>& files) {
   fs::path p = fs::absolute(fs::path(start)).parent_path();
@@ -277,7 +280,7 @@ std::string find_ground_truth(GtFormat format, const std::string& input, const s
       cands.push_back(dir / "labels.png");
       break;
     case GtFormat::Auto:
-      for (GtFormat f : {GtFormat::CamVid, GtFormat::Ycor, GtFormat::Rugd, GtFormat::Rellis}) {
+      for (GtFormat f : kKnownLayouts) {
         std::string g = find_ground_truth(f, input, name, "");
         if (!g.empty()) return g;
       }
@@ -291,7 +294,7 @@ std::string find_ground_truth(GtFormat format, const std::string& input, const s
 }
 
 GtFormat detect_gt_format(const std::string& input) {
-  for (GtFormat f : {GtFormat::CamVid, GtFormat::Ycor, GtFormat::Rugd, GtFormat::Rellis})
+  for (GtFormat f : kKnownLayouts)
     if (!find_ground_truth(f, input, "", "").empty()) return f;
   return GtFormat::Auto;
 }

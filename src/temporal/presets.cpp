@@ -17,14 +17,12 @@ PipelineParams preset_params(const std::string& preset, const std::string& backb
     p.weight_by_pixels = false;
     p.global_restarts = 0;
   } else if (preset == "default") {
-    // Measured with bench/quality.sh (README, "Quality"): pixel-weighted global k-means raised the
-    // 7-set mean by ~2.4 points (RUGD +11, YCOR +1.5..2.4, CamVid within the seed spread); L2
-    // normalisation of learned features and the 0.1 global-token blend each won with it.
+    // The struct defaults, measured with bench/quality.sh (README, "Quality"): pixel-weighted
+    // global k-means with 10 restarts raised the 7-set mean by ~2.6 points (RUGD +14, YCOR
+    // +1..3, CamVid within the seed spread); L2 normalisation of learned features and the 0.1
+    // global-token blend each won with it. Only the resolved values are spelled out here.
     d.l2_normalize = backbone == "color" ? 0 : 1;
     d.register_weight = vit ? 0.25f : 0.0f;
-    d.cls_weight = 0.1f;
-    p.weight_by_pixels = true;
-    p.global_restarts = 10;
   } else {
     throw Error(ErrorKind::InvalidArgument, "", "unknown --preset '" + preset + "' (paper or default)");
   }
