@@ -4,7 +4,9 @@
 set -euo pipefail
 pkgs=(build-essential cmake pkg-config
       libopencv-dev libopencv-contrib-dev libpng-dev
-      libopenblas-dev libopenblas-openmp-dev libdnnl-dev libfaiss-dev libeigen3-dev
+      libopenblas-dev libopenblas-openmp-dev
+      libdnnl-dev ocl-icd-opencl-dev   # oneDNN; its CMake config looks for OpenCL (only Recommended, so named here)
+      libfaiss-dev libeigen3-dev
       nlohmann-json3-dev libcli11-dev
       libgtest-dev libgmock-dev libbenchmark-dev
       clang libclang-rt-14-dev libomp-dev   # the libFuzzer build: clang, its fuzzer runtime, its OpenMP
