@@ -22,6 +22,7 @@ if(FRONTIER_SEG_SANITIZE OR FRONTIER_SEG_FUZZ)
 endif()
 if(FRONTIER_SEG_FUZZ)
   add_compile_options(-fsanitize=fuzzer-no-link)
+  add_compile_definitions(FUZZING_BUILD_MODE_UNSAFE_FOR_PRODUCTION)  # caps decompressed chunk sizes
 endif()
 
 find_package(OpenMP REQUIRED)
@@ -31,6 +32,9 @@ find_package(CLI11 REQUIRED)
 find_package(PNG REQUIRED)
 find_package(dnnl REQUIRED)
 find_package(PkgConfig REQUIRED)
+# Bags: MCAP chunks (zstd, lz4 frames), ROS 1 chunks (bz2, lz4), rosbag2 sqlite3, CRC-32 (zlib).
+pkg_check_modules(FS_BAGLIBS REQUIRED IMPORTED_TARGET libzstd liblz4 sqlite3 zlib)
+find_package(BZip2 REQUIRED)
 # OpenBLAS built on OpenMP shares libgomp's thread pool with our own parallel loops. The default
 # pthread build keeps its own threads, which fight libgomp's spinning workers for the cores and
 # made sgemm-heavy stages 1.5-8x slower here. Link the OpenMP build explicitly and find it at run
@@ -65,6 +69,14 @@ add_library(frontier_seg
   src/io/npy.cpp
   src/io/label_io.cpp
   src/io/indexed_png.cpp
+  src/io/bag/bytes.cpp
+  src/io/bag/ros_image.cpp
+  src/io/bag/bag_reader.cpp
+  src/io/bag/mcap.cpp
+  src/io/bag/rosbag1.cpp
+  src/io/bag/rosbag2_sqlite.cpp
+  src/io/bag/bag_source.cpp
+  src/io/bag/label_bag.cpp
   src/superpixels/slic.cpp
   src/superpixels/fast_slico.cpp
   src/backbones/backbone.cpp
@@ -106,7 +118,7 @@ if(FRONTIER_SEG_NATIVE)
 endif()
 # The public headers (include/frontier_seg) use no third-party types, so every dependency is
 # private; targets inside this tree that use the private src/ headers link OpenCV themselves.
-target_link_libraries(frontier_seg PRIVATE ${OpenCV_LIBS} PNG::PNG DNNL::dnnl OpenMP::OpenMP_CXX $<BUILD_INTERFACE:fs_blas> nlohmann_json::nlohmann_json)
+target_link_libraries(frontier_seg PRIVATE ${OpenCV_LIBS} PNG::PNG PkgConfig::FS_BAGLIBS BZip2::BZip2 DNNL::dnnl OpenMP::OpenMP_CXX $<BUILD_INTERFACE:fs_blas> nlohmann_json::nlohmann_json)
 target_include_directories(frontier_seg SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 set_target_properties(frontier_seg PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION 0)
 add_library(frontier_seg::frontier_seg ALIAS frontier_seg)

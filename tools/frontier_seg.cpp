@@ -20,6 +20,8 @@
 #include "frontier_seg/backbone.hpp"
 #include "frontier_seg/error.hpp"
 #include "frontier_seg/segmenter.hpp"
+#include "io/bag/bag_reader.hpp"
+#include "io/bag/bag_source.hpp"
 #include "io/image_convert.hpp"
 #include "io/npy.hpp"
 #include "metrics/eval_job.hpp"
@@ -87,6 +89,8 @@ void add_pipeline_options(CLI::App* c, SegmentJob& job) {
   c->add_option("--l2-normalize", p.descriptors.l2_normalize, "-1 by backbone, 0 off, 1 on (by preset)");
   c->add_flag("--per-frame", p.per_frame, "cluster each frame alone (non-temporal baseline)");
   c->add_option("--stride", job.stride, "keep every N-th input frame")->capture_default_str();
+  c->add_option("--topic", job.topic, "bags: the image topic (default: the bag's only image topic)");
+  c->add_option("--output-bag", job.output_bag, "also write labels and overlays as an MCAP bag (e.g. labels.mcap)");
   c->add_flag("--overlay", job.overlay, "also write overlay/<name>.jpg");
   c->add_flag("--skip-bad", job.skip_bad, "skip frames that do not decode (recorded in run.json)");
   c->add_flag("--keep-cache", job.keep_cache, "keep OUTDIR/cache after success");
@@ -159,6 +163,36 @@ int features_command(const std::string& image, const BackboneOptions& bo, int si
   return 0;
 }
 
+int info_command(const std::string& path, bool as_json) {
+  std::error_code ec;
+  if (!fs::exists(path, ec)) throw Error(ErrorKind::Input, path, "bag does not exist");
+  if (!bag::is_bag_path(path))
+    throw Error(ErrorKind::Input, path, "not a bag (expected a .bag, .mcap or .db3 file, or a folder with metadata.yaml)");
+  std::string format;
+  const std::vector<BagTopicRow> rows = bag_topics(path, &format);
+  if (as_json) {
+    nlohmann::json j = {{"bag", path}, {"format", format}, {"topics", nlohmann::json::array()}};
+    for (const auto& r : rows) {
+      nlohmann::json t = {{"name", r.name}, {"type", r.type}, {"count", r.count}};
+      if (r.image) t["first_image"] = {{"width", r.width}, {"height", r.height}, {"encoding", r.encoding}};
+      j["topics"].push_back(t);
+    }
+    std::printf("%s\n", j.dump(2).c_str());
+    return 0;
+  }
+  std::printf("bag: %s (%s), %zu topics\n", path.c_str(), format.c_str(), rows.size());
+  std::size_t wn = 5, wt = 4;
+  for (const auto& r : rows) wn = std::max(wn, r.name.size()), wt = std::max(wt, r.type.size());
+  std::printf("%-*s  %-*s  %10s  %s\n", int(wn), "topic", int(wt), "type", "messages", "first image");
+  for (const auto& r : rows) {
+    std::string img;
+    if (r.image) img = std::to_string(r.width) + "x" + std::to_string(r.height) + " " + r.encoding;
+    std::printf("%-*s  %-*s  %10llu  %s\n", int(wn), r.name.c_str(), int(wt), r.type.c_str(), static_cast<unsigned long long>(r.count),
+                img.c_str());
+  }
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -177,7 +211,7 @@ int main(int argc, char** argv) {
   SegmentJob seg;
   std::string seg_input;
   auto* c_seg = app.add_subcommand("segment", "segment a video, a folder of frames or a list file");
-  c_seg->add_option("INPUT", seg.input, "video file, folder of frames or list file")->required();
+  c_seg->add_option("INPUT", seg.input, "video file, folder of frames, list file or bag (.bag, .mcap, .db3, rosbag2 folder)")->required();
   c_seg->add_option("-o,--output", seg.outdir, "output folder")->required();
   add_pipeline_options(c_seg, seg);
   c_seg->add_flag("-q,--quiet", cli.quiet, "no progress bar");
@@ -195,7 +229,7 @@ int main(int argc, char** argv) {
   st.online = true;
   st.params.window = 10;
   auto* c_stream = app.add_subcommand("stream", "online segmentation of a video, folder or camera (/dev/videoN), live");
-  c_stream->add_option("INPUT", st.input, "video file, folder, list file or camera device")->required();
+  c_stream->add_option("INPUT", st.input, "video file, folder, list file, bag or camera device")->required();
   c_stream->add_option("-o,--output", st.outdir, "output folder (labels as they are produced)")->required();
   add_pipeline_options(c_stream, st);
 
@@ -212,6 +246,12 @@ int main(int argc, char** argv) {
   c_eval->add_option("-o,--output", ev.out_json, "metrics.json path (default PRED/metrics.json)");
   c_eval->add_flag("--allow-missing", ev.allow_missing, "skip frames without ground truth");
   c_eval->add_flag("--report", ev.report, "also write report.html (sampled frames, tables, confusion)");
+
+  std::string i_bag;
+  bool i_json = false;
+  auto* c_info = app.add_subcommand("info", "list a bag's topics: name, type, messages, first image's size and encoding");
+  c_info->add_option("BAG", i_bag, "ROS 1 .bag, .mcap, .db3 or rosbag2 folder")->required();
+  c_info->add_flag("--json", i_json, "print JSON instead of a table");
 
   std::string r_dir;
   auto* c_report = app.add_subcommand("report", "write report.html for an evaluated output folder");
@@ -325,6 +365,7 @@ int main(int argc, char** argv) {
       return 0;
     }
     if (c_feat->parsed()) return features_command(f_image, f_bo, f_size, f_out, f_threads);
+    if (c_info->parsed()) return info_command(i_bag, i_json);
   } catch (const Error& e) {
     bar.finish_line();
     if (e.kind() == ErrorKind::Interrupted) {

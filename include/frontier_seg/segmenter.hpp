@@ -71,7 +71,10 @@ class Segmenter {
 
 /// Options of the whole `frontier-seg segment` job.
 struct SegmentJob {
-  std::string input;           ///< video file, folder of frames or list file
+  std::string input;           ///< video file, folder of frames, list file, or bag (.bag, .mcap, .db3, rosbag2 folder)
+  std::string topic;           ///< bags: the image topic (empty: the only one)
+  /// Also write the labels and overlays as an MCAP bag (/frontier_seg/labels, /frontier_seg/overlay).
+  std::string output_bag;
   std::string outdir;
   BackboneOptions backbone;
   PipelineParams params;

@@ -12,6 +12,8 @@
 
 #include "frontier_seg/error.hpp"
 #include "io/atomic_file.hpp"
+#include "io/bag/bag_reader.hpp"
+#include "io/bag/bag_source.hpp"
 
 namespace fs = std::filesystem;
 
@@ -219,11 +221,13 @@ std::vector<std::string> parse_list_file(const std::string& text, const std::str
   return out;
 }
 
-std::unique_ptr<FrameSource> FrameSource::open(const std::string& input, int stride) {
+std::unique_ptr<FrameSource> FrameSource::open(const std::string& input, int stride, const std::string& topic) {
   if (stride <= 0) throw Error(ErrorKind::InvalidArgument, "", "--stride must be >= 1");
   std::error_code ec;
   if (input.empty()) throw Error(ErrorKind::Input, input, "no input given");
   if (!fs::exists(input, ec)) throw Error(ErrorKind::Input, input, "input does not exist");
+  if (bag::is_bag_path(input)) return open_bag_source(input, topic, stride);
+  if (!topic.empty()) throw Error(ErrorKind::InvalidArgument, input, "--topic applies to bags (.bag, .mcap, .db3, rosbag2 folders) only");
   if (fs::is_directory(input, ec)) {
     std::vector<std::string> paths;
     fs::directory_iterator it(input, ec), end;

@@ -1,6 +1,7 @@
 #pragma once
 // Lazy frame sources: a folder of images, a list file or a video. Nothing holds more than the
 // frame being decoded.
+#include <cstdint>
 #include <memory>
 #include <string>
 #include <vector>
@@ -13,6 +14,11 @@ struct FrameRef {
   std::size_t index = 0;   ///< position in the (strided) sequence
   std::string input;       ///< path as read; "video.mp4#123" for the 123rd decoded video frame
   std::string name;        ///< unique output stem
+  // Bags only (message_index < 0 elsewhere):
+  std::int64_t stamp_ns = -1;       ///< header stamp, else the log time
+  std::int64_t log_time_ns = -1;    ///< the bag's log time
+  std::int64_t message_index = -1;  ///< position among the topic's messages (before the stride)
+  std::string topic, frame_id;
 };
 
 class FrameSource {
@@ -27,8 +33,9 @@ class FrameSource {
   virtual double fps() const { return 0; }
   /// Number of frames if known up front, else 0.
   virtual std::size_t size_hint() const = 0;
-  /// Opens a folder, list file (.txt/.lst/.list), single image or video. Throws Error(Input).
-  static std::unique_ptr<FrameSource> open(const std::string& input, int stride = 1);
+  /// Opens a folder, list file (.txt/.lst/.list), single image, video, or bag (ROS 1 .bag,
+  /// .mcap, .db3, rosbag2 folder; `topic` picks the image topic). Throws Error(Input).
+  static std::unique_ptr<FrameSource> open(const std::string& input, int stride = 1, const std::string& topic = "");
 };
 
 /// True when a < b in natural order ("f2" < "f10").

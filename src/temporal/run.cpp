@@ -16,6 +16,8 @@
 #include "frontier_seg/online.hpp"
 #include "frontier_seg/segmenter.hpp"
 #include "io/atomic_file.hpp"
+#include "io/bag/bag_reader.hpp"
+#include "io/bag/label_bag.hpp"
 #include "io/frame_source.hpp"
 #include "io/image_convert.hpp"
 #include "io/label_io.hpp"
@@ -88,7 +90,9 @@ class Prefetcher {
 // Writes each frame's outputs: the label PNG, the optional overlay JPEG and the optional video.
 class OutputWriter {
  public:
-  OutputWriter(const SegmentJob& job, double source_fps) : job_(job), fps_(job.fps > 0 ? job.fps : (source_fps > 0 ? source_fps : 10.0)) {}
+  OutputWriter(const SegmentJob& job, double source_fps) : job_(job), fps_(job.fps > 0 ? job.fps : (source_fps > 0 ? source_fps : 10.0)) {
+    if (!job.output_bag.empty()) bag_ = std::make_unique<bag::LabelBagWriter>(job.output_bag);
+  }
   ~OutputWriter() {
     if (writer_.isOpened()) {
       writer_.release();
@@ -96,14 +100,25 @@ class OutputWriter {
       fs::remove(tmp_video_, ec);  // not closed: an error happened, leave nothing half-written
     }
   }
-  bool needs_images() const { return job_.overlay || !job_.video.empty(); }
+  /// Bags are read again to paint too: their stamps and frame ids go into run.json and the output bag.
+  bool needs_images() const { return job_.overlay || !job_.video.empty() || bag_ || bag::is_bag_path(job_.input); }
   nlohmann::json write(const FrameRef& ref, LabelMap& lm, const cv::Mat* img) {
     cv::Mat lab(lm.height, lm.width, CV_16U, lm.labels.data());
     const std::string rel = "labels/" + ref.name + ".png";
     write_label_png((fs::path(job_.outdir) / rel).string(), lab);
     nlohmann::json fj = {{"index", ref.index}, {"input", ref.input}, {"labels", rel}};
-    if (img && img->size() == lab.size()) {
-      const cv::Mat ov = overlay(*img, lab);
+    // Frames from files get stamps from their index and the frame rate.
+    const std::int64_t stamp = ref.stamp_ns >= 0 ? ref.stamp_ns : static_cast<std::int64_t>(std::llround(ref.index * 1e9 / fps_));
+    fj["stamp_ns"] = stamp;
+    if (ref.message_index >= 0) {
+      fj["topic"] = ref.topic;
+      fj["message_index"] = ref.message_index;
+      fj["frame_id"] = ref.frame_id;
+    }
+    cv::Mat ov;
+    if (img && img->size() == lab.size() && (job_.overlay || !job_.video.empty() || bag_)) ov = overlay(*img, lab);
+    if (bag_) bag_->add(stamp, static_cast<std::uint64_t>(ref.log_time_ns >= 0 ? ref.log_time_ns : stamp), ref.frame_id, lab, ov);
+    if (!ov.empty()) {
       if (job_.overlay) {
         const std::string orel = "overlay/" + ref.name + ".jpg";
         write_image_atomic((fs::path(job_.outdir) / orel).string(), ov, {cv::IMWRITE_JPEG_QUALITY, 90});
@@ -114,6 +129,7 @@ class OutputWriter {
     return fj;
   }
   void close() {
+    if (bag_) bag_->close();
     if (!writer_.isOpened()) return;
     writer_.release();
     if (std::rename(tmp_video_.c_str(), job_.video.c_str()) != 0)
@@ -136,6 +152,7 @@ class OutputWriter {
   }
   const SegmentJob& job_;
   double fps_;
+  std::unique_ptr<bag::LabelBagWriter> bag_;
   cv::VideoWriter writer_;
   cv::Size size_;
   std::string tmp_video_;
@@ -146,7 +163,7 @@ class OutputWriter {
 SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   const auto t_start = Clock::now();
   validate(job.params);
-  std::unique_ptr<FrameSource> src = FrameSource::open(job.input, job.stride);
+  std::unique_ptr<FrameSource> src = FrameSource::open(job.input, job.stride, job.topic);
   ensure_writable_dir(job.outdir);
   const std::string label_dir = (fs::path(job.outdir) / "labels").string();
   const std::string overlay_dir = (fs::path(job.outdir) / "overlay").string();
@@ -168,7 +185,7 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   const std::string skipped_path = (fs::path(cache_dir) / "skipped.json").string();
   std::error_code ec;
   const nlohmann::json fingerprint = {
-      {"input", fs::absolute(job.input).lexically_normal().string()}, {"stride", job.stride}, {"skip_bad", job.skip_bad},
+      {"input", fs::absolute(job.input).lexically_normal().string()}, {"topic", job.topic}, {"stride", job.stride}, {"skip_bad", job.skip_bad},
       {"params", params_to_json(job.params)}, {"backbone", job.backbone.name},
       {"weights", job.backbone.weights.empty() ? "" : fs::absolute(job.backbone.weights).string()},
       {"layer", job.backbone.layer}, {"precision", backbone->precision()}, {"version", 1}};
@@ -276,7 +293,7 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   if (!online) {
     // Paint: label PNGs at original resolution; overlays and video need the frames again, read lazily.
     std::unique_ptr<FrameSource> again;
-    if (out.needs_images()) again = FrameSource::open(job.input, job.stride);
+    if (out.needs_images()) again = FrameSource::open(job.input, job.stride, job.topic);
     for (std::size_t i = 0; i < refs.size(); ++i) {
       if (cb.should_abort && cb.should_abort())
         throw Error(ErrorKind::Interrupted, job.outdir, "interrupted while writing labels; rerun the same command with --resume to finish");
@@ -287,6 +304,8 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
         while (next_frame(*again, img, r2, true, nullptr, cb) && r2.input != refs[i].input) {
         }
         if (r2.input != refs[i].input) img.release();
+        else refs[i] = r2;  // the stamps and frame id (resumed windows cache only input and name)
+        refs[i].index = i;
       }
       frames.push_back(out.write(refs[i], lm, img.empty() ? nullptr : &img));
       if (cb.progress) cb.progress("paint", i + 1, refs.size());
@@ -300,6 +319,8 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   run["version"] = "0.1.0";
   run["command_line"] = job.command_line;
   run["input"] = job.input;
+  if (!job.topic.empty() || bag::is_bag_path(job.input)) run["topic"] = refs.empty() ? job.topic : refs[0].topic;
+  if (!job.output_bag.empty()) run["output_bag"] = job.output_bag;
   run["stride"] = job.stride;
   run["mode"] = job.params.per_frame ? "per-frame" : (job.online ? "online" : "temporal");
   run["params"] = params_to_json(job.params);
