@@ -89,7 +89,12 @@ class McapReader : public BagReader {
       Stream s(*this, {}, true);
       BagMessage msg;
       std::uint16_t ch = 0;
-      while (s.next(msg, &ch)) ++counts_[ch];
+      try {
+        while (s.next(msg, &ch)) ++counts_[ch];
+      } catch (const Error&) {
+        // A cut or corrupt tail: count what precedes it; reading the topic reports the error
+        // at its message (and --skip-bad keeps the frames before it).
+      }
       have_counts_ = true;
     }
     std::vector<TopicInfo> out;

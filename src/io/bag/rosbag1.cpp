@@ -80,7 +80,11 @@ class Ros1Reader : public BagReader {
       std::uint64_t off = first_record_;
       std::vector<BagMessage> msgs;
       std::vector<std::uint32_t> conns;
-      while (off < src_->size()) stream_record(off, nullptr, msgs, conns), msgs.clear();
+      try {
+        while (off < src_->size()) stream_record(off, nullptr, msgs, conns), msgs.clear();
+      } catch (const Error&) {
+        // A cut or corrupt tail: count what precedes it; reading reports the error at its message.
+      }
       for (std::uint32_t c : conns) ++counts_[c];
       indexed_counts_ = true;
     }
