@@ -10,6 +10,8 @@ pkgs=(build-essential cmake pkg-config
       nlohmann-json3-dev libcli11-dev
       libgtest-dev libgmock-dev libbenchmark-dev
       clang libclang-rt-14-dev libomp-dev   # the libFuzzer build: clang, its fuzzer runtime, its OpenMP
+      libzstd-dev liblz4-dev libbz2-dev zlib1g-dev libsqlite3-dev   # bags: MCAP/ROS 1 chunks, rosbag2 sqlite3
+      python3-rosbag python3-sensor-msgs python3-roslz4 python3-numpy python3-pil   # ROS 1 bag fixtures (Debian's rosbag)
       python3 chromium)   # the CLI tests' JSON checks; the headless render of report.html
 if [[ "${1:-}" == "--dev" ]]; then
   pkgs+=(python3-numpy python3-torch python3-torchvision python3-sklearn)
@@ -23,4 +25,14 @@ if ((${#missing[@]})); then
   export DEBIAN_FRONTEND=noninteractive
   $SUDO apt-get update -qq
   $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi
+# MCAP fixture writer/reader (@mcap/core and friends, versions pinned by package-lock.json).
+# Debian 12's nodejs is 18; any Node >= 18 does, so an installed one is kept.
+if ! command -v node >/dev/null || ! command -v npm >/dev/null; then
+  SUDO=""; [[ $(id -u) -ne 0 ]] && SUDO="sudo"
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends nodejs npm
+fi
+fixtures="$(cd "$(dirname "$0")/.." && pwd)/tests/fixtures/bags"
+if [[ ! -d "$fixtures/node_modules/@mcap/core" || "$fixtures/package-lock.json" -nt "$fixtures/node_modules" ]]; then
+  (cd "$fixtures" && npm ci --no-audit --no-fund --loglevel=error >/dev/null)
 fi
