@@ -1,0 +1,173 @@
+// Bag readers and writer: every image encoding against its known picture (fixtures written by
+// @mcap/core, tests/fixtures/bags), chunk merging in log-time order and laziness, CDR in both
+// byte orders, and our MCAP writer read back by our reader indexed and streamed.
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "frontier_seg/error.hpp"
+#include "io/atomic_file.hpp"
+#include "io/bag/bag_reader.hpp"
+#include "io/bag/mcap.hpp"
+#include "io/bag/ros_image.hpp"
+#include "io/frame_source.hpp"
+#include "test_util.hpp"
+
+using namespace frontier_seg;
+using namespace frontier_seg::bag;
+namespace fs = std::filesystem;
+
+namespace {
+
+// The fixtures, written once per test binary by the independent writers.
+const std::string& fixtures() {
+  static fst::TempDir dir;
+  static const std::string path = [] {
+    const std::string out = dir / "fx";
+    const std::string cmd = "bash " FS_SOURCE_DIR "/tests/fixtures/bags/make_all.sh '" + out + "' 4 64 48 >/dev/null";
+    if (std::system(cmd.c_str()) != 0) ADD_FAILURE() << "writing the bag fixtures failed: " << cmd;
+    return out;
+  }();
+  return path;
+}
+
+cv::Vec3b at(const cv::Mat& m, int x, int y) { return m.at<cv::Vec3b>(y, x); }
+
+}  // namespace
+
+TEST(Bags, EveryEncodingDecodesToItsPicture) {
+  const std::string bag = fixtures() + "/encodings.mcap";
+  const nlohmann::json blocks = nlohmann::json::parse(read_file(fixtures() + "/blocks.json"));
+  const int w = blocks["width"], h = blocks["height"];
+  // Quadrant centres, away from the edges where demosaicing mixes colours.
+  const cv::Point centres[4] = {{w / 4, h / 4}, {3 * w / 4, h / 4}, {w / 4, 3 * h / 4}, {3 * w / 4, 3 * h / 4}};
+  for (const char* enc : {"rgb8", "bgr8", "rgba8", "bgra8", "mono8", "mono16", "mono16be", "bayer_rggb8", "bayer_bggr8",
+                          "bayer_gbrg8", "bayer_grbg8"}) {
+    SCOPED_TRACE(enc);
+    auto src = FrameSource::open(bag, 1, std::string("/enc/") + enc);
+    cv::Mat bgr;
+    FrameRef ref;
+    ASSERT_TRUE(src->next(bgr, ref));
+    ASSERT_EQ(bgr.type(), CV_8UC3);
+    ASSERT_EQ(bgr.cols, w);
+    ASSERT_EQ(bgr.rows, h);
+    const bool mono = std::string(enc).rfind("mono", 0) == 0;
+    for (int q = 0; q < 4; ++q) {
+      const auto& rgb = blocks["quadrants_rgb"][q];
+      const int r = rgb[0], g = rgb[1], b = rgb[2];
+      const cv::Vec3b want = mono ? cv::Vec3b(g, g, g) : cv::Vec3b(b, g, r);
+      EXPECT_EQ(at(bgr, centres[q].x, centres[q].y), want) << "quadrant " << q;
+    }
+    EXPECT_EQ(ref.frame_id, "blocks");
+    EXPECT_EQ(ref.stamp_ns, 100LL * 1000000000LL);
+    EXPECT_FALSE(src->next(bgr, ref));
+  }
+}
+
+TEST(Bags, ChunkMergerYieldsLogTimeOrderLoadingChunksOnlyWhenDue) {
+  // Three chunks; the second overlaps the first in time, the third starts after both end.
+  std::vector<std::vector<std::uint64_t>> times = {{10, 30, 50}, {20, 40, 60}, {100, 110}};
+  std::vector<int> loaded;
+  std::vector<ChunkMerger::Chunk> chunks;
+  for (int c = 2; c >= 0; --c)  // given out of order: the merger sorts by start time
+    chunks.push_back({times[c][0], [&, c] {
+                        loaded.push_back(c);
+                        std::vector<BagMessage> ms;
+                        for (auto it = times[c].rbegin(); it != times[c].rend(); ++it) {  // unsorted inside too
+                          BagMessage m;
+                          m.log_time = *it;
+                          ms.push_back(m);
+                        }
+                        return ms;
+                      }});
+  ChunkMerger merger;
+  merger.reset(std::move(chunks));
+  std::vector<std::uint64_t> got;
+  BagMessage m;
+  while (merger.next(m)) {
+    got.push_back(m.log_time);
+    if (m.log_time == 60) {
+      EXPECT_EQ(loaded.size(), 2u) << "the third chunk was loaded before it was due";
+    }
+  }
+  EXPECT_EQ(got, (std::vector<std::uint64_t>{10, 20, 30, 40, 50, 60, 100, 110}));
+  EXPECT_EQ(loaded, (std::vector<int>{0, 1, 2}));
+}
+
+TEST(Bags, CdrInBothByteOrders) {
+  // sensor_msgs/msg/Image, 2x1 mono8, written by hand in big-endian CDR (encapsulation 00 00).
+  const std::uint8_t be[] = {0x00, 0x00, 0x00, 0x00,               // CDR_BE
+                             0x00, 0x00, 0x00, 0x07,               // stamp.sec = 7
+                             0x00, 0x00, 0x00, 0x09,               // stamp.nanosec = 9
+                             0x00, 0x00, 0x00, 0x02, 'c', 0x00,    // frame_id "c"
+                             0x00, 0x00,                           // align to 4
+                             0x00, 0x00, 0x00, 0x01,               // height
+                             0x00, 0x00, 0x00, 0x02,               // width
+                             0x00, 0x00, 0x00, 0x06, 'm', 'o', 'n', 'o', '8', 0x00,
+                             0x00,                                 // is_bigendian
+                             0x00,                                 // align to 4
+                             0x00, 0x00, 0x00, 0x02,               // step
+                             0x00, 0x00, 0x00, 0x02, 0x11, 0x22};  // data
+  const ImageMsg m = decode_cdr(ImageKind::Raw, be, sizeof be, "be");
+  EXPECT_EQ(m.stamp_ns, 7000000009LL);
+  EXPECT_EQ(m.frame_id, "c");
+  EXPECT_EQ(m.width, 2u);
+  EXPECT_EQ(m.encoding, "mono8");
+  ASSERT_EQ(m.size, 2u);
+  EXPECT_EQ(m.data[1], 0x22);
+  const std::uint8_t pixels[2] = {0x11, 0x22};
+  const Bytes le = encode_cdr_image(7000000009LL, "c", 1, 2, "mono8", 2, pixels, 2);
+  const ImageMsg m2 = decode_cdr(ImageKind::Raw, le.data(), le.size(), "le");
+  EXPECT_EQ(m2.stamp_ns, m.stamp_ns);
+  EXPECT_EQ(m2.frame_id, m.frame_id);
+  EXPECT_EQ(m2.step, m.step);
+  EXPECT_EQ(std::vector<std::uint8_t>(m2.data, m2.data + m2.size), std::vector<std::uint8_t>(m.data, m.data + m.size));
+  // Every cut of the message is an error, never a read past its end.
+  for (std::size_t n = 0; n < sizeof be; ++n) EXPECT_THROW(decode_cdr(ImageKind::Raw, be, n, "cut"), Error) << n;
+}
+
+TEST(Bags, OurMcapReadsBackIndexedAndStreamed) {
+  fst::TempDir t;
+  const std::string path = t / "out.mcap";
+  std::vector<Bytes> sent;
+  {
+    McapWriter w(path, 1000);  // small chunks: several of them
+    const std::uint16_t s = w.add_schema("sensor_msgs/msg/Image", ros2msg_image_schema());
+    const std::uint16_t a = w.add_channel(s, "/a"), b = w.add_channel(s, "/b");
+    for (int i = 0; i < 20; ++i) {
+      std::vector<std::uint8_t> px(300, static_cast<std::uint8_t>(i));
+      sent.push_back(encode_cdr_image(i, "f", 10, 10, "rgb8", 30, px.data(), px.size()));
+      w.write(i % 3 == 0 ? b : a, 1000 + i, 1000 + i, sent.back());
+    }
+    w.close();
+  }
+  EXPECT_FALSE(fs::exists(path + ".tmp"));
+  auto check = [&](BagReader& r, const char* how) {
+    SCOPED_TRACE(how);
+    const auto topics = r.topics();
+    ASSERT_EQ(topics.size(), 2u);
+    EXPECT_EQ(topics[0].name, "/a");
+    EXPECT_EQ(topics[0].count, 13u);
+    EXPECT_EQ(topics[1].count, 7u);
+    EXPECT_EQ(topics[0].type, "sensor_msgs/msg/Image");
+    r.select("/b");
+    BagMessage m;
+    for (int i = 0; i < 20; i += 3) {
+      ASSERT_TRUE(r.next(m));
+      EXPECT_EQ(m.log_time, 1000u + i);
+      EXPECT_EQ(Bytes(m.data, m.data + m.size), sent[i]);
+    }
+    EXPECT_FALSE(r.next(m));
+  };
+  auto indexed = open_bag(path);
+  check(*indexed, "indexed");
+  // The same file with its summary and footer cut off (a recorder that died): read by streaming.
+  const std::string bytes = read_file(path);
+  const std::size_t data_end = bytes.find(std::string("\x0f\x04\0\0\0\0\0\0\0", 9));
+  ASSERT_NE(data_end, std::string::npos);
+  write_text_atomic(t / "cut.mcap", bytes.substr(0, data_end));
+  auto streamed = open_bag(t / "cut.mcap");
+  check(*streamed, "streamed");
+}
