@@ -98,7 +98,9 @@ class McapReader : public BagReader {
       have_counts_ = true;
     }
     std::vector<TopicInfo> out;
-    for (const auto& [id, c] : channels_) {
+    for (const auto& kv : channels_) {
+      const std::uint16_t id = kv.first;
+      const Channel& c = kv.second;
       auto it = std::find_if(out.begin(), out.end(), [&](const TopicInfo& t) { return t.name == c.topic; });
       const std::uint64_t n = counts_.count(id) ? counts_.at(id) : 0;
       if (it != out.end()) {

@@ -89,7 +89,9 @@ class Ros1Reader : public BagReader {
       indexed_counts_ = true;
     }
     std::vector<TopicInfo> out;
-    for (const auto& [id, c] : conns_) {
+    for (const auto& kv : conns_) {
+      const std::uint32_t id = kv.first;
+      const Conn& c = kv.second;
       auto it = std::find_if(out.begin(), out.end(), [&](const TopicInfo& t) { return t.name == c.topic; });
       const std::uint64_t n = counts_.count(id) ? counts_.at(id) : 0;
       if (it != out.end()) {
