@@ -1,9 +1,9 @@
 // fs_bench: one table of speed ratios measured in one run on this machine.
-//   fs_bench [--quick] [--threads N] [--json OUT] [--frontier-seg PATH] [--mnv2 WEIGHTS]
+//   fs_bench [--quick] [--threads N] [--json OUT] [--frontier-seg PATH] [--mnv2 WEIGHTS] | --only-bags
 // Rows: sgemm rate, DINOv2 ViT-S/B/L forwards (random weights, fp32 and bf16) vs oneDNN's matmul
 // rate at their layer shapes, MobileNetV2 (fp32, bf16),
 // SLICO, k-means vs FAISS (and scikit-learn via bench/sklearn_kmeans.py when run by bench/run.sh),
-// the segment pipeline per stage, and peak RSS of a long vs a short run.
+// the segment pipeline per stage, peak RSS of a long vs a short run, and bag reading (--only-bags).
 #include <cblas.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -19,6 +19,7 @@
 #include <functional>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <random>
 #include <string>
 #include <vector>
@@ -30,6 +31,10 @@
 #include "demo/synthetic.hpp"
 #include "frontier_seg/kmeans.hpp"
 #include "frontier_seg/segmenter.hpp"
+#include "common/memory.hpp"
+#include "io/bag/mcap.hpp"
+#include "io/bag/ros_image.hpp"
+#include "io/frame_source.hpp"
 #include "io/image_convert.hpp"
 #include "io/npy.hpp"
 #include "superpixels/slic.hpp"
@@ -147,6 +152,68 @@ cv::Mat test_frame(int size) {
   return resize_square(m, size);
 }
 
+// A camera bag of `n` 640x480 rgb8 frames with zstd chunks (our writer: the bench measures reading).
+void write_camera_bag(const std::string& path, int n) {
+  DemoVideo v = render_demo_video((fs::temp_directory_path() / "fs_bench_bag").string(), 8, 640, 480, 5);
+  std::vector<cv::Mat> rgb;
+  for (int i = 0; i < 8; ++i) {
+    cv::Mat m = cv::imread(v.frames_dir + "/" + fmt("%04.0f", i) + ".png"), r;
+    cv::cvtColor(m, r, cv::COLOR_BGR2RGB);
+    rgb.push_back(r);
+  }
+  bag::McapWriter w(path);
+  const std::uint16_t ch = w.add_channel(w.add_schema("sensor_msgs/msg/Image", bag::ros2msg_image_schema()), "/camera/image_raw");
+  for (int i = 0; i < n; ++i) {
+    const cv::Mat& f = rgb[static_cast<std::size_t>(i % 8)];
+    const std::int64_t t = 1700000000LL * 1000000000LL + i * 33333333LL;
+    w.write(ch, static_cast<std::uint64_t>(t), static_cast<std::uint64_t>(t),
+            bag::encode_cdr_image(t, "camera", 480, 640, "rgb8", 640 * 3, f.data, f.total() * 3));
+  }
+  w.close();
+}
+
+// Child mode: decode every frame of a bag, print frames/s and peak RSS.
+int read_bag_child(const std::string& path) {
+  auto t0 = Clock::now();
+  auto src = FrameSource::open(path);
+  cv::Mat bgr;
+  FrameRef ref;
+  std::size_t n = 0;
+  while (src->next(bgr, ref)) ++n;
+  const double s = std::chrono::duration<double>(Clock::now() - t0).count();
+  std::printf("%zu %.1f %.1f", n, n / s, peak_rss_mib());
+  return 0;
+}
+
+// Bags: reading + decoding a 1000-frame 640x480 rgb8 MCAP (zstd chunks), and its memory against
+// a 100-frame one (lazy chunk-by-chunk reading: the same). Each in a fresh child process.
+void bench_bags(const fs::path& tmp, const char* self) {
+  {
+    const int big = 1000, small = 100;
+    const std::string b1 = (tmp / "cam1000.mcap").string(), b0 = (tmp / "cam100.mcap").string();
+    const double ws = seconds_of([&] { write_camera_bag(b1, big); }, 1);
+    write_camera_bag(b0, small);
+    auto child = [&](const std::string& bag) {
+      const std::string log = (tmp / "readbag.txt").string();
+      const std::string cmd = std::string("'") + self + "' --only-read-bag '" + bag + "' > '" + log + "'";
+      double n = 0, fps = 0, rss = -1;
+      if (std::system(cmd.c_str()) == 0) {
+        std::ifstream in(log);
+        in >> n >> fps >> rss;
+      }
+      return std::array<double, 3>{n, fps, rss};
+    };
+    const auto r1 = child(b1), r0 = child(b0);
+    row("bag read+decode, 1000 frames 640x480 rgb8 MCAP zstd", fmt("%.0f frames/s", r1[1]),
+        fmt("target >= 300; %.0f MB file", fs::file_size(b1) / 1e6));
+    row("  peak RSS reading 100 vs 1000 frames", fmt("%.0f MiB", r0[2]) + fmt(" vs %.0f MiB", r1[2]), fmt("%.2fx (lazy: ~1x)", r1[2] / r0[2]));
+    row("  writing it (our MCAP writer, zstd level 3)", fmt("%.0f frames/s", big / ws), "");
+    g_out["bag"] = {{"read_fps", r1[1]}, {"frames", r1[0]}, {"rss_mib_100", r0[2]}, {"rss_mib_1000", r1[2]}, {"write_fps", big / ws}};
+    fs::remove(b1);
+    fs::remove(b0);
+  }
+}
+
 // Runs `segment` and returns the peak RSS its run.json records (MiB), -1 when it failed. The
 // child's own wait4 ru_maxrss would include the resident pages this (large) process had when it
 // forked: exec keeps that high-water mark, which made 100 and 1000 frames read the same.
@@ -194,6 +261,13 @@ int main(int argc, char** argv) {
     m->extract(view_of(img, PixelFormat::BGR8));
     const double s = seconds_of([&] { m->extract(view_of(img, PixelFormat::BGR8)); }, 10);
     std::printf("isa %s, auto -> %s, %.1f ms/frame", backbone_isa().c_str(), m->precision().c_str(), 1e3 * s);
+    return 0;
+  }
+  if (argc == 3 && std::string(argv[1]) == "--only-read-bag") return read_bag_child(argv[2]);
+  if (argc == 2 && std::string(argv[1]) == "--only-bags") {
+    const fs::path tmp = fs::temp_directory_path() / "fs_bench";
+    fs::create_directories(tmp);
+    bench_bags(tmp, argv[0]);
     return 0;
   }
   const int nt = set_threads(threads);
@@ -409,6 +483,7 @@ int main(int argc, char** argv) {
       g_out[on ? "rss_mib_online" : "rss_mib"] = {{"100", a}, {std::to_string(longn), b}};
     }
   }
+  bench_bags(tmp, argv[0]);
   // Peak RSS of `features` with ViT-B at 518^2 (it reports its own VmHWM).
   if (!cli.empty() && fs::exists(vitb_path)) {
     const std::string frame = (tmp / "vitb.png").string(), log = (tmp / "vitb_rss.txt").string();
