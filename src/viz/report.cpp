@@ -6,6 +6,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "io/atomic_file.hpp"
+#include "io/bag/bag_reader.hpp"
 #include "io/frame_source.hpp"
 #include "io/label_io.hpp"
 #include "viz/palette.hpp"
@@ -28,17 +29,24 @@ std::string esc(const std::string& s) {
   return o;
 }
 
-// The frame behind a run.json input: a file, or frame N of a video ("path#N").
+// The frame behind a run.json input: a file, frame N of a video ("path#N") or message N of a
+// bag's topic ("bag#topic#N").
 cv::Mat load_input(const std::string& input) {
   const std::size_t hash = input.rfind('#');
   try {
     if (hash == std::string::npos || fs::exists(input)) return cv::imread(input, cv::IMREAD_COLOR);
     const std::size_t n = std::stoul(input.substr(hash + 1));
-    auto src = FrameSource::open(input.substr(0, hash));
+    std::string path = input.substr(0, hash), topic;
+    const std::size_t h2 = path.rfind('#');
+    if (h2 != std::string::npos && bag::is_bag_path(path.substr(0, h2))) {
+      topic = path.substr(h2 + 1);
+      path.resize(h2);
+    }
+    auto src = FrameSource::open(path, 1, topic);
     cv::Mat m;
     FrameRef r;
     while (src->next(m, r))
-      if (r.input == input || r.index > n) break;
+      if (r.input == input || (r.message_index >= 0 ? static_cast<std::size_t>(r.message_index) : r.index) > n) break;
     return r.input == input ? m : cv::Mat();
   } catch (const std::exception&) {
     return cv::Mat();
