@@ -12,6 +12,12 @@ namespace fs = std::filesystem;
 
 namespace frontier_seg::bag {
 
+void merge_topic(std::vector<TopicInfo>& topics, const TopicInfo& t) {
+  auto it = std::find_if(topics.begin(), topics.end(), [&](const TopicInfo& a) { return a.name == t.name; });
+  if (it == topics.end()) topics.push_back(t);
+  else it->count += t.count;
+}
+
 void ChunkMerger::reset(std::vector<Chunk> chunks) {
   chunks_ = std::move(chunks);
   std::stable_sort(chunks_.begin(), chunks_.end(), [](const Chunk& a, const Chunk& b) { return a.start_time < b.start_time; });
@@ -66,11 +72,7 @@ class FolderBag : public BagReader {
   std::vector<TopicInfo> topics() override {
     std::vector<TopicInfo> all;
     for (auto& p : parts_)
-      for (const TopicInfo& t : p->topics()) {
-        auto it = std::find_if(all.begin(), all.end(), [&](const TopicInfo& a) { return a.name == t.name; });
-        if (it == all.end()) all.push_back(t);
-        else it->count += t.count;
-      }
+      for (const TopicInfo& t : p->topics()) merge_topic(all, t);
     return all;
   }
   void select(const std::string& topic) override {

@@ -36,6 +36,10 @@ class BagReader {
   virtual std::string format() const = 0;
 };
 
+/// Adds `t` to `topics`, or its count to the entry of the same name (one topic over several
+/// channels or connections, or over the files of a split bag).
+void merge_topic(std::vector<TopicInfo>& topics, const TopicInfo& t);
+
 /// True for *.bag, *.mcap, *.db3 and folders holding a rosbag2 metadata.yaml.
 bool is_bag_path(const std::string& path);
 /// Opens any of them; throws Error(Input) naming the file on bad magic or a corrupt index.

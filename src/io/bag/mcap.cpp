@@ -98,21 +98,13 @@ class McapReader : public BagReader {
       have_counts_ = true;
     }
     std::vector<TopicInfo> out;
-    for (const auto& kv : channels_) {
-      const std::uint16_t id = kv.first;
-      const Channel& c = kv.second;
-      auto it = std::find_if(out.begin(), out.end(), [&](const TopicInfo& t) { return t.name == c.topic; });
-      const std::uint64_t n = counts_.count(id) ? counts_.at(id) : 0;
-      if (it != out.end()) {
-        it->count += n;
-        continue;
-      }
+    for (const auto& [id, c] : channels_) {
       TopicInfo t;
       t.name = c.topic;
       t.type = schemas_.count(c.schema) ? schemas_.at(c.schema).name : "";
       t.encoding = c.encoding;
-      t.count = n;
-      out.push_back(t);
+      t.count = counts_.count(id) ? counts_.at(id) : 0;
+      merge_topic(out, t);
     }
     return out;
   }

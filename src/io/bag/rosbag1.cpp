@@ -86,20 +86,9 @@ class Ros1Reader : public BagReader {
         // A cut or corrupt tail: count what precedes it; reading reports the error at its message.
       }
       for (std::uint32_t c : conns) ++counts_[c];
-      indexed_counts_ = true;
     }
     std::vector<TopicInfo> out;
-    for (const auto& kv : conns_) {
-      const std::uint32_t id = kv.first;
-      const Conn& c = kv.second;
-      auto it = std::find_if(out.begin(), out.end(), [&](const TopicInfo& t) { return t.name == c.topic; });
-      const std::uint64_t n = counts_.count(id) ? counts_.at(id) : 0;
-      if (it != out.end()) {
-        it->count += n;
-        continue;
-      }
-      out.push_back({c.topic, c.type, "ros1", n});
-    }
+    for (const auto& [id, c] : conns_) merge_topic(out, {c.topic, c.type, "ros1", counts_.count(id) ? counts_.at(id) : 0});
     return out;
   }
 
@@ -295,7 +284,7 @@ class Ros1Reader : public BagReader {
   std::unique_ptr<ByteSource> src_;
   std::string file_, topic_;
   std::uint64_t first_record_ = 0;
-  bool indexed_ = false, indexed_counts_ = false;
+  bool indexed_ = false;
   std::map<std::uint32_t, Conn> conns_;
   std::map<std::uint32_t, std::uint64_t> counts_;
   std::vector<ChunkInfo> chunk_infos_;
