@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <memory>
 #include <set>
 
 #include "io/bag/bag_reader.hpp"
@@ -28,12 +29,11 @@ class Db3Reader : public BagReader {
       }
     }
     uri += "?immutable=1";
-    if (sqlite3_open_v2(uri.c_str(), &db_, SQLITE_OPEN_READONLY | SQLITE_OPEN_URI, nullptr) != SQLITE_OK) {
-      const std::string msg = db_ ? sqlite3_errmsg(db_) : "out of memory";
-      sqlite3_close(db_);
-      db_ = nullptr;
-      throw Error(ErrorKind::Input, path, "cannot open as a rosbag2 sqlite3 file: " + msg);
-    }
+    sqlite3* db = nullptr;
+    const int rc = sqlite3_open_v2(uri.c_str(), &db, SQLITE_OPEN_READONLY | SQLITE_OPEN_URI, nullptr);
+    db_.reset(db);  // closed by the member even when this constructor throws
+    if (rc != SQLITE_OK)
+      throw Error(ErrorKind::Input, path, std::string("cannot open as a rosbag2 sqlite3 file: ") + (db ? sqlite3_errmsg(db) : "out of memory"));
     std::set<std::string> tables;
     query("SELECT name FROM sqlite_master WHERE type='table'", [&](sqlite3_stmt* s) { tables.insert(text(s, 0)); });
     if (!tables.count("topics") || !tables.count("messages"))
@@ -49,7 +49,6 @@ class Db3Reader : public BagReader {
   }
   ~Db3Reader() override {
     if (stmt_) sqlite3_finalize(stmt_);
-    if (db_) sqlite3_close(db_);
   }
   std::string format() const override { return "sqlite3"; }
   std::vector<TopicInfo> topics() override {
@@ -94,10 +93,10 @@ class Db3Reader : public BagReader {
     return t ? reinterpret_cast<const char*>(t) : "";
   }
   [[noreturn]] void fail(const std::string& doing) const {
-    throw Error(ErrorKind::Input, file_, "sqlite3 error " + doing + ": " + sqlite3_errmsg(db_) + " (not a rosbag2 file, or corrupt)");
+    throw Error(ErrorKind::Input, file_, "sqlite3 error " + doing + ": " + sqlite3_errmsg(db_.get()) + " (not a rosbag2 file, or corrupt)");
   }
   void prepare(const char* sql, sqlite3_stmt** s) {
-    if (sqlite3_prepare_v2(db_, sql, -1, s, nullptr) != SQLITE_OK) fail(std::string("preparing '") + sql + "'");
+    if (sqlite3_prepare_v2(db_.get(), sql, -1, s, nullptr) != SQLITE_OK) fail(std::string("preparing '") + sql + "'");
   }
   template <class F> void query(const char* sql, F row) {
     sqlite3_stmt* s = nullptr;
@@ -108,7 +107,10 @@ class Db3Reader : public BagReader {
     if (rc != SQLITE_DONE) fail(std::string("running '") + sql + "'");
   }
   std::string file_;
-  sqlite3* db_ = nullptr;
+  struct Close {
+    void operator()(sqlite3* d) const { sqlite3_close(d); }
+  };
+  std::unique_ptr<sqlite3, Close> db_;
   sqlite3_stmt* stmt_ = nullptr;
   std::vector<TopicInfo> topics_;
   std::vector<std::int64_t> ids_;
