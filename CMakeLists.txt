@@ -35,6 +35,12 @@ find_package(PkgConfig REQUIRED)
 # Bags: MCAP chunks (zstd, lz4 frames), ROS 1 chunks (bz2, lz4), rosbag2 sqlite3, CRC-32 (zlib).
 pkg_check_modules(FS_BAGLIBS REQUIRED IMPORTED_TARGET libzstd liblz4 sqlite3 zlib)
 find_package(BZip2 REQUIRED)
+# MPI (OpenMPI from libopenmpi-dev): `mpirun -np N frontier-seg segment ...` shards the windows.
+# Without it the build runs one process, as before.
+option(FRONTIER_SEG_MPI "Build with MPI when it is found" ON)
+if(FRONTIER_SEG_MPI)
+  find_package(MPI COMPONENTS C)
+endif()
 # OpenBLAS built on OpenMP shares libgomp's thread pool with our own parallel loops. The default
 # pthread build keeps its own threads, which fight libgomp's spinning workers for the cores and
 # made sgemm-heavy stages 1.5-8x slower here. Link the OpenMP build explicitly and find it at run
@@ -97,6 +103,8 @@ add_library(frontier_seg
   src/temporal/presets.cpp
   src/temporal/online_bank.cpp
   src/temporal/run.cpp
+  src/temporal/comm.cpp
+  src/temporal/global_kmeans.cpp
   src/metrics/metrics.cpp
   src/metrics/ground_truth.cpp
   src/metrics/eval_job.cpp
@@ -120,6 +128,10 @@ endif()
 # private; targets inside this tree that use the private src/ headers link OpenCV themselves.
 target_link_libraries(frontier_seg PRIVATE ${OpenCV_LIBS} PNG::PNG PkgConfig::FS_BAGLIBS BZip2::BZip2 DNNL::dnnl OpenMP::OpenMP_CXX $<BUILD_INTERFACE:fs_blas> nlohmann_json::nlohmann_json)
 target_include_directories(frontier_seg SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+if(MPI_C_FOUND)
+  target_link_libraries(frontier_seg PRIVATE MPI::MPI_C)
+  target_compile_definitions(frontier_seg PRIVATE FS_HAVE_MPI=1)
+endif()
 set_target_properties(frontier_seg PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION 0)
 add_library(frontier_seg::frontier_seg ALIAS frontier_seg)
 

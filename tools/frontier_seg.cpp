@@ -26,6 +26,7 @@
 #include "io/npy.hpp"
 #include "metrics/eval_job.hpp"
 #include "progress.hpp"
+#include "temporal/comm.hpp"
 
 namespace fs = std::filesystem;
 using namespace frontier_seg;
@@ -195,15 +196,30 @@ int info_command(const std::string& path, bool as_json) {
 
 }  // namespace
 
+int run_main(int argc, char** argv);
+
+// Under mpirun/srun every rank runs this; a rank that fails ends the whole job (MPI_Abort) so
+// that no rank waits forever in a collective for it.
 int main(int argc, char** argv) {
-  // libgomp's default spin-waiting makes every OpenMP barrier burn a core; on a robot computer
-  // shared with other processes that turned a 2 s ViT forward into 26 s here, and even on an idle
-  // machine passive waiting measured 10 % faster. The policy is read when libgomp loads, so set it
-  // and start again once (unless the user chose one).
   if (std::getenv("OMP_WAIT_POLICY") == nullptr) {
+    // libgomp's default spin-waiting makes every OpenMP barrier burn a core; on a robot computer
+    // shared with other processes that turned a 2 s ViT forward into 26 s here, and even on an idle
+    // machine passive waiting measured 10 % faster. The policy is read when libgomp loads, so set it
+    // and start again once (unless the user chose one).
     ::setenv("OMP_WAIT_POLICY", "PASSIVE", 1);
     ::execv("/proc/self/exe", argv);  // returns only on failure: carry on with the default policy
   }
+  comm_init(&argc, &argv);
+  const int rc = run_main(argc, argv);
+  if (rc != 0 && world().size() > 1) comm_abort(rc);
+  comm_finalize();
+  return rc;
+}
+
+// "rank 2: " in front of a distributed run's messages.
+std::string rank_prefix() { return world().size() > 1 ? "rank " + std::to_string(world().rank()) + ": " : ""; }
+
+int run_main(int argc, char** argv) {
   CLI::App app{"Frontier-Seg: temporally consistent unsupervised terrain segmentation of robot video"};
   app.require_subcommand(1);
   Cli cli;
@@ -288,6 +304,7 @@ int main(int argc, char** argv) {
   // confuses them.
   cv::utils::logging::setLogLevel(cv::utils::logging::LOG_LEVEL_SILENT);
   ::setenv("OPENCV_FFMPEG_LOGLEVEL", "-8", 0);
+  if (world().rank() > 0) cli.quiet = true;  // one progress bar and summary: rank 0's
   ProgressBar bar(!cli.quiet);
   cli.bar = &bar;
   try {
@@ -369,18 +386,18 @@ int main(int argc, char** argv) {
   } catch (const Error& e) {
     bar.finish_line();
     if (e.kind() == ErrorKind::Interrupted) {
-      std::fprintf(stderr, "frontier-seg: %s\n", e.what());
+      std::fprintf(stderr, "frontier-seg: %s%s\n", rank_prefix().c_str(), e.what());
       return 130;
     }
-    std::fprintf(stderr, "frontier-seg: error: %s\n", e.what());
+    std::fprintf(stderr, "frontier-seg: error: %s%s\n", rank_prefix().c_str(), e.what());
     return static_cast<int>(e.kind());
   } catch (const cv::Exception& e) {
     bar.finish_line();
-    std::fprintf(stderr, "frontier-seg: error: OpenCV: %s\n", e.what());
+    std::fprintf(stderr, "frontier-seg: error: %sOpenCV: %s\n", rank_prefix().c_str(), e.what());
     return 1;
   } catch (const std::exception& e) {
     bar.finish_line();
-    std::fprintf(stderr, "frontier-seg: error: %s\n", e.what());
+    std::fprintf(stderr, "frontier-seg: error: %s%s\n", rank_prefix().c_str(), e.what());
     return 1;
   }
   return 0;

@@ -14,6 +14,7 @@
 namespace frontier_seg {
 
 enum class LogLevel { Debug, Info, Warning };
+class Comm;  // the ranks of a distributed run (internal: src/temporal/comm.hpp)
 
 /// The library never prints: it reports through these. All are optional and are called from the
 /// thread that called into the library.
@@ -62,6 +63,12 @@ class Segmenter {
   /// Pixels (at working resolution) per global cluster (after finish()).
   std::vector<std::uint64_t> cluster_sizes() const;
   const StageTimes& times() const;
+  /// Sharded runs (one segmenter per MPI rank): this one holds the windows from `first_window`
+  /// on, starting at frame `first_frame`, and its global stage reduces over `comm`. Call before
+  /// the first add_frame() / resume_window(); frames() and labels() then count from first_frame.
+  void distribute(Comm& comm, int first_window, std::size_t first_frame);
+  /// Bytes this rank sent per global k-means iteration (after finish()).
+  std::uint64_t global_bytes_per_iteration() const;
 
  private:
   friend class OnlineSegmenter;

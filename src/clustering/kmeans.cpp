@@ -6,6 +6,7 @@
 #include <random>
 
 #include "backbones/onednn.hpp"
+#include "clustering/kmeans_parts.hpp"
 #include "frontier_seg/error.hpp"
 
 namespace frontier_seg {
@@ -14,6 +15,10 @@ namespace {
 
 // Rows of points per sgemm block: keeps the distance block (rows x k floats) in cache-friendly size.
 constexpr std::size_t kBlock = 1024;
+
+}  // namespace
+
+namespace km {
 
 double uniform01(std::mt19937_64& rng) {
   return static_cast<double>(rng() >> 11) * (1.0 / 9007199254740992.0);
@@ -28,6 +33,13 @@ void row_norms(std::size_t n, std::size_t d, const float* x, float* out) {
     out[i] = s;
   }
 }
+
+}  // namespace km
+
+namespace {
+
+using km::row_norms;
+using km::uniform01;
 
 // The products -2 x_i . c_j of a block of points with all centres, as one oneDNN matmul executed
 // on the calling thread (inside our parallel loop oneDNN runs single-threaded), so a block's result
@@ -150,6 +162,10 @@ void few_distances(std::size_t n, std::size_t d, const float* x, const float* xn
   }
 }
 
+}  // namespace
+
+namespace km {
+
 // Greedy k-means++ (as scikit-learn): each new centre is the best of 2 + log(k) candidates drawn
 // proportionally to D^2, judged by the potential it leaves.
 void seed_kmeanspp(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k,
@@ -249,6 +265,13 @@ double assign(std::size_t n, std::size_t d, const float* x, const float* xn, con
   for (double v : block_inertia) inertia += v;
   return inertia;
 }
+
+}  // namespace km
+
+namespace {
+
+using km::assign;
+using km::seed_kmeanspp;
 
 // s[j] += r[j], j < d: double sums of floats, vectorised in the AVX2 / AVX-512 clones.
 __attribute__((target_clones("avx512f", "avx2", "default"))) void add_row(std::size_t d, const float* r, double* s) {

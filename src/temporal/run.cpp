@@ -1,7 +1,10 @@
 // The whole `segment` job: frame source -> Segmenter -> label PNGs, overlays and run.json.
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
+#include <climits>
+#include <cstdint>
 #include <cstdio>
 #include <map>
 #include <opencv2/videoio.hpp>
@@ -22,6 +25,7 @@
 #include "io/image_convert.hpp"
 #include "io/label_io.hpp"
 #include "io/run_json.hpp"
+#include "temporal/comm.hpp"
 #include "viz/palette.hpp"
 
 namespace fs = std::filesystem;
@@ -53,7 +57,8 @@ bool next_frame(FrameSource& src, cv::Mat& bgr, FrameRef& ref, bool skip_bad, st
 // frame order, as without the lookahead.
 class Prefetcher {
  public:
-  Prefetcher(FrameSource& src, bool skip_bad) : src_(src), skip_bad_(skip_bad) { start(); }
+  /// Reads at most `limit` frames (a rank's share of the input).
+  Prefetcher(FrameSource& src, bool skip_bad, std::size_t limit = SIZE_MAX) : src_(src), skip_bad_(skip_bad), left_(limit) { start(); }
   /// The next good frame, as next_frame(); new entries of `skipped` are logged here (the caller's
   /// thread), not by the helper.
   bool next(cv::Mat& bgr, FrameRef& ref, std::vector<std::string>& skipped, const Callbacks& cb) {
@@ -72,6 +77,11 @@ class Prefetcher {
 
  private:
   void start() {
+    if (left_ == 0) {
+      ok_ = false;
+      return;
+    }
+    --left_;
     worker_.submit([this] {
       Callbacks collect;
       collect.log = [this](LogLevel, const std::string& m) { messages_.push_back(m); };
@@ -80,6 +90,7 @@ class Prefetcher {
   }
   FrameSource& src_;
   bool skip_bad_;
+  std::size_t left_;
   cv::Mat bgr_;
   FrameRef ref_;
   bool ok_ = false;
@@ -158,11 +169,49 @@ class OutputWriter {
   std::string tmp_video_;
 };
 
+// A rank's share of the input: a contiguous block of windows. The last rank reads to the end
+// (a video's frame count is only an estimate).
+struct Shard {
+  int first_window = 0, end_window = INT_MAX;
+  std::size_t first_frame = 0, frames = SIZE_MAX;
+};
+
+Shard shard_of(const FrameSource& src, const SegmentJob& job, int rank, int ranks) {
+  Shard s;
+  if (ranks == 1) return s;
+  const std::size_t total = src.size_hint();
+  if (total == 0)
+    throw Error(ErrorKind::InvalidArgument, job.input,
+                "the input's length is not known up front (a camera or a stream), so it cannot be split over ranks; run one rank");
+  const std::size_t w = job.params.per_frame ? 1 : static_cast<std::size_t>(job.params.window);
+  const std::size_t nw = (total + w - 1) / w;
+  const std::size_t w0 = nw * static_cast<std::size_t>(rank) / static_cast<std::size_t>(ranks);
+  const std::size_t w1 = nw * static_cast<std::size_t>(rank + 1) / static_cast<std::size_t>(ranks);
+  s.first_window = static_cast<int>(w0);
+  s.first_frame = w0 * w;
+  if (rank < ranks - 1) {
+    s.end_window = static_cast<int>(w1);
+    s.frames = (w1 - w0) * w;
+  }
+  return s;
+}
+
+// out.mp4 -> out.rank2.mp4: with several ranks each writes the video and bag of its own frames.
+std::string per_rank(const std::string& path, int rank, int ranks) {
+  if (path.empty() || ranks == 1) return path;
+  const fs::path p(path);
+  return (p.parent_path() / (p.stem().string() + ".rank" + std::to_string(rank) + p.extension().string())).string();
+}
+
 }  // namespace
 
 SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   const auto t_start = Clock::now();
   validate(job.params);
+  Comm& comm = world();
+  const int rank = comm.rank(), ranks = comm.size();
+  if (ranks > 1 && job.online)
+    throw Error(ErrorKind::InvalidArgument, "", "--online runs on one rank (start it without mpirun, or with -np 1)");
   std::unique_ptr<FrameSource> src = FrameSource::open(job.input, job.stride, job.topic);
   ensure_writable_dir(job.outdir);
   const std::string label_dir = (fs::path(job.outdir) / "labels").string();
@@ -182,7 +231,8 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
 
   // The cache belongs to one input and parameter set: resume only into a matching one.
   const std::string manifest_path = (fs::path(cache_dir) / "manifest.json").string();
-  const std::string skipped_path = (fs::path(cache_dir) / "skipped.json").string();
+  const std::string skipped_path =
+      (fs::path(cache_dir) / (ranks > 1 ? "skipped." + std::to_string(rank) + ".json" : "skipped.json")).string();
   std::error_code ec;
   const nlohmann::json fingerprint = {
       {"input", fs::absolute(job.input).lexically_normal().string()}, {"topic", job.topic}, {"stride", job.stride}, {"skip_bad", job.skip_bad},
@@ -197,28 +247,43 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
     if (m.is_discarded() || m != fingerprint)
       throw Error(ErrorKind::InvalidArgument, manifest_path,
                   "the cached run used another input or other parameters; rerun without --resume to start afresh");
-    if (fs::exists(skipped_path, ec)) {
-      nlohmann::json sk = nlohmann::json::parse(read_file(skipped_path), nullptr, false);
-      if (sk.is_array())
-        for (const auto& e : sk)
-          if (e.is_string()) sum.skipped.push_back(e.get<std::string>());
-    }
-  } else {
+    // The skipped frames recorded so far (every rank's file: the rank count may have changed).
+    if (rank == 0)
+      for (fs::directory_iterator it(cache_dir, ec), end; !ec && it != end; it.increment(ec)) {
+        const std::string f = it->path().filename().string();
+        if (f.rfind("skipped", 0) != 0 || it->path().extension() != ".json") continue;
+        nlohmann::json sk = nlohmann::json::parse(read_file(it->path().string()), nullptr, false);
+        if (sk.is_array())
+          for (const auto& e : sk)
+            if (e.is_string()) sum.skipped.push_back(e.get<std::string>());
+      }
+  } else if (rank == 0) {
     fs::remove_all(cache_dir, ec);
     ensure_writable_dir(cache_dir);
     write_text_atomic(manifest_path, fingerprint.dump(2) + "\n");
   }
+  comm.barrier();  // the cache is ready before any rank writes into it
+
+  // Sharded: contiguous blocks of windows per rank, each rank decoding only its own frames.
+  const Shard shard = shard_of(*src, job, rank, ranks);
 
   Segmenter seg(job.params, *backbone, cache_dir, cb);
+  if (ranks > 1) {
+    seg.distribute(comm, shard.first_window, shard.first_frame);
+    FrameRef r;
+    for (std::size_t i = 0; i < shard.first_frame && src->skip(r); ++i) {
+    }
+  }
   std::vector<FrameRef> refs;
-  const std::size_t hint = src->size_hint();
-  for (int w = 0;; ++w) {
+  const std::size_t first = shard.first_frame;
+  const std::size_t hint = shard.frames != SIZE_MAX ? shard.frames : src->size_hint() > first ? src->size_hint() - first : 0;
+  for (int w = shard.first_window; w < shard.end_window; ++w) {
     const auto frames = seg.resume_window(w);
     if (frames.empty()) break;
     ++sum.resumed_windows;
     for (const auto& f : frames) {
       FrameRef r;
-      r.index = refs.size();
+      r.index = first + refs.size();
       r.input = f.first;
       r.name = f.second;
       refs.push_back(r);
@@ -240,7 +305,10 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   double decode_s = 0;
   cv::Mat bgr;
   FrameRef ref;
-  OutputWriter out(job, src->fps());
+  SegmentJob rank_job = job;
+  rank_job.video = per_rank(job.video, rank, ranks);
+  rank_job.output_bag = per_rank(job.output_bag, rank, ranks);
+  OutputWriter out(rank_job, src->fps());
   nlohmann::json frames = nlohmann::json::array();
   std::unique_ptr<OnlineSegmenter> online;
   std::map<std::size_t, std::pair<cv::Mat, Clock::time_point>> pending;  // online: frames awaiting their labels
@@ -255,21 +323,21 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
     for (EmittedFrame& e : done) {
       auto it = pending.find(e.index);
       const cv::Mat* img = it != pending.end() && !it->second.first.empty() ? &it->second.first : nullptr;
-      frames.push_back(out.write(refs[e.index], e.labels, img));
+      frames.push_back(out.write(refs[e.index - first], e.labels, img));
       if (job.on_frame_written && it != pending.end())
         job.on_frame_written(e.index, std::chrono::duration<double>(Clock::now() - it->second.second).count());
       if (it != pending.end()) pending.erase(it);
     }
   };
   try {
-    Prefetcher prefetch(*src, job.skip_bad);
+    Prefetcher prefetch(*src, job.skip_bad, shard.frames == SIZE_MAX ? SIZE_MAX : shard.frames - refs.size());
     for (;;) {
       auto t0 = Clock::now();
       const std::size_t nskipped = sum.skipped.size();
       if (!prefetch.next(bgr, ref, sum.skipped, cb)) break;
       if (sum.skipped.size() != nskipped && !job.online) write_text_atomic(skipped_path, nlohmann::json(sum.skipped).dump() + "\n");
       decode_s += std::chrono::duration<double>(Clock::now() - t0).count();
-      ref.index = refs.size();
+      ref.index = first + refs.size();
       refs.push_back(ref);
       if (online) {
         pending[ref.index] = {out.needs_images() ? bgr.clone() : cv::Mat(), t0};
@@ -279,7 +347,7 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
       }
       if (cb.progress) cb.progress("frames", refs.size(), hint);
     }
-    if (refs.empty()) throw Error(ErrorKind::Input, job.input, "no frame could be decoded");
+    if (refs.empty() && ranks == 1) throw Error(ErrorKind::Input, job.input, "no frame could be decoded");
     if (online) emit(online->flush());
     else seg.finish();
   } catch (const Error& e) {
@@ -293,11 +361,16 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   if (!online) {
     // Paint: label PNGs at original resolution; overlays and video need the frames again, read lazily.
     std::unique_ptr<FrameSource> again;
-    if (out.needs_images()) again = FrameSource::open(job.input, job.stride, job.topic);
+    if (out.needs_images()) {
+      again = FrameSource::open(job.input, job.stride, job.topic);
+      FrameRef r;
+      for (std::size_t i = 0; i < first && again->skip(r); ++i) {
+      }
+    }
     for (std::size_t i = 0; i < refs.size(); ++i) {
       if (cb.should_abort && cb.should_abort())
         throw Error(ErrorKind::Interrupted, job.outdir, "interrupted while writing labels; rerun the same command with --resume to finish");
-      LabelMap lm = seg.labels(i);
+      LabelMap lm = seg.labels(first + i);
       cv::Mat img;
       if (again) {
         FrameRef r2;
@@ -305,7 +378,7 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
         }
         if (r2.input != refs[i].input) img.release();
         else refs[i] = r2;  // the stamps and frame id (resumed windows cache only input and name)
-        refs[i].index = i;
+        refs[i].index = first + i;
       }
       frames.push_back(out.write(refs[i], lm, img.empty() ? nullptr : &img));
       if (cb.progress) cb.progress("paint", i + 1, refs.size());
@@ -320,7 +393,6 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   run["command_line"] = job.command_line;
   run["input"] = job.input;
   if (!job.topic.empty() || bag::is_bag_path(job.input)) run["topic"] = refs.empty() ? job.topic : refs[0].topic;
-  if (!job.output_bag.empty()) run["output_bag"] = job.output_bag;
   run["stride"] = job.stride;
   run["mode"] = job.params.per_frame ? "per-frame" : (job.online ? "online" : "temporal");
   run["params"] = params_to_json(job.params);
@@ -337,13 +409,49 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   run["clusters"] = online ? online->clusters() : seg.clusters();
   if (!online) run["cluster_sizes"] = seg.cluster_sizes();
   if (online) run["online"] = {{"reservoir", job.online_reservoir}, {"refit_iterations", OnlineParams{}.refit_iterations}, {"novelty", job.online_novelty}, {"initial_fraction", job.online_initial}, {"window", job.params.window}};
-  if (!job.video.empty()) run["video"] = job.video;
+  if (!job.video.empty()) run["video"] = rank_job.video;
+  if (!job.output_bag.empty()) run["output_bag"] = rank_job.output_bag;
+  std::size_t n_frames = refs.size();
+  if (ranks > 1) {
+    // Rank 0 writes run.json with every rank's frames (in rank order = frame order), skipped
+    // inputs, timings and peak memory.
+    const nlohmann::json mine = {{"rank", rank}, {"frames", frames}, {"skipped", sum.skipped},
+                                 {"first_frame", first}, {"frame_count", refs.size()}, {"resumed_windows", sum.resumed_windows},
+                                 {"timings_s", run["timings_s"]}, {"peak_rss_mib", peak_rss_mib()},
+                                 {"global_bytes_per_iteration", seg.global_bytes_per_iteration()},
+                                 {"video", rank_job.video}, {"output_bag", rank_job.output_bag}};
+    frames = nlohmann::json::array();
+    std::vector<std::string> skipped;
+    nlohmann::json per = nlohmann::json::array();
+    n_frames = 0;
+    for (const std::string& part : comm.allgather(mine.dump())) {
+      nlohmann::json j = nlohmann::json::parse(part);
+      for (auto& f : j["frames"]) frames.push_back(f);
+      for (auto& k : j["skipped"])
+        if (std::find(skipped.begin(), skipped.end(), k.get<std::string>()) == skipped.end()) skipped.push_back(k.get<std::string>());
+      n_frames += j["frame_count"].get<std::size_t>();
+      j.erase("frames");
+      j.erase("skipped");
+      per.push_back(j);
+    }
+    for (const auto& k : sum.skipped)
+      if (std::find(skipped.begin(), skipped.end(), k) == skipped.end()) skipped.push_back(k);
+    sum.skipped = skipped;
+    run["mpi"] = {{"ranks", ranks}, {"per_rank", per}};
+    if (!job.video.empty()) run["video"] = nullptr, run["videos"] = nlohmann::json::array();
+    if (!job.output_bag.empty()) run["output_bag"] = nullptr, run["output_bags"] = nlohmann::json::array();
+    for (const auto& r : per) {
+      if (!job.video.empty()) run["videos"].push_back(r["video"]);
+      if (!job.output_bag.empty()) run["output_bags"].push_back(r["output_bag"]);
+    }
+  }
   run["skipped"] = sum.skipped;
   run["frames"] = frames;
-  write_text_atomic((fs::path(job.outdir) / "run.json").string(), run.dump(2) + "\n");
-  if (!job.keep_cache) fs::remove_all(cache_dir, ec);
+  if (rank == 0) write_text_atomic((fs::path(job.outdir) / "run.json").string(), run.dump(2) + "\n");
+  comm.barrier();  // every rank is done with the cache
+  if (!job.keep_cache && rank == 0) fs::remove_all(cache_dir, ec);
   run["resumed_windows"] = sum.resumed_windows;
-  sum.frames = refs.size();
+  sum.frames = n_frames;
   sum.clusters = online ? online->clusters() : seg.clusters();
   sum.seconds = total;
   return sum;

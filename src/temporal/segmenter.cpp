@@ -18,6 +18,8 @@
 #include "io/image_convert.hpp"
 #include "io/label_io.hpp"
 #include "superpixels/slic.hpp"
+#include "temporal/comm.hpp"
+#include "temporal/global_kmeans.hpp"
 #include "temporal/window.hpp"
 
 namespace fs = std::filesystem;
@@ -104,6 +106,10 @@ struct Segmenter::Impl {
   std::vector<std::int32_t> seg_cluster;
   int n_clusters = 0;
   std::vector<std::uint64_t> sizes;
+  Comm local_comm;
+  Comm* comm = &local_comm;
+  std::size_t first_frame = 0;  // sharded: this rank's frames start here
+  std::uint64_t bytes_per_iteration = 0;
 
   Impl(const PipelineParams& params, Backbone& backbone, const std::string& dir, Callbacks c)
       : p(params), bb(backbone), cache(dir), cb(std::move(c)) {
@@ -332,9 +338,14 @@ struct Segmenter::Impl {
 
   void finish() {
     if (finished) throw Error(ErrorKind::InvalidArgument, "", "Segmenter::finish() called twice");
-    if (n_frames == 0) throw Error(ErrorKind::InvalidArgument, "", "no frames were added");
+    if (n_frames == first_frame && comm->size() == 1) throw Error(ErrorKind::InvalidArgument, "", "no frames were added");
     check_abort();
     close_window();
+    if (comm->size() > 1) {  // a rank without frames learns the dimension from the others
+      double dd = dim;
+      comm->max(&dd, 1);
+      dim = static_cast<int>(dd);
+    }
     auto t0 = Clock::now();
     std::size_t total = 0;
     for (const auto& w : windows) total += w.segments();
@@ -354,16 +365,26 @@ struct Segmenter::Impl {
         std::copy(w.descriptors.begin(), w.descriptors.end(), x.begin() + static_cast<std::ptrdiff_t>(o * d));
         o += w.segments();
       }
-      std::vector<float> wpx;
+      std::vector<std::uint32_t> wpx;
       if (p.weight_by_pixels)
         for (const auto& w : windows) wpx.insert(wpx.end(), w.seg_pixels.begin(), w.seg_pixels.end());
-      KMeansResult km = cluster(total, x.data(), p.k_global, global_seed(p.seed), "global clustering", p.global_restarts,
-                                p.weight_by_pixels ? wpx.data() : nullptr);
+      KMeansParams kp;
+      kp.k = p.k_global;
+      kp.n_init = p.global_restarts > 0 ? p.global_restarts : p.n_init;
+      kp.max_iter = p.max_iter;
+      kp.seed = global_seed(p.seed);
+      GlobalKMeans km = global_kmeans(*comm, total, d, x.data(), p.weight_by_pixels ? wpx.data() : nullptr, kp);
+      if (km.k_capped)
+        log(LogLevel::Warning, "global clustering: K=" + std::to_string(p.k_global) + " exceeds the " + std::to_string(km.n) +
+                                   " descriptors; using K=" + std::to_string(km.k));
+      bytes_per_iteration = km.bytes_per_iteration;
       seg_cluster = km.labels;
       if (cb.progress) cb.progress("global", 1, 1);
     }
-    n_clusters = 0;
-    for (auto c : seg_cluster) n_clusters = std::max(n_clusters, c + 1);
+    double nc = 0;
+    for (auto c : seg_cluster) nc = std::max(nc, static_cast<double>(c + 1));
+    comm->max(&nc, 1);
+    n_clusters = static_cast<int>(nc);
     sizes.assign(static_cast<std::size_t>(n_clusters), 0);
     std::size_t o = 0;
     for (std::size_t wi = 0; wi < windows.size(); ++wi) {
@@ -378,12 +399,19 @@ struct Segmenter::Impl {
       o += w.segments();
       std::vector<float>().swap(w.descriptors);  // the reduce is done: drop the descriptor store
     }
+    if (comm->size() > 1) {
+      std::vector<Int128> all(sizes.begin(), sizes.end());
+      comm->sum(all.data(), all.size());
+      for (std::size_t c = 0; c < sizes.size(); ++c) sizes[c] = static_cast<std::uint64_t>(all[c]);
+    }
     t.global_clustering += since(t0);
     finished = true;
   }
 
   LabelMap labels(std::size_t i) {
     if (!finished) throw Error(ErrorKind::InvalidArgument, "", "labels() before finish()");
+    if (i < first_frame) throw Error(ErrorKind::InvalidArgument, "", "frame index out of range");
+    i -= first_frame;
     if (i >= where.size()) throw Error(ErrorKind::InvalidArgument, "", "frame index out of range");
     const FrameRecord& rec = windows[where[i].first].frames[where[i].second];
     return paint(rec, seg_cluster.data() + frame_seg_offset[i]);
@@ -448,6 +476,14 @@ LabelMap Segmenter::labels(std::size_t i) const { return impl_->labels(i); }
 int Segmenter::clusters() const { return impl_->n_clusters; }
 std::vector<std::uint64_t> Segmenter::cluster_sizes() const { return impl_->sizes; }
 const StageTimes& Segmenter::times() const { return impl_->t; }
+void Segmenter::distribute(Comm& comm, int first_window, std::size_t first_frame) {
+  if (impl_->n_frames != impl_->first_frame || !impl_->windows.empty())
+    throw Error(ErrorKind::InvalidArgument, "", "Segmenter::distribute() after frames were added");
+  impl_->comm = &comm;
+  impl_->next_window = first_window;
+  impl_->first_frame = impl_->n_frames = first_frame;
+}
+std::uint64_t Segmenter::global_bytes_per_iteration() const { return impl_->bytes_per_iteration; }
 
 }  // namespace frontier_seg
 

@@ -1,0 +1,20 @@
+#pragma once
+// The pieces of kmeans() that the distributed global stage (temporal/global_kmeans) runs too, so
+// that its seeding and assignments are those of kmeans() bit for bit.
+#include <cstddef>
+#include <cstdint>
+#include <random>
+
+namespace frontier_seg::km {
+
+double uniform01(std::mt19937_64& rng);
+void row_norms(std::size_t n, std::size_t d, const float* x, float* out);
+/// Greedy k-means++ on n points (weights w may be null).
+void seed_kmeanspp(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k, std::mt19937_64& rng,
+                   float* centroids);
+/// Nearest centre of every point (labels, squared distance mind); returns the (weighted) inertia.
+/// A point's result depends only on it and the centres, not on the other points or the threads.
+double assign(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k, const float* c,
+              std::int32_t* labels, float* mind);
+
+}  // namespace frontier_seg::km

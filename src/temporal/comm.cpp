@@ -1,0 +1,138 @@
+// MPI behind Comm (built when CMake finds MPI: FS_HAVE_MPI).
+#include <cstdlib>
+#include <cstring>
+
+#include "temporal/comm.hpp"
+
+#ifdef FS_HAVE_MPI
+// The C API only: OpenMPI's deprecated C++ bindings would need libmpi_cxx.
+#define OMPI_SKIP_MPICXX 1
+#define MPICH_SKIP_MPICXX 1
+#include <mpi.h>
+#endif
+
+namespace frontier_seg {
+
+namespace {
+
+Comm g_local;
+
+#ifdef FS_HAVE_MPI
+void sum_i128(void* in, void* inout, int* len, MPI_Datatype*) {
+  auto* a = static_cast<Int128*>(in);
+  auto* b = static_cast<Int128*>(inout);
+  for (int i = 0; i < *len; ++i) b[i] += a[i];
+}
+
+// Large buffers go in pieces: MPI counts are ints.
+template <class F> void in_pieces(std::size_t n, std::size_t elem, F f) {
+  const std::size_t piece = (std::size_t(1) << 30) / elem;
+  for (std::size_t o = 0; o < n; o += piece) f(o, static_cast<int>(std::min(piece, n - o)));
+}
+
+class MpiComm : public Comm {
+ public:
+  MpiComm() {
+    MPI_Comm_rank(MPI_COMM_WORLD, &rank_);
+    MPI_Comm_size(MPI_COMM_WORLD, &size_);
+    MPI_Type_contiguous(16, MPI_BYTE, &i128_);
+    MPI_Type_commit(&i128_);
+    MPI_Op_create(&sum_i128, 1, &sum_op_);
+  }
+  int rank() const override { return rank_; }
+  int size() const override { return size_; }
+  void sum(Int128* v, std::size_t n) override {
+    in_pieces(n, 16, [&](std::size_t o, int c) { MPI_Allreduce(MPI_IN_PLACE, v + o, c, i128_, sum_op_, MPI_COMM_WORLD); });
+    sent_bytes += n * 16;
+  }
+  void bit_or(std::uint32_t* v, std::size_t n) override {
+    in_pieces(n, 4, [&](std::size_t o, int c) { MPI_Allreduce(MPI_IN_PLACE, v + o, c, MPI_UINT32_T, MPI_BOR, MPI_COMM_WORLD); });
+    sent_bytes += n * 4;
+  }
+  void max(double* v, std::size_t n) override {
+    MPI_Allreduce(MPI_IN_PLACE, v, static_cast<int>(n), MPI_DOUBLE, MPI_MAX, MPI_COMM_WORLD);
+    sent_bytes += n * 8;
+  }
+  std::vector<std::string> allgather(const std::string& s) override {
+    int len = static_cast<int>(s.size());
+    std::vector<int> lens(static_cast<std::size_t>(size_)), offs(static_cast<std::size_t>(size_), 0);
+    MPI_Allgather(&len, 1, MPI_INT, lens.data(), 1, MPI_INT, MPI_COMM_WORLD);
+    for (int r = 1; r < size_; ++r) offs[r] = offs[r - 1] + lens[r - 1];
+    std::string all(static_cast<std::size_t>(offs.back() + lens.back()), '\0');
+    MPI_Allgatherv(s.data(), len, MPI_CHAR, all.data(), lens.data(), offs.data(), MPI_CHAR, MPI_COMM_WORLD);
+    sent_bytes += s.size();
+    std::vector<std::string> out;
+    for (int r = 0; r < size_; ++r) out.push_back(all.substr(static_cast<std::size_t>(offs[r]), static_cast<std::size_t>(lens[r])));
+    return out;
+  }
+  void bcast(void* p, std::size_t bytes, int root) override {
+    in_pieces(bytes, 1, [&](std::size_t o, int c) { MPI_Bcast(static_cast<char*>(p) + o, c, MPI_BYTE, root, MPI_COMM_WORLD); });
+    if (rank_ == root) sent_bytes += bytes;
+  }
+  void barrier() override { MPI_Barrier(MPI_COMM_WORLD); }
+
+ private:
+  int rank_ = 0, size_ = 1;
+  MPI_Datatype i128_;
+  MPI_Op sum_op_;
+};
+
+std::unique_ptr<MpiComm> g_mpi;
+bool g_initialized = false;
+#endif
+
+// Started by a launcher: OpenMPI's mpirun, or Slurm/PMIx (srun).
+bool under_launcher() {
+  for (const char* v : {"OMPI_COMM_WORLD_SIZE", "PMIX_RANK", "PMI_SIZE", "PMI_RANK"})
+    if (std::getenv(v)) return true;
+  return false;
+}
+
+}  // namespace
+
+bool have_mpi() {
+#ifdef FS_HAVE_MPI
+  return true;
+#else
+  return false;
+#endif
+}
+
+void comm_init(int* argc, char*** argv) {
+#ifdef FS_HAVE_MPI
+  if (!under_launcher()) return;
+  int provided = 0;
+  MPI_Init_thread(argc, argv, MPI_THREAD_FUNNELED, &provided);
+  g_initialized = true;
+  int n = 1;
+  MPI_Comm_size(MPI_COMM_WORLD, &n);
+  if (n > 1) g_mpi = std::make_unique<MpiComm>();
+#else
+  (void)argc, (void)argv;
+  (void)under_launcher;
+#endif
+}
+
+void comm_finalize() {
+#ifdef FS_HAVE_MPI
+  g_mpi.reset();
+  if (g_initialized) MPI_Finalize();
+  g_initialized = false;
+#endif
+}
+
+void comm_abort(int code) {
+#ifdef FS_HAVE_MPI
+  if (g_initialized) MPI_Abort(MPI_COMM_WORLD, code);
+#endif
+  std::_Exit(code);
+}
+
+Comm& world() {
+#ifdef FS_HAVE_MPI
+  if (g_mpi) return *g_mpi;
+#endif
+  return g_local;
+}
+
+}  // namespace frontier_seg

@@ -1,0 +1,42 @@
+#pragma once
+// What the distributed segment job needs from MPI, behind an interface so that one process is
+// simply the 1-rank case (the same code path, hence the same labels for every rank count).
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace frontier_seg {
+
+// Exact sums of fixed-point values need more than 64 bits (GCC/Clang's 128-bit integer).
+__extension__ typedef __int128 Int128;
+
+class Comm {
+ public:
+  virtual ~Comm() = default;
+  virtual int rank() const { return 0; }
+  virtual int size() const { return 1; }
+  /// Exact element-wise sums over ranks (integers: the order of addition cannot matter).
+  virtual void sum(Int128* v, std::size_t n) { (void)v, (void)n; }
+  /// Element-wise bitwise OR over ranks: gathers rows that exactly one rank filled in.
+  virtual void bit_or(std::uint32_t* v, std::size_t n) { (void)v, (void)n; }
+  virtual void max(double* v, std::size_t n) { (void)v, (void)n; }
+  /// Every rank's string, in rank order.
+  virtual std::vector<std::string> allgather(const std::string& s) { return {s}; }
+  virtual void bcast(void* p, std::size_t bytes, int root) { (void)p, (void)bytes, (void)root; }
+  virtual void barrier() {}
+  /// Bytes this rank has sent in collectives so far (bench).
+  std::uint64_t sent_bytes = 0;
+};
+
+/// MPI when the process was started by an MPI launcher (mpirun, srun) and the build has MPI,
+/// else a 1-rank Comm. comm_init() must run first (in main), comm_finalize() last.
+void comm_init(int* argc, char*** argv);
+void comm_finalize();
+/// Ends every rank at once (a rank that cannot report through the collectives).
+[[noreturn]] void comm_abort(int code);
+Comm& world();
+/// True when built with MPI support.
+bool have_mpi();
+
+}  // namespace frontier_seg

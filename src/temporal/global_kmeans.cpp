@@ -1,0 +1,237 @@
+#include "temporal/global_kmeans.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <random>
+#include <cstring>
+#include <unordered_map>
+
+#include <omp.h>
+
+#include "clustering/kmeans_parts.hpp"
+#include "frontier_seg/error.hpp"
+
+namespace frontier_seg {
+
+namespace {
+
+using i128 = Int128;
+
+// Inertia terms are w * D^2 on a 2^-20 grid: exact integers, so their sum is the same in any order.
+constexpr double kInertiaScale = 1048576.0;
+
+i128 fixed(double v, double scale) { return static_cast<i128>(std::llround(v * scale)); }
+
+struct Shard {
+  Comm& comm;
+  std::size_t n_local, d, offset = 0, n = 0;
+  const float* x;
+  const std::uint32_t* w;
+  std::vector<std::size_t> counts;  // per rank
+
+  int owner(std::size_t g) const {
+    std::size_t o = 0;
+    for (std::size_t r = 0; r < counts.size(); ++r) {
+      if (g < o + counts[r]) return static_cast<int>(r);
+      o += counts[r];
+    }
+    return static_cast<int>(counts.size()) - 1;
+  }
+};
+
+// The rows kmeans() seeds on (a partial Fisher-Yates sample of the global indices, or all),
+// gathered onto every rank by OR-ing the bit patterns only their owners filled in.
+void gather_sample(Shard& s, const std::vector<std::size_t>& idx, std::vector<float>& xs, std::vector<float>& ws) {
+  const std::size_t m = idx.size();
+  std::vector<std::uint32_t> bits(m * s.d + m, 0);
+  for (std::size_t i = 0; i < m; ++i) {
+    if (idx[i] < s.offset || idx[i] >= s.offset + s.n_local) continue;
+    const std::size_t li = idx[i] - s.offset;
+    std::memcpy(bits.data() + i * s.d, s.x + li * s.d, s.d * 4);
+    const float wi = s.w ? static_cast<float>(s.w[li]) : 1.0f;
+    std::memcpy(bits.data() + m * s.d + i, &wi, 4);
+  }
+  s.comm.bit_or(bits.data(), bits.size());
+  xs.resize(m * s.d);
+  ws.resize(m);
+  std::memcpy(xs.data(), bits.data(), m * s.d * 4);
+  std::memcpy(ws.data(), bits.data() + m * s.d, m * 4);
+}
+
+}  // namespace
+
+GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const float* x, const std::uint32_t* w,
+                           const KMeansParams& p) {
+  Shard s{comm, n_local, d, 0, 0, x, w, {}};
+  const int ranks = comm.size();
+  {
+    std::vector<i128> c(static_cast<std::size_t>(ranks), 0);
+    c[static_cast<std::size_t>(comm.rank())] = static_cast<i128>(n_local);
+    comm.sum(c.data(), c.size());
+    for (int r = 0; r < ranks; ++r) {
+      s.counts.push_back(static_cast<std::size_t>(c[static_cast<std::size_t>(r)]));
+      if (r < comm.rank()) s.offset += s.counts.back();
+      s.n += s.counts.back();
+    }
+  }
+  const std::size_t n = s.n;
+  if (n == 0) throw Error(ErrorKind::InvalidArgument, "", "k-means needs at least one point");
+  if (d == 0 || p.k <= 0) throw Error(ErrorKind::InvalidArgument, "", "k-means needs d >= 1 and k >= 1");
+  GlobalKMeans best;
+  best.n = n;
+  best.k = static_cast<int>(std::min<std::size_t>(static_cast<std::size_t>(p.k), n));
+  best.k_capped = static_cast<std::size_t>(p.k) > n;
+  const int k = best.k;
+  const std::size_t ku = static_cast<std::size_t>(k);
+  // Fixed-point scale for the centroid sums: as fine as 2^-40, as coarse as the largest |x| needs
+  // so that w * x stays far inside 128 bits.
+  double maxabs = 0;
+  for (std::size_t i = 0; i < n_local * d; ++i) maxabs = std::max(maxabs, static_cast<double>(std::fabs(x[i])));
+  comm.max(&maxabs, 1);
+  if (!std::isfinite(maxabs)) throw Error(ErrorKind::InvalidArgument, "", "k-means points must be finite");
+  const int e = maxabs > 0 ? static_cast<int>(std::ceil(std::log2(maxabs))) : 0;
+  const double scale = std::ldexp(1.0, std::clamp(60 - e, 0, 40));
+
+  std::vector<float> xn(n_local), wf;
+  km::row_norms(n_local, d, x, xn.data());
+  if (w) wf.assign(w, w + n_local);
+  std::mt19937_64 master(p.seed);
+  best.inertia = std::numeric_limits<double>::infinity();
+  std::vector<float> c(ku * d), mind(n_local);
+  std::vector<std::int32_t> labels(n_local), prev(n_local);
+  const std::size_t sample = std::min(n, std::max<std::size_t>(4096, 30 * ku));
+  std::vector<float> xs, xsn, ws;
+  std::vector<i128> acc(ku * d + 2 * ku);  // sums, counts, masses
+
+  auto assign = [&] {
+    km::assign(n_local, d, x, xn.data(), w ? wf.data() : nullptr, k, c.data(), labels.data(), mind.data());
+    i128 in = 0;
+    for (std::size_t i = 0; i < n_local; ++i) in += fixed((w ? static_cast<double>(w[i]) : 1.0) * mind[i], kInertiaScale);
+    comm.sum(&in, 1);
+    return static_cast<double>(in) / kInertiaScale;
+  };
+  auto update = [&] {
+    std::fill(acc.begin(), acc.end(), 0);
+    i128* sum = acc.data();
+    i128* count = sum + ku * d;
+    i128* mass = count + ku;
+    // Integer sums: each thread adds a contiguous range of points into its own copy, in any
+    // order, and the copies are added up; the result is exact whatever the split.
+    std::vector<std::vector<i128>> part(static_cast<std::size_t>(omp_get_max_threads()));
+#pragma omp parallel
+    {
+      std::vector<i128>& a = part[static_cast<std::size_t>(omp_get_thread_num())];
+      a.assign(ku * d, 0);
+#pragma omp for schedule(static)
+      for (long long li = 0; li < static_cast<long long>(n_local); ++li) {
+        const std::size_t i = static_cast<std::size_t>(li);
+        const i128 wi = w ? w[i] : 1;
+        i128* row = a.data() + static_cast<std::size_t>(labels[i]) * d;
+        const float* xi = x + i * d;
+        for (std::size_t j = 0; j < d; ++j) row[j] += wi * fixed(xi[j], scale);
+      }
+    }
+    for (const auto& a : part)
+      for (std::size_t q = 0; q < a.size(); ++q) sum[q] += a[q];
+    for (std::size_t i = 0; i < n_local; ++i) {
+      ++count[labels[i]];
+      mass[labels[i]] += w ? w[i] : 1;
+    }
+    comm.sum(acc.data(), acc.size());
+    // An empty cluster takes the point farthest from its centre (lowest global index among
+    // equals), as kmeans() does; its owner sends it to every rank.
+    for (std::size_t l = 0; l < ku; ++l) {
+      if (count[l] > 0) continue;
+      std::size_t far = 0;
+      for (std::size_t i = 1; i < n_local; ++i)
+        if (mind[i] > mind[far]) far = i;
+      double v[2] = {n_local ? static_cast<double>(mind[far]) : -1.0, 0};
+      comm.max(v, 1);
+      v[1] = n_local && static_cast<double>(mind[far]) == v[0] ? -static_cast<double>(s.offset + far) : -1e300;
+      comm.max(v + 1, 1);
+      const std::size_t g = static_cast<std::size_t>(-v[1]);
+      const int own = s.owner(g);
+      std::vector<float> row(d + 2);
+      if (comm.rank() == own) {
+        const std::size_t li = g - s.offset;
+        std::copy(x + li * d, x + li * d + d, row.begin());
+        row[d] = static_cast<float>(labels[li]);
+        row[d + 1] = w ? static_cast<float>(w[li]) : 1.0f;
+        labels[li] = static_cast<std::int32_t>(l);
+        mind[li] = 0;
+      }
+      comm.bcast(row.data(), row.size() * 4, own);
+      const std::size_t old = static_cast<std::size_t>(row[d]);
+      const i128 wg = static_cast<i128>(row[d + 1]);
+      for (std::size_t j = 0; j < d; ++j) {
+        const i128 v2 = wg * fixed(row[j], scale);
+        sum[old * d + j] -= v2;
+        sum[l * d + j] = v2;
+      }
+      --count[old];
+      mass[old] -= wg;
+      count[l] = 1;
+      mass[l] = wg;
+    }
+    for (std::size_t l = 0; l < ku; ++l) {
+      if (count[l] == 0 || !(mass[l] > 0)) continue;  // the donor emptied by re-seeding keeps its old centre
+      const double m = static_cast<double>(mass[l]);
+      for (std::size_t j = 0; j < d; ++j) c[l * d + j] = static_cast<float>(static_cast<double>(sum[l * d + j]) / scale / m);
+    }
+  };
+
+  const std::uint64_t sent0 = comm.sent_bytes;
+  int iterations_total = 0;
+  for (int run = 0; run < std::max(1, p.n_init); ++run) {
+    std::mt19937_64 rng(master());
+    std::vector<std::size_t> idx(sample);
+    if (sample < n) {
+      // kmeans()'s partial Fisher-Yates, with the permuted prefix kept in a map (O(sample) memory).
+      std::unordered_map<std::size_t, std::size_t> moved;
+      auto at = [&](std::size_t i) {
+        auto it = moved.find(i);
+        return it == moved.end() ? i : it->second;
+      };
+      for (std::size_t i = 0; i < sample; ++i) {
+        const std::size_t j = i + static_cast<std::size_t>(km::uniform01(rng) * (n - i)) % (n - i);
+        const std::size_t a = at(i), b = at(j);
+        moved[i] = b;
+        moved[j] = a;
+        idx[i] = b;
+      }
+    } else {
+      for (std::size_t i = 0; i < n; ++i) idx[i] = i;
+    }
+    gather_sample(s, idx, xs, ws);
+    xsn.resize(sample);
+    km::row_norms(sample, d, xs.data(), xsn.data());
+    km::seed_kmeanspp(sample, d, xs.data(), xsn.data(), w ? ws.data() : nullptr, k, rng, c.data());
+    double inertia = assign();
+    int it = 0;
+    for (; it < p.max_iter; ++it) {
+      prev = labels;
+      update();
+      const double next = assign();
+      i128 changed = prev != labels ? 1 : 0;
+      comm.sum(&changed, 1);
+      const double change = std::abs(inertia - next) / std::max(next, 1e-30);
+      inertia = next;
+      if (changed == 0 || change < p.tol) {
+        ++it;
+        break;
+      }
+    }
+    iterations_total += it;
+    if (inertia < best.inertia) {
+      best.inertia = inertia;
+      best.iterations = it;
+      best.centroids = c;
+      best.labels = labels;
+    }
+  }
+  best.bytes_per_iteration = iterations_total ? (comm.sent_bytes - sent0) / static_cast<std::uint64_t>(iterations_total) : 0;
+  return best;
+}
+
+}  // namespace frontier_seg
