@@ -1,0 +1,82 @@
+# `mpirun -np N frontier-seg segment ...`: the same labels as one process for every N (folder,
+# bag, per-frame), resume with another N, and a failing or killed rank ending the whole job.
+source "$(dirname "$0")/lib.sh"
+PY=/usr/bin/python3
+export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMPI_MCA_rmaps_base_oversubscribe=1
+command -v mpirun >/dev/null || { fail "mpirun not found (scripts/setup.sh installs openmpi-bin)"; finish; }
+ldd "$FS" | grep -q libmpi || ldd "$(dirname "$FS")/libfrontier_seg.so.0" 2>/dev/null | grep -q libmpi ||
+  { fail "frontier-seg was built without MPI (libopenmpi-dev missing at configure time)"; finish; }
+MPIRUN=(timeout 300 mpirun --oversubscribe)
+"$FS" demo -o "$TMP/d" --frames 30 --quiet >/dev/null || fail "demo frames"
+frames="$TMP/d/demo-input/frames"
+P=(-q --size 128 --region-size 16 --window 4 --k-local 10 --k-global 6 --threads 1)
+
+same_labels() {
+  $PY - "$1" "$2" <<'PYEOF'
+import json, os, sys
+import numpy as np
+from PIL import Image
+def load(d):
+    r = json.load(open(d + "/run.json"))
+    return [(f["index"], os.path.basename(f["input"]), np.array(Image.open(d + "/" + f["labels"]))) for f in r["frames"]]
+a, b = load(sys.argv[1]), load(sys.argv[2])
+sys.exit(0 if len(a) == len(b) > 0 and all(x[0] == y[0] and x[1] == y[1] and (x[2] == y[2]).all() for x, y in zip(a, b)) else 1)
+PYEOF
+}
+
+"$FS" segment "$frames" -o "$TMP/ref" "${P[@]}" || fail "single-process reference"
+for n in 1 2 3; do
+  if "${MPIRUN[@]}" -np $n "$FS" segment "$frames" -o "$TMP/o$n" "${P[@]}"; then
+    same_labels "$TMP/o$n" "$TMP/ref" && pass "np $n: labels identical to the single process" || fail "np $n: labels differ"
+    if [[ $n -gt 1 ]]; then
+      $PY -c "
+import json; r=json.load(open('$TMP/o$n/run.json')); m=r['mpi']
+assert m['ranks']==$n and len(m['per_rank'])==$n, m
+assert sum(p['frame_count'] for p in m['per_rank'])==30 and len(r['frames'])==30
+assert [p['first_frame'] for p in m['per_rank']]==sorted(p['first_frame'] for p in m['per_rank'])
+assert all(p['peak_rss_mib']>0 and p['timings_s']['total']>0 and p['first_frame']%4==0 for p in m['per_rank'])" &&
+        pass "np $n: run.json mpi block (ranks, per-rank frames, timings, peak memory)" || fail "np $n: run.json mpi block"
+    fi
+  else fail "mpirun -np $n"; fi
+done
+"$FS" segment "$frames" -o "$TMP/pf_ref" "${P[@]}" --per-frame || fail "per-frame reference"
+"${MPIRUN[@]}" -np 2 "$FS" segment "$frames" -o "$TMP/pf2" "${P[@]}" --per-frame && same_labels "$TMP/pf2" "$TMP/pf_ref" &&
+  pass "np 2 --per-frame identical" || fail "np 2 --per-frame"
+"${MPIRUN[@]}" -np 2 "$FS" segment "$frames" -o "$TMP/ov2" "${P[@]}" --overlay --video "$TMP/ov2/v.mp4" &&
+  [[ $(ls "$TMP/ov2/overlay" | wc -l) == 30 && -s "$TMP/ov2/v.rank0.mp4" && -s "$TMP/ov2/v.rank1.mp4" ]] &&
+  pass "np 2: every overlay, one video per rank" || fail "np 2 overlays/videos"
+
+# A bag: each rank skips to its own messages.
+bash "$SRC/tests/fixtures/bags/make_all.sh" "$TMP/fx" >/dev/null || fail "bag fixtures"
+"$FS" segment "$TMP/fx/ros1_lz4.bag" --topic /camera/image_raw -o "$TMP/bag1" "${P[@]}" || fail "bag reference"
+"${MPIRUN[@]}" -np 3 "$FS" segment "$TMP/fx/ros1_lz4.bag" --topic /camera/image_raw -o "$TMP/bag3" "${P[@]}" &&
+  same_labels "$TMP/bag3" "$TMP/bag1" && pass "np 3 on a ROS 1 bag identical" || fail "np 3 on a bag"
+
+# Resume with another rank count: the windows cached by 3 ranks, finished by 2.
+"${MPIRUN[@]}" -np 3 "$FS" segment "$frames" -o "$TMP/rs" "${P[@]}" --keep-cache || fail "np 3 --keep-cache"
+rm -rf "$TMP/rs/labels" "$TMP/rs/run.json"
+"${MPIRUN[@]}" -np 2 "$FS" segment "$frames" -o "$TMP/rs" "${P[@]}" --resume && same_labels "$TMP/rs" "$TMP/ref" &&
+  $PY -c "import json; m=json.load(open('$TMP/rs/run.json'))['mpi']; assert sum(p['resumed_windows'] for p in m['per_rank'])==8, m" &&
+  pass "cache of 3 ranks resumed by 2: all 8 windows reused, labels identical" || fail "resume with another N"
+
+# A bad frame in rank 1's share: the job stops, naming rank 1 and the file; --resume finishes it.
+mkdir -p "$TMP/bad" && cp "$frames"/*.png "$TMP/bad/"
+cp "$TMP/bad/0029.png" "$TMP/good29.png" && echo broken > "$TMP/bad/0029.png"
+err=$("${MPIRUN[@]}" -np 2 "$FS" segment "$TMP/bad" -o "$TMP/fault" "${P[@]}" 2>&1 >/dev/null); rc=$?
+if [[ $rc -ne 0 && $rc -ne 124 ]] && grep -q "rank 1: .*0029.png" <<<"$err"; then pass "failing rank: job stopped (exit $rc), message names rank 1 and the frame"
+else fail "failing rank: exit $rc, $err"; fi
+[[ ! -e "$TMP/fault/run.json" ]] && pass "no run.json after the failure" || fail "run.json after a failed job"
+cp "$TMP/good29.png" "$TMP/bad/0029.png"
+"${MPIRUN[@]}" -np 3 "$FS" segment "$TMP/bad" -o "$TMP/fault" "${P[@]}" --resume && same_labels "$TMP/fault" "$TMP/ref" &&
+  $PY -c "import json; m=json.load(open('$TMP/fault/run.json'))['mpi']; assert sum(p['resumed_windows'] for p in m['per_rank'])>0, m" &&
+  pass "fixed frame, --resume with 3 ranks reuses the cached windows: labels identical" || fail "resume after the failure"
+
+# A killed rank: mpirun ends the job (no hang).
+"${MPIRUN[@]}" -np 2 "$FS" segment "$frames" -o "$TMP/kill" -q --size 256 --region-size 12 --window 4 --threads 1 --k-local 40 >/dev/null 2>&1 &
+mp=$!
+for _ in $(seq 100); do [[ $(pgrep -f -c "frontier-seg segment $frames -o $TMP/kill") -ge 2 ]] && break; sleep 0.1; done
+sleep 1
+pkill -9 -n -f "frontier-seg segment $frames -o $TMP/kill"
+wait $mp; rc=$?
+[[ $rc -ne 0 && $rc -ne 124 ]] && pass "killed rank: mpirun ended the job (exit $rc)" || fail "killed rank: exit $rc"
+finish
