@@ -4,6 +4,7 @@
 
 #include "frontier_seg/error.hpp"
 #include "frontier_seg/kmeans.hpp"
+#include "temporal/global_kmeans.hpp"
 #include "test_util.hpp"
 
 using namespace frontier_seg;
@@ -124,5 +125,42 @@ TEST(KMeans, AssignNearestAgreesWithBruteForce) {
     }
     EXPECT_EQ(lab[i], best);
     EXPECT_NEAR(dist[i], bd, 1e-4);
+  }
+}
+
+// The global stage's k-means (exact fixed-point sums, built to give the same result on any number
+// of ranks) gives kmeans()'s labels on one rank: same seeding, same assignments.
+TEST(GlobalKMeans, OneRankMatchesKMeans) {
+  std::mt19937 rng(11);
+  std::normal_distribution<float> nd(0.f, 1.f);
+  for (std::size_t n : {std::size_t(900), std::size_t(7000)}) {  // below and above the seeding sample
+    const std::size_t d = 24;
+    std::vector<float> x(n * d);
+    std::vector<std::uint32_t> w(n);
+    std::vector<float> wf(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      const float c = static_cast<float>(i % 9);
+      for (std::size_t j = 0; j < d; ++j) x[i * d + j] = c * (j % 3 == 0 ? 1.f : -0.5f) + nd(rng);
+      w[i] = 1 + static_cast<std::uint32_t>(i % 17);
+      wf[i] = static_cast<float>(w[i]);
+    }
+    KMeansParams p;
+    p.k = 12;
+    p.n_init = 3;
+    p.max_iter = 30;
+    p.seed = 5;
+    const KMeansResult a = kmeans(n, d, x.data(), p, wf.data());
+    Comm one;
+    const GlobalKMeans b = global_kmeans(one, n, d, x.data(), w.data(), p);
+    EXPECT_EQ(b.k, a.k);
+    EXPECT_EQ(b.labels, a.labels) << n;
+    EXPECT_NEAR(b.inertia, a.inertia, 1e-6 * a.inertia);
+    ASSERT_EQ(b.centroids.size(), a.centroids.size());
+    double err = 0, ref = 0;
+    for (std::size_t i = 0; i < a.centroids.size(); ++i) {
+      err += (a.centroids[i] - b.centroids[i]) * (a.centroids[i] - b.centroids[i]);
+      ref += a.centroids[i] * a.centroids[i];
+    }
+    EXPECT_LT(err / ref, 1e-12) << "centroids of exact sums vs double sums";
   }
 }
