@@ -1,5 +1,5 @@
 // fs_bench: one table of speed ratios measured in one run on this machine.
-//   fs_bench [--quick] [--threads N] [--json OUT] [--frontier-seg PATH] [--mnv2 WEIGHTS] | --only-bags
+//   fs_bench [--quick] [--threads N] [--json OUT] [--frontier-seg PATH] [--mnv2 WEIGHTS] | --only-bags | --only-mpi [FRONTIER_SEG]
 // Rows: sgemm rate, DINOv2 ViT-S/B/L forwards (random weights, fp32 and bf16) vs oneDNN's matmul
 // rate at their layer shapes, MobileNetV2 (fp32, bf16),
 // SLICO, k-means vs FAISS (and scikit-learn via bench/sklearn_kmeans.py when run by bench/run.sh),
@@ -38,6 +38,8 @@
 #include "io/image_convert.hpp"
 #include "io/npy.hpp"
 #include "superpixels/slic.hpp"
+#include "temporal/comm.hpp"
+#include "temporal/global_kmeans.hpp"
 
 #ifdef FS_HAVE_FAISS
 #include <faiss/Clustering.h>
@@ -214,6 +216,105 @@ void bench_bags(const fs::path& tmp, const char* self) {
   }
 }
 
+// Child mode under mpirun: the global stage alone on `n` synthetic descriptors (d, k) split over
+// the ranks; rank 0 prints seconds per Lloyd iteration, bytes sent per iteration and peak RSS.
+int mpi_global_child(int argc, char** argv, std::size_t n, std::size_t d, int k) {
+  comm_init(&argc, &argv);
+  Comm& c = world();
+  const std::size_t r = static_cast<std::size_t>(c.rank()), nr = static_cast<std::size_t>(c.size());
+  const std::size_t i0 = n * r / nr, i1 = n * (r + 1) / nr;
+  std::vector<float> x((i1 - i0) * d);
+  std::vector<std::uint32_t> w(i1 - i0);
+  for (std::size_t i = i0; i < i1; ++i) {  // the same points whatever the split: seeded by index
+    std::mt19937 g(static_cast<std::uint32_t>(i));
+    std::normal_distribution<float> nd(0.f, 1.f);
+    const float centre = static_cast<float>(i % 37);
+    for (std::size_t j = 0; j < d; ++j) x[(i - i0) * d + j] = 0.05f * centre * ((j % 5) - 2.f) + nd(g);
+    w[i - i0] = 1 + static_cast<std::uint32_t>(i % 400);
+  }
+  KMeansParams p;
+  p.k = k;
+  p.n_init = 1;
+  p.max_iter = 5;
+  p.tol = 0;
+  c.barrier();
+  const auto t0 = Clock::now();
+  const GlobalKMeans g = global_kmeans(c, i1 - i0, d, x.data(), w.data(), p);
+  const double s = std::chrono::duration<double>(Clock::now() - t0).count();
+  double rss = peak_rss_mib();
+  c.max(&rss, 1);
+  if (c.rank() == 0) std::printf("%.4f %llu %d %.0f %.6g", s / std::max(1, g.iterations), static_cast<unsigned long long>(g.bytes_per_iteration), g.iterations, rss, g.inertia);
+  comm_finalize();
+  return 0;
+}
+
+// `segment` through mpirun -np `ranks` (1: plain); wall seconds, -1 when it failed.
+double segment_seconds(const std::string& cli, const std::vector<std::string>& args, int ranks) {
+  std::string cmd = ranks > 1 ? "OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 mpirun --oversubscribe -np " + std::to_string(ranks) + " " : "";
+  cmd += "'" + cli + "'";
+  for (const auto& a : args) cmd += " '" + a + "'";
+  cmd += " > /dev/null 2>&1";
+  const auto t0 = Clock::now();
+  const int rc = std::system(cmd.c_str());
+  return rc == 0 ? std::chrono::duration<double>(Clock::now() - t0).count() : -1;
+}
+
+// MPI: 2 ranks x 1 thread against 1 process x 1 thread on 160 CamVid frames with MobileNetV2,
+// and the global stage on 10^6 synthetic descriptors over 1 and 2 ranks.
+void bench_mpi(const fs::path& tmp, const std::string& cli, const std::string& mnv2, const char* self, bool quick) {
+  if (std::system("command -v mpirun > /dev/null 2>&1") != 0) {
+    row("MPI rows", "skipped: no mpirun", "scripts/setup.sh installs openmpi-bin");
+    return;
+  }
+  const std::string camvid = std::string(FS_SOURCE_DIR_BENCH) + "/../shared/data/camvid/CamVid/test";
+  if (!cli.empty() && fs::exists(mnv2) && fs::exists(camvid)) {
+    std::vector<std::string> paths;
+    for (const auto& e : fs::directory_iterator(camvid))
+      if (e.path().extension() == ".png") paths.push_back(e.path().string());
+    std::sort(paths.begin(), paths.end());
+    paths.resize(std::min<std::size_t>(paths.size(), 160));
+    const std::string list = (tmp / "mpi160.txt").string();
+    {
+      std::ofstream l(list);
+      for (const auto& p : paths) l << p << "\n";
+    }
+    auto args = [&](const std::string& out) {
+      return std::vector<std::string>{"segment", list, "-o", out, "--backbone", "mobilenetv2", "--weights", mnv2, "--threads", "1", "-q"};
+    };
+    const double one = segment_seconds(cli, args((tmp / "mpi1").string()), 1);
+    const double two = segment_seconds(cli, args((tmp / "mpi2").string()), 2);
+    double rss1 = -1, rss2 = -1;
+    {
+      std::ifstream a((tmp / "mpi1/run.json").string()), b((tmp / "mpi2/run.json").string());
+      const nlohmann::json ja = nlohmann::json::parse(a, nullptr, false), jb = nlohmann::json::parse(b, nullptr, false);
+      if (ja.is_object()) rss1 = ja.value("peak_rss_mib", -1.0);
+      if (jb.is_object() && jb.contains("mpi"))
+        for (const auto& r : jb["mpi"]["per_rank"]) rss2 = std::max(rss2, r.value("peak_rss_mib", -1.0));
+    }
+    row("segment 160 CamVid frames, mobilenetv2, 1 thread", fmt("1 process %.1f s", one) + fmt(", 2 ranks %.1f s", two),
+        fmt("%.2fx throughput (target >= 1.7x)", one / two));
+    row("  peak RSS: 1 process vs largest rank of 2", fmt("%.0f MiB", rss1) + fmt(" vs %.0f MiB", rss2), "");
+    g_out["mpi"] = {{"one_process_s", one}, {"two_ranks_s", two}, {"speedup", one / two}, {"rss_mib_one", rss1}, {"rss_mib_rank_max", rss2}};
+  } else {
+    row("MPI segment row", "skipped: needs ../shared CamVid + MobileNetV2 weights", "");
+  }
+  const std::size_t n = quick ? 100000 : 1000000, d = 448;
+  const int k = 50;
+  for (int ranks : {1, 2}) {
+    const std::string log = (tmp / "mpiglobal.txt").string();
+    const std::string cmd = "OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 mpirun --oversubscribe -np " + std::to_string(ranks) +
+                            " '" + self + "' --mpi-global " + std::to_string(n) + " " + std::to_string(d) + " " + std::to_string(k) + " > '" + log + "' 2>/dev/null";
+    double it_s = -1, bytes = 0, iters = 0, rss = 0;
+    if (std::system(cmd.c_str()) == 0) {
+      std::ifstream in(log);
+      in >> it_s >> bytes >> iters >> rss;
+    }
+    row("global k-means " + std::to_string(n) + " x 448, K=50, " + std::to_string(ranks) + " rank" + (ranks > 1 ? "s" : ""),
+        fmt("%.2f s/iteration", it_s), fmt("%.0f kB sent/rank/iteration", bytes / 1e3) + fmt(", RSS %.0f MiB/rank", rss));
+    g_out["mpi_global_" + std::to_string(ranks)] = {{"s_per_iteration", it_s}, {"bytes_per_iteration", bytes}, {"peak_rss_mib", rss}};
+  }
+}
+
 // Runs `segment` and returns the peak RSS its run.json records (MiB), -1 when it failed. The
 // child's own wait4 ru_maxrss would include the resident pages this (large) process had when it
 // forked: exec keeps that high-water mark, which made 100 and 1000 frames read the same.
@@ -264,6 +365,14 @@ int main(int argc, char** argv) {
     return 0;
   }
   if (argc == 3 && std::string(argv[1]) == "--only-read-bag") return read_bag_child(argv[2]);
+  if (argc == 5 && std::string(argv[1]) == "--mpi-global")
+    return mpi_global_child(argc, argv, std::stoull(argv[2]), std::stoull(argv[3]), std::atoi(argv[4]));
+  if (argc >= 2 && std::string(argv[1]) == "--only-mpi") {
+    const fs::path tmp = fs::temp_directory_path() / "fs_bench";
+    fs::create_directories(tmp);
+    bench_mpi(tmp, argc > 2 ? argv[2] : "", std::string(FS_SOURCE_DIR_BENCH) + "/../shared/weights/mobilenet_v2_imagenet.safetensors", argv[0], false);
+    return 0;
+  }
   if (argc == 2 && std::string(argv[1]) == "--only-bags") {
     const fs::path tmp = fs::temp_directory_path() / "fs_bench";
     fs::create_directories(tmp);
@@ -484,6 +593,7 @@ int main(int argc, char** argv) {
     }
   }
   bench_bags(tmp, argv[0]);
+  bench_mpi(tmp, cli, mnv2, argv[0], quick);
   // Peak RSS of `features` with ViT-B at 518^2 (it reports its own VmHWM).
   if (!cli.empty() && fs::exists(vitb_path)) {
     const std::string frame = (tmp / "vitb.png").string(), log = (tmp / "vitb_rss.txt").string();
