@@ -4,6 +4,8 @@
 #include <algorithm>
 #include <chrono>
 #include <climits>
+#include <cstdlib>
+#include <thread>
 #include <cstdint>
 #include <cstdio>
 #include <map>
@@ -219,7 +221,15 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   const std::string cache_dir = (fs::path(job.outdir) / "cache").string();
   ensure_writable_dir(label_dir);
   if (job.overlay) ensure_writable_dir(overlay_dir);
-  const int threads = set_threads(job.params.threads);
+  // Ranks that share a node share its cores: --threads 0 means this rank's share of them.
+  int want_threads = job.params.threads;
+  if (ranks > 1 && want_threads == 0) {
+    const char* local = std::getenv("OMPI_COMM_WORLD_LOCAL_SIZE");
+    if (!local) local = std::getenv("SLURM_NTASKS_PER_NODE");
+    const int per_node = local ? std::max(1, std::atoi(local)) : 1;
+    want_threads = std::max(1, static_cast<int>(std::thread::hardware_concurrency()) / per_node);
+  }
+  const int threads = set_threads(want_threads);
   std::unique_ptr<Backbone> backbone = make_backbone(job.backbone);
   if (job.backbone.precision == "bf16" && !native_bf16() && cb.log)
     cb.log(LogLevel::Warning, "--precision bf16 on a CPU without native bf16 arithmetic (oneDNN ISA " + backbone_isa() +

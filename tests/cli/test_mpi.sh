@@ -3,6 +3,11 @@
 source "$(dirname "$0")/lib.sh"
 PY=/usr/bin/python3
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMPI_MCA_rmaps_base_oversubscribe=1
+# In the sanitizer run: AddressSanitizer still checks every access, but leak checking is off for
+# the MPI processes. OpenMPI's and PMIx's plug-ins keep lifetime allocations and are unloaded
+# before LeakSanitizer reports, so it cannot name (or suppress) them; our code paths are the
+# single-process ones the rest of the suite leak-checks.
+export ASAN_OPTIONS="${ASAN_OPTIONS:+$ASAN_OPTIONS:}detect_leaks=0"
 command -v mpirun >/dev/null || { fail "mpirun not found (scripts/setup.sh installs openmpi-bin)"; finish; }
 ldd "$FS" | grep -q libmpi || ldd "$(dirname "$FS")/libfrontier_seg.so.0" 2>/dev/null | grep -q libmpi ||
   { fail "frontier-seg was built without MPI (libopenmpi-dev missing at configure time)"; finish; }
