@@ -278,8 +278,12 @@ void bench_mpi(const fs::path& tmp, const std::string& cli, const std::string& m
       std::ofstream l(list);
       for (const auto& p : paths) l << p << "\n";
     }
+    // Default window (100): 160 frames are 2 windows of 100 and 60 frames, so the ranks' shares are
+    // unequal (bound 160/100 = 1.6x); with --window 40 each rank gets 2 windows of 40.
+    for (const char* window : {"40", "100"}) {
     auto args = [&](const std::string& out) {
-      return std::vector<std::string>{"segment", list, "-o", out, "--backbone", "mobilenetv2", "--weights", mnv2, "--threads", "1", "-q"};
+      return std::vector<std::string>{"segment", list, "-o", out, "--backbone", "mobilenetv2", "--weights", mnv2, "--threads", "1", "-q",
+                                      "--window", window};
     };
     const double one = segment_seconds(cli, args((tmp / "mpi1").string()), 1);
     const double two = segment_seconds(cli, args((tmp / "mpi2").string()), 2);
@@ -291,10 +295,12 @@ void bench_mpi(const fs::path& tmp, const std::string& cli, const std::string& m
       if (jb.is_object() && jb.contains("mpi"))
         for (const auto& r : jb["mpi"]["per_rank"]) rss2 = std::max(rss2, r.value("peak_rss_mib", -1.0));
     }
-    row("segment 160 CamVid frames, mobilenetv2, 1 thread", fmt("1 process %.1f s", one) + fmt(", 2 ranks %.1f s", two),
+    row(std::string("segment 160 CamVid, mobilenetv2, 1 thread, --window ") + window, fmt("1 process %.1f s", one) + fmt(", 2 ranks %.1f s", two),
         fmt("%.2fx throughput (target >= 1.7x)", one / two));
     row("  peak RSS: 1 process vs largest rank of 2", fmt("%.0f MiB", rss1) + fmt(" vs %.0f MiB", rss2), "");
-    g_out["mpi"] = {{"one_process_s", one}, {"two_ranks_s", two}, {"speedup", one / two}, {"rss_mib_one", rss1}, {"rss_mib_rank_max", rss2}};
+    g_out[std::string("mpi_window_") + window] = {{"one_process_s", one}, {"two_ranks_s", two}, {"speedup", one / two},
+                                                   {"rss_mib_one", rss1}, {"rss_mib_rank_max", rss2}};
+    }
   } else {
     row("MPI segment row", "skipped: needs ../shared CamVid + MobileNetV2 weights", "");
   }
