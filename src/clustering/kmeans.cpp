@@ -372,7 +372,7 @@ KMeansResult kmeans(std::size_t n, std::size_t d, const float* x, const KMeansPa
   // k-means++ must read every point once per centre (n*d*K memory traffic), which dominated the
   // run time; seeding on a random sample of max(4096, 30K) points and then running Lloyd on all
   // points reaches the same inertia (bench/: within 0.2% of scikit-learn) several times faster.
-  const std::size_t sample = std::min(n, std::max<std::size_t>(4096, 30 * ku));
+  const std::size_t sample = km::seeding_sample(n, ku);
   std::vector<float> xs, xsn, ws;
   for (int run = 0; run < std::max(1, p.n_init); ++run) {
     std::mt19937_64 rng(master());

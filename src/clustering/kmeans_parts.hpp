@@ -8,6 +8,9 @@
 namespace frontier_seg::km {
 
 double uniform01(std::mt19937_64& rng);
+/// How many points k-means++ seeds on: max(4096, 30 k), or all n when fewer. The distributed
+/// global stage must draw the same sample as kmeans() to give its labels.
+inline std::size_t seeding_sample(std::size_t n, std::size_t k) { return n < 4096 || n < 30 * k ? n : (30 * k > 4096 ? 30 * k : 4096); }
 void row_norms(std::size_t n, std::size_t d, const float* x, float* out);
 /// Greedy k-means++ on n points (weights w may be null).
 void seed_kmeanspp(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k, std::mt19937_64& rng,

@@ -100,7 +100,7 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
   best.inertia = std::numeric_limits<double>::infinity();
   std::vector<float> c(ku * d), mind(n_local);
   std::vector<std::int32_t> labels(n_local), prev(n_local);
-  const std::size_t sample = std::min(n, std::max<std::size_t>(4096, 30 * ku));
+  const std::size_t sample = km::seeding_sample(n, ku);
   std::vector<float> xs, xsn, ws;
   std::vector<i128> acc(ku * d + 2 * ku);  // sums, counts, masses
 
