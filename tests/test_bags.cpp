@@ -128,6 +128,22 @@ TEST(Bags, CdrInBothByteOrders) {
   for (std::size_t n = 0; n < sizeof be; ++n) EXPECT_THROW(decode_cdr(ImageKind::Raw, be, n, "cut"), Error) << n;
 }
 
+TEST(Bags, Mono16AtAnOddStep) {
+  // 2x2 mono16, rows of 5 bytes (one padding byte): found by fuzz_db3_message.
+  const std::uint8_t px[10] = {0x00, 0x10, 0x00, 0x20, 0xee, 0x00, 0x30, 0x00, 0x40, 0xee};
+  ImageMsg m;
+  m.kind = ImageKind::Raw;
+  m.width = m.height = 2;
+  m.step = 5;
+  m.encoding = "mono16";
+  m.data = px;
+  m.size = sizeof px;
+  const cv::Mat bgr = to_bgr(m, "odd");
+  ASSERT_EQ(bgr.size(), cv::Size(2, 2));
+  EXPECT_EQ(bgr.at<cv::Vec3b>(0, 1), cv::Vec3b(0x20, 0x20, 0x20));
+  EXPECT_EQ(bgr.at<cv::Vec3b>(1, 0), cv::Vec3b(0x30, 0x30, 0x30));
+}
+
 TEST(Bags, OurMcapReadsBackIndexedAndStreamed) {
   fst::TempDir t;
   const std::string path = t / "out.mcap";

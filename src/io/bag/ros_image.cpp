@@ -1,5 +1,8 @@
 #include "io/bag/ros_image.hpp"
 
+#include <cstring>
+#include <vector>
+
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -146,7 +149,17 @@ cv::Mat to_bgr(const ImageMsg& m, const std::string& what) {
                                             " x height " + std::to_string(m.height));
   const int h = static_cast<int>(m.height), w = static_cast<int>(m.width);
   const int type = CV_MAKETYPE(info.bytes == 2 ? CV_16U : CV_8U, info.channels);
-  const cv::Mat src(h, w, type, const_cast<std::uint8_t*>(m.data), m.step);
+  // Rows of 16-bit pixels at an odd step (padding bytes): repacked, as cv::Mat needs whole pixels.
+  std::vector<std::uint8_t> packed;
+  const std::uint8_t* base = m.data;
+  std::size_t step = m.step;
+  if (step % static_cast<std::size_t>(info.bytes) != 0) {
+    packed.resize(static_cast<std::size_t>(row) * m.height);
+    for (std::uint32_t y = 0; y < m.height; ++y) std::memcpy(packed.data() + y * row, m.data + std::size_t(y) * m.step, row);
+    base = packed.data();
+    step = row;
+  }
+  const cv::Mat src(h, w, type, const_cast<std::uint8_t*>(base), step);
   cv::Mat bgr;
   const std::string& e = m.encoding;
   if (info.bayer_code >= 0) cv::cvtColor(src, bgr, info.bayer_code);
