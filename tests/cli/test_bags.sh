@@ -65,6 +65,10 @@ assert [x['stamp_ns'] for x in f]==[(100+i)*10**9+i*1000 for i in (0,3,6,9,12,15
 
 # Topic choice: the only image topic by default, else an error listing them with type and count.
 expect_fail 2 "/right/jpeg/compressed (sensor_msgs/msg/CompressedImage, 16 messages)" -- "$FS" segment "$fx/multi.mcap" -o "$TMP/t1" "${P[@]}"
+"$FS" segment "$fx/multi.mcap" --topic left/image_raw -o "$TMP/t0" "${P[@]}" && same_labels "$TMP/t0" "$TMP/ref_png" &&
+  pass "--topic without the leading slash" || fail "--topic left/image_raw"
+out=$("$FS" info "$fx/crc_mismatch.mcap") && grep -q "unreadable: .*CRC mismatch" <<<"$out" &&
+  pass "info on a bag with a corrupt chunk lists its topics" || fail "info on a corrupt chunk: $out"
 expect_fail 3 "topic /nope not found" -- "$FS" segment "$fx/multi.mcap" --topic /nope -o "$TMP/t2" "${P[@]}"
 expect_fail 3 "not an image" -- "$FS" segment "$fx/multi.mcap" --topic /status -o "$TMP/t3" "${P[@]}"
 expect_fail 3 "no image topic" -- "$FS" segment "$fx/no_images.mcap" -o "$TMP/t4" "${P[@]}"

@@ -44,7 +44,11 @@ class BagSource : public FrameSource {
         throw Error(ErrorKind::InvalidArgument, path, "the bag has several image topics; choose one with --topic:" + image_topic_list(ts));
       topic_ = *images[0];
     } else {
+      // "camera/image_raw" names "/camera/image_raw" too (ROS 1 and 2 topics are absolute).
+      auto bare = [](const std::string& n) { return n.empty() || n[0] != '/' ? n : n.substr(1); };
       auto it = std::find_if(ts.begin(), ts.end(), [&](const TopicInfo& t) { return t.name == topic; });
+      if (it == ts.end())
+        it = std::find_if(ts.begin(), ts.end(), [&](const TopicInfo& t) { return bare(t.name) == bare(topic); });
       if (it == ts.end()) {
         std::string all;
         for (const auto& t : ts) all += "\n  " + t.name + " (" + t.type + ")";
@@ -132,18 +136,20 @@ std::vector<BagTopicRow> bag_topics(const std::string& path, std::string* format
     r.count = t.count;
     r.image = image_kind(t.type) != ImageKind::None;
     if (r.image && t.count > 0) {
-      reader->select(t.name);
-      BagMessage m;
-      if (reader->next(m)) {
-        try {
+      // A first message that cannot be read (corrupt chunk, bad message) is shown, not fatal:
+      // info lists the topics the index names whatever their data.
+      try {
+        reader->select(t.name);
+        BagMessage m;
+        if (reader->next(m)) {
           const ImageMsg im = decode(t, m, path);
           r.encoding = im.encoding;
           const cv::Size s = image_size(im);
           r.width = s.width;
           r.height = s.height;
-        } catch (const Error&) {
-          r.encoding = "(undecodable)";
         }
+      } catch (const Error& e) {
+        r.encoding = "(unreadable: " + e.problem() + ")";
       }
     }
     rows.push_back(r);
