@@ -12,7 +12,8 @@ pkgs=(build-essential cmake pkg-config
       clang libclang-rt-14-dev libomp-dev   # the libFuzzer build: clang, its fuzzer runtime, its OpenMP
       libzstd-dev liblz4-dev libbz2-dev zlib1g-dev libsqlite3-dev   # bags: MCAP/ROS 1 chunks, rosbag2 sqlite3
       libopenmpi-dev openmpi-bin   # mpirun -np N frontier-seg segment ... (sharded windows)
-      python3-rosbag python3-sensor-msgs python3-roslz4 python3-numpy python3-pil   # ROS 1 bag fixtures (Debian's rosbag)
+      python3-rosbag python3-rospy python3-sensor-msgs python3-std-msgs python3-roslz4 python3-numpy python3-pil   # ROS 1 bag fixtures (Debian's rosbag)
+      procps   # pgrep/pkill in the MPI test (not in a minimal Debian)
       python3 chromium)   # the CLI tests' JSON checks; the headless render of report.html
 if [[ "${1:-}" == "--dev" ]]; then
   pkgs+=(python3-numpy python3-torch python3-torchvision python3-sklearn)
