@@ -190,30 +190,28 @@ int read_bag_child(const std::string& path) {
 // Bags: reading + decoding a 1000-frame 640x480 rgb8 MCAP (zstd chunks), and its memory against
 // a 100-frame one (lazy chunk-by-chunk reading: the same). Each in a fresh child process.
 void bench_bags(const fs::path& tmp, const char* self) {
-  {
-    const int big = 1000, small = 100;
-    const std::string b1 = (tmp / "cam1000.mcap").string(), b0 = (tmp / "cam100.mcap").string();
-    const double ws = seconds_of([&] { write_camera_bag(b1, big); }, 1);
-    write_camera_bag(b0, small);
-    auto child = [&](const std::string& bag) {
-      const std::string log = (tmp / "readbag.txt").string();
-      const std::string cmd = std::string("'") + self + "' --only-read-bag '" + bag + "' > '" + log + "'";
-      double n = 0, fps = 0, rss = -1;
-      if (std::system(cmd.c_str()) == 0) {
-        std::ifstream in(log);
-        in >> n >> fps >> rss;
-      }
-      return std::array<double, 3>{n, fps, rss};
-    };
-    const auto r1 = child(b1), r0 = child(b0);
-    row("bag read+decode, 1000 frames 640x480 rgb8 MCAP zstd", fmt("%.0f frames/s", r1[1]),
-        fmt("target >= 300; %.0f MB file", fs::file_size(b1) / 1e6));
-    row("  peak RSS reading 100 vs 1000 frames", fmt("%.0f MiB", r0[2]) + fmt(" vs %.0f MiB", r1[2]), fmt("%.2fx (lazy: ~1x)", r1[2] / r0[2]));
-    row("  writing it (our MCAP writer, zstd level 3)", fmt("%.0f frames/s", big / ws), "");
-    g_out["bag"] = {{"read_fps", r1[1]}, {"frames", r1[0]}, {"rss_mib_100", r0[2]}, {"rss_mib_1000", r1[2]}, {"write_fps", big / ws}};
-    fs::remove(b1);
-    fs::remove(b0);
-  }
+  const int big = 1000, small = 100;
+  const std::string b1 = (tmp / "cam1000.mcap").string(), b0 = (tmp / "cam100.mcap").string();
+  const double ws = seconds_of([&] { write_camera_bag(b1, big); }, 1);
+  write_camera_bag(b0, small);
+  auto child = [&](const std::string& bag) {
+    const std::string log = (tmp / "readbag.txt").string();
+    const std::string cmd = std::string("'") + self + "' --only-read-bag '" + bag + "' > '" + log + "'";
+    double n = 0, fps = 0, rss = -1;
+    if (std::system(cmd.c_str()) == 0) {
+      std::ifstream in(log);
+      in >> n >> fps >> rss;
+    }
+    return std::array<double, 3>{n, fps, rss};
+  };
+  const auto r1 = child(b1), r0 = child(b0);
+  row("bag read+decode, 1000 frames 640x480 rgb8 MCAP zstd", fmt("%.0f frames/s", r1[1]),
+      fmt("target >= 300; %.0f MB file", fs::file_size(b1) / 1e6));
+  row("  peak RSS reading 100 vs 1000 frames", fmt("%.0f MiB", r0[2]) + fmt(" vs %.0f MiB", r1[2]), fmt("%.2fx (lazy: ~1x)", r1[2] / r0[2]));
+  row("  writing it (our MCAP writer, zstd level 3)", fmt("%.0f frames/s", big / ws), "");
+  g_out["bag"] = {{"read_fps", r1[1]}, {"frames", r1[0]}, {"rss_mib_100", r0[2]}, {"rss_mib_1000", r1[2]}, {"write_fps", big / ws}};
+  fs::remove(b1);
+  fs::remove(b0);
 }
 
 // Child mode under mpirun: the global stage alone on `n` synthetic descriptors (d, k) split over

@@ -113,8 +113,7 @@ class OutputWriter {
       fs::remove(tmp_video_, ec);  // not closed: an error happened, leave nothing half-written
     }
   }
-  /// Bags are read again to paint too: their stamps and frame ids go into run.json and the output bag.
-  bool needs_images() const { return job_.overlay || !job_.video.empty() || bag_ || bag::is_bag_path(job_.input); }
+  bool needs_images() const { return job_.overlay || !job_.video.empty() || bag_; }
   nlohmann::json write(const FrameRef& ref, LabelMap& lm, const cv::Mat* img) {
     cv::Mat lab(lm.height, lm.width, CV_16U, lm.labels.data());
     const std::string rel = "labels/" + ref.name + ".png";
@@ -371,7 +370,9 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   if (!online) {
     // Paint: label PNGs at original resolution; overlays and video need the frames again, read lazily.
     std::unique_ptr<FrameSource> again;
-    if (out.needs_images()) {
+    // Frames of resumed windows are known by input and name only: a bag is read again for their
+    // stamps and frame ids (the frames read in this run carry them already).
+    if (out.needs_images() || (sum.resumed_windows > 0 && bag::is_bag_path(job.input))) {
       again = FrameSource::open(job.input, job.stride, job.topic);
       FrameRef r;
       for (std::size_t i = 0; i < first && again->skip(r); ++i) {
