@@ -69,7 +69,7 @@ m = json.load(open(o + "/metrics.json")); r = json.load(open(o + "/run.json"))
 t, z = m["temporal"], m["zeroshot"]
 n = len(r["frames"])
 # Frames between a frame's capture and its final label: a window online, the whole sequence offline.
-latency = r["online"]["window"] if r.get("mode") == "online" else n
+latency = r["online"].get("latency_frames", r["online"]["window"]) if r.get("mode") == "online" else n
 print(json.dumps({"variant": v, "dataset": ds, "seed": int(s), "frames": n, "seconds": float(t1) - float(t0),
                   "miou": t["mIoU"], "zs_miou": z["mIoU"], "ose": t["OSE"], "use": t["USE"], "flicker": t["flicker"],
                   "latency": latency, "rss_mib": r.get("peak_rss_mib", 0)}))

@@ -1,4 +1,5 @@
-// Cached window results read back from disk: corrupt files are errors, valid ones round-trip.
+// Cached window results and frames handed between ranks, read back from disk: corrupt files are
+// errors, valid ones round-trip.
 #include <cstdint>
 #include <string>
 
@@ -10,6 +11,11 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   try {
     frontier_seg::WindowResult w = frontier_seg::deserialize_window(bytes, "window.bin");
     if (frontier_seg::serialize(w) != bytes) __builtin_trap();
+  } catch (const frontier_seg::Error&) {
+  }
+  try {
+    frontier_seg::FrameFeatures f = frontier_seg::deserialize_frame(bytes, "frame.bin");
+    if (frontier_seg::serialize(f) != bytes) __builtin_trap();
   } catch (const frontier_seg::Error&) {
   }
   return 0;

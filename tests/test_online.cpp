@@ -42,17 +42,25 @@ std::vector<EmittedFrame> run_all(const std::vector<cv::Mat>& f, const PipelineP
 
 }  // namespace
 
-TEST(Online, EachFrameEmittedOnceInOrderWithinOneWindow) {
+TEST(Online, EachFrameEmittedOnceInOrderAfterItsCommitDelay) {
   fst::TempDir t;
   auto f = frames(t, 11);
-  std::vector<std::size_t> at;
-  auto out = run_all(f, online_params(), nullptr, &at);
-  ASSERT_EQ(out.size(), 11u);
-  for (std::size_t i = 0; i < out.size(); ++i) {
-    EXPECT_EQ(out[i].index, i);
-    EXPECT_LT(at[i] - out[i].index, 3u) << "latency must stay within one window";
-    EXPECT_EQ(out[i].labels.width, 160);
-    for (auto l : out[i].labels.labels) ASSERT_LT(l, 8);
+  for (int delay : {0, 1, 2}) {
+    OnlineParams op;
+    op.commit_delay = delay;
+    std::vector<std::size_t> at;
+    auto out = run_all(f, online_params(), nullptr, &at, op);
+    ASSERT_EQ(out.size(), 11u);
+    const std::size_t window = static_cast<std::size_t>(online_params().window);
+    for (std::size_t i = 0; i < out.size(); ++i) {
+      EXPECT_EQ(out[i].index, i);
+      // A frame's labels come once its window and the next `delay` windows have been taken in
+      // (at the end of the stream, all at once).
+      const std::size_t ready = std::min<std::size_t>(f.size(), (i / window + 1 + static_cast<std::size_t>(delay)) * window);
+      EXPECT_EQ(at[i], ready == f.size() ? f.size() : ready - 1) << "frame " << i << ", delay " << delay;
+      EXPECT_EQ(out[i].labels.width, 160);
+      for (auto l : out[i].labels.labels) ASSERT_LT(l, 8);
+    }
   }
 }
 

@@ -1,7 +1,8 @@
 #pragma once
 /// @file online.hpp
-/// Streaming segmentation: frames in one by one, final labels out one window later, never
-/// relabelled, with memory bounded by one window plus a bank of at most K global centroids.
+/// Streaming segmentation: frames in one by one, final labels out 1 + commit_delay windows later,
+/// never relabelled, with memory bounded by those windows plus a bank of at most K global
+/// centroids and its reservoir.
 #include <cstdint>
 #include <memory>
 #include <vector>
@@ -26,6 +27,10 @@ struct OnlineParams {
   /// Share of the K centroids the first window may create; the rest stay free for terrain that
   /// appears later.
   float initial_fraction = 1.0f;
+  /// Windows a window's labels wait for: it is labelled by the bank after the next
+  /// `commit_delay` windows have been taken in, so terrain that starts at its end is already
+  /// clustered. Latency: 1 + commit_delay windows.
+  int commit_delay = 2;
 };
 
 /// One frame whose labels are final.
@@ -38,9 +43,9 @@ struct EmittedFrame {
 /// (superpixels, features, k-means with k_local, merge); then a bank of at most k_global
 /// centroids that persists across windows takes the window's merged segments into a bounded
 /// reservoir of recent segments, grows by k-means over the novel ones, is refitted to the
-/// reservoir (warm-started, so every id keeps its cluster), and labels the window's segments with
-/// their nearest centroid; the frames are emitted, final. Latency: one window. Deterministic for
-/// a given seed. Not thread-safe.
+/// reservoir (warm-started, so every id keeps its cluster); commit_delay windows later the
+/// window's segments take their nearest centroid and its frames are emitted, final. Latency:
+/// 1 + commit_delay windows. Deterministic for a given seed. Not thread-safe.
 class OnlineSegmenter {
  public:
   OnlineSegmenter(const PipelineParams& params, Backbone& backbone, const OnlineParams& online = {},
@@ -51,7 +56,7 @@ class OnlineSegmenter {
 
   /// Adds the next frame; returns the frames that became final (a whole window, or nothing).
   std::vector<EmittedFrame> push(const ImageView& image);
-  /// Closes the last, partial window and returns its frames.
+  /// Closes the last, partial window and returns the frames still waiting for their labels.
   std::vector<EmittedFrame> flush();
   /// Centroids in the bank now (<= k_global).
   int clusters() const;

@@ -67,6 +67,13 @@ class Segmenter {
   /// on, starting at frame `first_frame`, and its global stage reduces over `comm`. Call before
   /// the first add_frame() / resume_window(); frames() and labels() then count from first_frame.
   void distribute(Comm& comm, int first_window, std::size_t first_frame);
+  /// Sharded runs split the per-frame work by frames, not windows: a rank computes frame `index`
+  /// of a window another rank owns — superpixels (spilled to the shared cache), features, pooled
+  /// rows — and hands the returned bytes to that rank's add_computed_frame(). Adds nothing here.
+  std::string compute_frame(const ImageView& image, std::uint64_t index, const std::string& input, const std::string& name);
+  /// Adds a frame computed by compute_frame() as the next frame; `where` names the bytes' source
+  /// in errors (a corrupt or out-of-order frame throws Error(Input)).
+  void add_computed_frame(const std::string& bytes, const std::string& where);
   /// Bytes this rank sent per global k-means iteration (after finish()).
   std::uint64_t global_bytes_per_iteration() const;
 
@@ -92,10 +99,11 @@ struct SegmentJob {
   /// Continue an interrupted run: finished windows cached in OUTDIR/cache are loaded instead of
   /// recomputed. The cache must come from a run with the same input and parameters.
   bool resume = false;
-  /// Streaming mode (OnlineSegmenter): labels are final one window after a frame arrives.
+  /// Streaming mode (OnlineSegmenter): labels are final 1 + online_delay windows after a frame arrives.
   bool online = false;
   int online_reservoir = 5000;
   float online_novelty = 2.5f, online_initial = 1.0f;
+  int online_delay = 2;
   /// Called for every frame whose labels were just written (index, seconds since the frame was read).
   std::function<void(std::size_t, double)> on_frame_written;
   std::string command_line;    ///< recorded in run.json

@@ -28,13 +28,13 @@ KMeansResult cluster_rows(const std::vector<float>& x, const std::vector<float>&
 }
 }  // namespace
 
-std::vector<std::int32_t> OnlineBank::add_window(std::size_t m, const float* x, const std::uint32_t* pixels) {
+void OnlineBank::absorb(std::size_t m, const float* x, const std::uint32_t* pixels) {
   const std::uint64_t wseed = seed_ * 0x9E3779B97F4A7C15ull + 0x5bd1e995ull * (++windows_);
   Window win;
   win.x.assign(x, x + m * d_);
   win.w.resize(m);
   for (std::size_t i = 0; i < m; ++i) win.w[i] = static_cast<float>(pixels[i]);
-  if (m == 0) return {};
+  if (m == 0) return;
   if (centroids_.empty()) {
     // The first window opens the bank with a share of K; the rest waits for terrain to come.
     const int k = std::max(1, std::min<int>(static_cast<int>(std::lround(p_.initial_fraction * K_)), static_cast<int>(m)));
@@ -63,9 +63,11 @@ std::vector<std::int32_t> OnlineBank::add_window(std::size_t m, const float* x, 
     reservoir_.pop_front();
   }
   refit();
-  const Window& last = reservoir_.back();
+}
+
+std::vector<std::int32_t> OnlineBank::label(std::size_t m, const float* x) const {
   std::vector<std::int32_t> lab(m);
-  assign_nearest(m, d_, last.x.data(), clusters(), centroids_.data(), lab.data(), nullptr);
+  if (m > 0) assign_nearest(m, d_, x, clusters(), centroids_.data(), lab.data(), nullptr);
   return lab;
 }
 

@@ -15,14 +15,15 @@ class OnlineBank {
  public:
   /// K: most centroids; d: descriptor dimension.
   OnlineBank(int K, std::size_t d, const OnlineParams& params, std::uint64_t seed);
-  /// Adds one window's merged segments (m x d descriptors, their pixel counts) and returns each
-  /// segment's cluster id. Per window: the segments join the reservoir (the oldest windows leave
-  /// it beyond OnlineParams::reservoir segments); segments farther from every centroid than the
-  /// novelty threshold seed new centroids while fewer than K exist; then a few pixel-weighted
-  /// Lloyd iterations over the reservoir, warm-started from the bank, move each centroid to the
-  /// mean of its recent members (a centroid without members keeps its place and its id), and the
-  /// window's segments take their nearest centroid.
-  std::vector<std::int32_t> add_window(std::size_t m, const float* x, const std::uint32_t* pixels);
+  /// Takes one window's merged segments (m x d descriptors, their pixel counts) into the bank:
+  /// they join the reservoir (the oldest windows leave it beyond OnlineParams::reservoir
+  /// segments); segments farther from every centroid than the novelty threshold seed new
+  /// centroids while fewer than K exist; then a few pixel-weighted Lloyd iterations over the
+  /// reservoir, warm-started from the bank, move each centroid to the mean of its recent members
+  /// (a centroid without members keeps its place and its id).
+  void absorb(std::size_t m, const float* x, const std::uint32_t* pixels);
+  /// Each of m segments' nearest centroid: its cluster id.
+  std::vector<std::int32_t> label(std::size_t m, const float* x) const;
   int clusters() const { return static_cast<int>(centroids_.size() / d_); }
   /// Bytes held (bank and reservoir): bounded by K and OnlineParams::reservoir.
   std::size_t bytes() const;

@@ -170,31 +170,79 @@ class OutputWriter {
   std::string tmp_video_;
 };
 
-// A rank's share of the input: a contiguous block of windows. The last rank reads to the end
-// (a video's frame count is only an estimate).
+// A rank's share of the input. The per-frame work (superpixels, features, pooling: ~95 % of a
+// run) is split by frames, equal blocks per rank; a window belongs to the rank that holds its first
+// frame. So a rank's block starts with the last frames of the previous rank's last window
+// ("foreign": computed first and handed over through the shared cache, so its owner never waits
+// long) and its own last window ends in the next rank's block (read from there). Splitting by
+// windows instead capped 160 frames at the default window of 100 on 2 ranks at 1.6x (100 + 60).
+// The last rank reads to the end (a video's frame count is only an estimate).
 struct Shard {
-  int first_window = 0, end_window = INT_MAX;
-  std::size_t first_frame = 0, frames = SIZE_MAX;
+  int first_window = 0, end_window = INT_MAX;           // the windows this rank owns
+  std::size_t first_frame = 0, end_frame = SIZE_MAX;   // their frames
+  std::size_t begin = 0, end = SIZE_MAX;               // the frames this rank decodes and computes
+  std::size_t window = 1;
+  std::size_t total = 0;
+  int ranks = 1;
+  std::size_t foreign() const { return std::min(end, first_frame) - begin; }
+  // The rank whose block holds frame i.
+  int producer(std::size_t i) const {
+    for (int r = ranks - 1; r > 0; --r)
+      if (i >= total * static_cast<std::size_t>(r) / static_cast<std::size_t>(ranks)) return r;
+    return 0;
+  }
 };
 
 Shard shard_of(const FrameSource& src, const SegmentJob& job, int rank, int ranks) {
   Shard s;
+  s.ranks = ranks;
   if (ranks == 1) return s;
-  const std::size_t total = src.size_hint();
-  if (total == 0)
+  s.total = src.size_hint();
+  if (s.total == 0)
     throw Error(ErrorKind::InvalidArgument, job.input,
                 "the input's length is not known up front (a camera or a stream), so it cannot be split over ranks; run one rank");
-  const std::size_t w = job.params.per_frame ? 1 : static_cast<std::size_t>(job.params.window);
-  const std::size_t nw = (total + w - 1) / w;
-  const std::size_t w0 = nw * static_cast<std::size_t>(rank) / static_cast<std::size_t>(ranks);
-  const std::size_t w1 = nw * static_cast<std::size_t>(rank + 1) / static_cast<std::size_t>(ranks);
+  const std::size_t w = s.window = job.params.per_frame ? 1 : static_cast<std::size_t>(job.params.window);
+  const std::size_t r = static_cast<std::size_t>(rank), n = static_cast<std::size_t>(ranks);
+  s.begin = s.total * r / n;
+  const std::size_t w0 = (s.begin + w - 1) / w;
   s.first_window = static_cast<int>(w0);
-  s.first_frame = w0 * w;
   if (rank < ranks - 1) {
+    s.end = s.total * (r + 1) / n;
+    const std::size_t w1 = std::max(w0, (s.end + w - 1) / w);
     s.end_window = static_cast<int>(w1);
-    s.frames = (w1 - w0) * w;
+    s.end_frame = w1 * w;
   }
+  // A rank whose block holds no window's first frame owns nothing: all its frames are foreign.
+  s.first_frame = std::min(w0 * w, s.end);
+  if (s.first_window == s.end_window) s.end_frame = s.first_frame;
   return s;
+}
+
+// The shared cache's hand-over of frames computed for another rank's window: FRAME.bin (the
+// frame's features), FRAME.json (where it came from) and end.RANK (how many the rank made, written
+// when it has made them all; a block can hold fewer frames than the size hint said).
+std::string handover_path(const std::string& cache_dir, const std::string& leaf) { return cache_dir + "/frames/" + leaf; }
+
+nlohmann::json ref_to_json(const FrameRef& r) {
+  return {{"input", r.input}, {"name", r.name}, {"stamp_ns", r.stamp_ns}, {"log_time_ns", r.log_time_ns},
+          {"message_index", r.message_index}, {"topic", r.topic}, {"frame_id", r.frame_id}};
+}
+FrameRef ref_from_json(const std::string& text, const std::string& path) {
+  const nlohmann::json j = nlohmann::json::parse(text, nullptr, false);
+  if (j.is_discarded() || !j.is_object()) throw Error(ErrorKind::Input, path, "corrupt frame hand-over record (not a JSON object)");
+  try {
+    FrameRef r;
+    r.input = j.at("input").get<std::string>();
+    r.name = j.at("name").get<std::string>();
+    r.stamp_ns = j.at("stamp_ns").get<std::int64_t>();
+    r.log_time_ns = j.at("log_time_ns").get<std::int64_t>();
+    r.message_index = j.at("message_index").get<std::int64_t>();
+    r.topic = j.at("topic").get<std::string>();
+    r.frame_id = j.at("frame_id").get<std::string>();
+    return r;
+  } catch (const nlohmann::json::exception& e) {
+    throw Error(ErrorKind::Input, path, std::string("corrupt frame hand-over record (") + e.what() + ")");
+  }
 }
 
 // out.mp4 -> out.rank2.mp4: with several ranks each writes the video and bag of its own frames.
@@ -202,6 +250,40 @@ std::string per_rank(const std::string& path, int rank, int ranks) {
   if (path.empty() || ranks == 1) return path;
   const fs::path p(path);
   return (p.parent_path() / (p.stem().string() + ".rank" + std::to_string(rank) + p.extension().string())).string();
+}
+
+// Adds the frames [max(end of the block, next), end_frame) of this rank's last window from the
+// ranks that computed them, waiting for each; stops early where a producer's block ended. Returns
+// the seconds spent waiting.
+double take_handover(Segmenter& seg, const Shard& shard, const std::string& cache_dir, std::size_t first,
+                     std::vector<FrameRef>& refs, const Callbacks& cb) {
+  double waited = 0;
+  std::error_code ec;
+  for (std::size_t i = std::max(shard.end, first + refs.size()); i < shard.end_frame; ++i) {
+    const std::string leaf = std::to_string(i);
+    const std::string bin = handover_path(cache_dir, leaf + ".bin");
+    const std::string end = handover_path(cache_dir, "end." + std::to_string(shard.producer(i)));
+    const auto t0 = Clock::now();
+    bool have = false;
+    for (;;) {
+      if ((have = fs::exists(bin, ec))) break;
+      if (fs::exists(end, ec)) {  // written after the producer's last frame
+        have = fs::exists(bin, ec);
+        break;
+      }
+      if (cb.should_abort && cb.should_abort()) throw Error(ErrorKind::Interrupted, "", "interrupted");
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    }
+    waited += std::chrono::duration<double>(Clock::now() - t0).count();
+    if (!have) break;
+    const std::string json = handover_path(cache_dir, leaf + ".json");
+    FrameRef r = ref_from_json(read_file(json), json);
+    r.index = first + refs.size();
+    seg.add_computed_frame(read_file(bin), bin);
+    refs.push_back(r);
+    if (cb.progress) cb.progress("frames", refs.size(), shard.end_frame - first);
+  }
+  return waited;
 }
 
 }  // namespace
@@ -271,21 +353,44 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
     ensure_writable_dir(cache_dir);
     write_text_atomic(manifest_path, fingerprint.dump(2) + "\n");
   }
+  // Frames handed between ranks are always recomputed: a stale end marker of an earlier run with
+  // another rank count would end a wait too early.
+  if (rank == 0) fs::remove_all(fs::path(cache_dir) / "frames", ec);
   comm.barrier();  // the cache is ready before any rank writes into it
 
-  // Sharded: contiguous blocks of windows per rank, each rank decoding only its own frames.
+  // Sharded: equal blocks of frames per rank, each rank decoding only its own block.
   const Shard shard = shard_of(*src, job, rank, ranks);
 
   Segmenter seg(job.params, *backbone, cache_dir, cb);
+  std::size_t handed_over = 0, received = 0;  // frames computed here for another rank's window, and the reverse
+  double decode_s = 0;
+  cv::Mat bgr;
+  FrameRef ref;
   if (ranks > 1) {
     seg.distribute(comm, shard.first_window, shard.first_frame);
     FrameRef r;
-    for (std::size_t i = 0; i < shard.first_frame && src->skip(r); ++i) {
+    for (std::size_t i = 0; i < shard.begin && src->skip(r); ++i) {
     }
+    // The frames of the previous rank's last window first: its owner waits for them.
+    ensure_writable_dir(cache_dir + "/frames");
+    Prefetcher prefetch(*src, job.skip_bad, shard.foreign());
+    for (;;) {
+      auto t0 = Clock::now();
+      if (!prefetch.next(bgr, ref, sum.skipped, cb)) break;
+      decode_s += std::chrono::duration<double>(Clock::now() - t0).count();
+      const std::size_t index = shard.begin + handed_over++;
+      const std::string bytes = seg.compute_frame(view_of(bgr, PixelFormat::BGR8), index, ref.input, ref.name);
+      const std::string leaf = std::to_string(index);
+      write_text_atomic(handover_path(cache_dir, leaf + ".json"), ref_to_json(ref).dump());
+      write_file_atomic(handover_path(cache_dir, leaf + ".bin"), bytes.data(), bytes.size());
+    }
+    write_text_atomic(handover_path(cache_dir, "end." + std::to_string(rank)), std::to_string(handed_over));
+    if (!sum.skipped.empty()) write_text_atomic(skipped_path, nlohmann::json(sum.skipped).dump() + "\n");
   }
+  double wait_s = 0;  // waiting for frames of the next block
   std::vector<FrameRef> refs;
   const std::size_t first = shard.first_frame;
-  const std::size_t hint = shard.frames != SIZE_MAX ? shard.frames : src->size_hint() > first ? src->size_hint() - first : 0;
+  const std::size_t hint = shard.end_frame != SIZE_MAX ? shard.end_frame - first : src->size_hint() > first ? src->size_hint() - first : 0;
   for (int w = shard.first_window; w < shard.end_window; ++w) {
     const auto frames = seg.resume_window(w);
     if (frames.empty()) break;
@@ -311,9 +416,6 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
     if (cb.log) cb.log(LogLevel::Info, "resumed " + std::to_string(sum.resumed_windows) + " cached windows (" +
                                           std::to_string(refs.size()) + " frames)");
   }
-  double decode_s = 0;
-  cv::Mat bgr;
-  FrameRef ref;
   SegmentJob rank_job = job;
   rank_job.video = per_rank(job.video, rank, ranks);
   rank_job.output_bag = per_rank(job.output_bag, rank, ranks);
@@ -326,6 +428,7 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
     op.reservoir = job.online_reservoir;
     op.novelty = job.online_novelty;
     op.initial_fraction = job.online_initial;
+    op.commit_delay = job.online_delay;
     online = std::make_unique<OnlineSegmenter>(job.params, *backbone, op, cb);
   }
   auto emit = [&](std::vector<EmittedFrame> done) {
@@ -339,11 +442,12 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
     }
   };
   try {
-    Prefetcher prefetch(*src, job.skip_bad, shard.frames == SIZE_MAX ? SIZE_MAX : shard.frames - refs.size());
-    for (;;) {
+    const std::size_t own = shard.end == SIZE_MAX ? SIZE_MAX : shard.end - first > refs.size() ? shard.end - first - refs.size() : 0;
+    const std::size_t skipped_before = sum.skipped.size();
+    auto take = [&](Prefetcher& prefetch) {
       auto t0 = Clock::now();
       const std::size_t nskipped = sum.skipped.size();
-      if (!prefetch.next(bgr, ref, sum.skipped, cb)) break;
+      if (!prefetch.next(bgr, ref, sum.skipped, cb)) return false;
       if (sum.skipped.size() != nskipped && !job.online) write_text_atomic(skipped_path, nlohmann::json(sum.skipped).dump() + "\n");
       decode_s += std::chrono::duration<double>(Clock::now() - t0).count();
       ref.index = first + refs.size();
@@ -355,6 +459,26 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
         seg.add_frame(view_of(bgr, PixelFormat::BGR8), ref.input, ref.name);
       }
       if (cb.progress) cb.progress("frames", refs.size(), hint);
+      return true;
+    };
+    {
+      Prefetcher prefetch(*src, job.skip_bad, own);
+      while (take(prefetch)) {
+      }
+    }
+    // The rest of this rank's last window lies in the next block(s).
+    if (shard.end_frame != SIZE_MAX && first + refs.size() < shard.end_frame) {
+      if (sum.skipped.size() == skipped_before) {
+        const std::size_t before = refs.size();
+        wait_s = take_handover(seg, shard, cache_dir, first, refs, cb);
+        received = refs.size() - before;
+      } else {
+        // Frames skipped here moved this block's numbering off the next one's: decode the rest of
+        // the window here (labels may then differ from one process's, as with any skipped frame).
+        Prefetcher prefetch(*src, job.skip_bad, shard.end_frame - first - refs.size());
+        while (take(prefetch)) {
+        }
+      }
     }
     if (refs.empty() && ranks == 1) throw Error(ErrorKind::Input, job.input, "no frame could be decoded");
     if (online) emit(online->flush());
@@ -414,12 +538,12 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
                      {"isa", backbone_isa()}};
   const double total = std::chrono::duration<double>(Clock::now() - t_start).count();
   run["timings_s"] = {{"decode", decode_s + t.decode}, {"superpixels", t.superpixels}, {"features", t.features},
-                      {"pooling", t.pooling}, {"local_clustering", t.local_clustering},
+                      {"pooling", t.pooling}, {"local_clustering", t.local_clustering}, {"wait_for_frames", wait_s},
                       {"global_clustering", t.global_clustering}, {"paint", t.paint}, {"total", total}};
   if (const double mib = peak_rss_mib(); mib >= 0) run["peak_rss_mib"] = mib;
   run["clusters"] = online ? online->clusters() : seg.clusters();
   if (!online) run["cluster_sizes"] = seg.cluster_sizes();
-  if (online) run["online"] = {{"reservoir", job.online_reservoir}, {"refit_iterations", OnlineParams{}.refit_iterations}, {"novelty", job.online_novelty}, {"initial_fraction", job.online_initial}, {"window", job.params.window}};
+  if (online) run["online"] = {{"reservoir", job.online_reservoir}, {"refit_iterations", OnlineParams{}.refit_iterations}, {"novelty", job.online_novelty}, {"initial_fraction", job.online_initial}, {"commit_delay", job.online_delay}, {"window", job.params.window}, {"latency_frames", (1 + job.online_delay) * job.params.window}};
   if (!job.video.empty()) run["video"] = rank_job.video;
   if (!job.output_bag.empty()) run["output_bag"] = rank_job.output_bag;
   std::size_t n_frames = refs.size();
@@ -428,6 +552,7 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
     // inputs, timings and peak memory.
     const nlohmann::json mine = {{"rank", rank}, {"frames", frames}, {"skipped", sum.skipped},
                                  {"first_frame", first}, {"frame_count", refs.size()}, {"resumed_windows", sum.resumed_windows},
+                                 {"block_first_frame", shard.begin}, {"frames_handed_over", handed_over}, {"frames_received", received},
                                  {"timings_s", run["timings_s"]}, {"peak_rss_mib", peak_rss_mib()},
                                  {"global_bytes_per_iteration", seg.global_bytes_per_iteration()},
                                  {"video", rank_job.video}, {"output_bag", rank_job.output_bag}};

@@ -1,6 +1,7 @@
 #include "frontier_seg/segmenter.hpp"
 
 #include <chrono>
+#include <deque>
 #include <map>
 #include <mutex>
 #include <filesystem>
@@ -174,14 +175,16 @@ struct Segmenter::Impl {
     finalize_descriptors(n, dim, pooled, tok, p.descriptors, normalize, out);
   }
 
-  void add(const ImageView& view, const std::string& input, const std::string& name) {
+  // The per-frame stage of frame `index`: superpixels (spilled to the cache by index), features
+  // and the pooled rows of every superpixel.
+  FrameFeatures compute(const ImageView& view, std::uint64_t index, const std::string& input, const std::string& name) {
     check_abort();
     auto t0 = Clock::now();
     cv::Mat bgr = to_bgr_mat(view);
     FrameRecord rec;
     rec.input = input;
     rec.name = name;
-    rec.index = n_frames;
+    rec.index = index;
     rec.width = bgr.cols;
     rec.height = bgr.rows;
     cv::Mat work = resize_square(bgr, p.superpixels.size);
@@ -255,17 +258,33 @@ struct Segmenter::Impl {
     if (!early_weights || !(grid == guess))
       sw = segment_grid_weights(work.rows, work.cols, sp.labels.ptr<std::int32_t>(), sp.count, fm.h, fm.w, fm.extent_w, fm.extent_h);
     last_grid = grid;
-    const std::size_t row0 = cur_pooled.size();
-    cur_pooled.resize(row0 + static_cast<std::size_t>(sp.count) * static_cast<std::size_t>(dim));
-    pool_features(sw, dim, fm.data.data(), cur_pooled.data() + row0);
+    FrameFeatures ff;
+    ff.dim = dim;
+    ff.pooled.resize(static_cast<std::size_t>(sp.count) * static_cast<std::size_t>(dim));
+    pool_features(sw, dim, fm.data.data(), ff.pooled.data());
     rec.sp_pixels = sw.pixels;
     t.pooling += since(t0) + pool_seconds;
-    cur_cls.push_back(std::move(fm.cls));
-    cur_reg.push_back(std::move(fm.registers));
-    cur.push_back(std::move(rec));
+    ff.rec = std::move(rec);
+    ff.cls = std::move(fm.cls);
+    ff.registers = std::move(fm.registers);
+    return ff;
+  }
+
+  // Adds a computed frame (here or on another rank) as the next frame of the current window.
+  void append(FrameFeatures&& ff, const std::string& source) {
+    if (ff.rec.index != n_frames)
+      throw Error(ErrorKind::Input, source, "frame " + std::to_string(ff.rec.index) + " arrived source frame " + std::to_string(n_frames) + " was expected");
+    if (dim == 0) dim = ff.dim;
+    if (ff.dim != dim) throw Error(ErrorKind::Input, source, "frame features of another dimension");
+    cur_pooled.insert(cur_pooled.end(), ff.pooled.begin(), ff.pooled.end());
+    cur_cls.push_back(std::move(ff.cls));
+    cur_reg.push_back(std::move(ff.registers));
+    cur.push_back(std::move(ff.rec));
     ++n_frames;
     if (p.per_frame || cur.size() == static_cast<std::size_t>(p.window)) close_window();
   }
+
+  void add(const ImageView& view, const std::string& input, const std::string& name) { append(compute(view, n_frames, input, name), input); }
 
   void close_window() {
     if (cur.empty()) return;
@@ -484,6 +503,12 @@ void Segmenter::distribute(Comm& comm, int first_window, std::size_t first_frame
   impl_->first_frame = impl_->n_frames = first_frame;
 }
 std::uint64_t Segmenter::global_bytes_per_iteration() const { return impl_->bytes_per_iteration; }
+std::string Segmenter::compute_frame(const ImageView& image, std::uint64_t index, const std::string& input, const std::string& name) {
+  return serialize(impl_->compute(image, index, input, name));
+}
+void Segmenter::add_computed_frame(const std::string& bytes, const std::string& where) {
+  impl_->append(deserialize_frame(bytes, where), where);
+}
 
 }  // namespace frontier_seg
 
@@ -506,25 +531,36 @@ struct OnlineSegmenter::Impl {
   }
   Segmenter::Impl& s() { return *seg.impl_; }
 
-  std::vector<EmittedFrame> take_window() {
+  std::deque<WindowResult> waiting;  // absorbed windows whose labels wait for commit_delay more
+
+  // Takes the window just closed (if any) into the bank and emits the windows whose delay is over
+  // (all of them when `all`).
+  std::vector<EmittedFrame> take_window(bool all) {
     Segmenter::Impl& si = s();
-    if (si.windows.empty()) return {};
-    WindowResult w = std::move(si.windows.back());
-    si.windows.clear();
-    auto t0 = Clock::now();
-    if (!bank) bank = std::make_unique<OnlineBank>(si.p.k_global, static_cast<std::size_t>(si.dim), op, si.p.seed);
-    const std::vector<std::int32_t> lab = bank->add_window(w.segments(), w.descriptors.data(), w.seg_pixels.data());
-    si.t.global_clustering += since(t0);
-    // Emit: these labels are final.
     std::vector<EmittedFrame> out;
-    std::size_t off = 0;
-    for (const FrameRecord& f : w.frames) {
-      EmittedFrame e;
-      e.index = f.index;
-      e.labels = si.paint(f, lab.data() + off);
-      off += static_cast<std::size_t>(f.n_segments);
-      out.push_back(std::move(e));
+    auto t0 = Clock::now();
+    if (!si.windows.empty()) {
+      WindowResult w = std::move(si.windows.back());
+      si.windows.clear();
+      if (!bank) bank = std::make_unique<OnlineBank>(si.p.k_global, static_cast<std::size_t>(si.dim), op, si.p.seed);
+      bank->absorb(w.segments(), w.descriptors.data(), w.seg_pixels.data());
+      waiting.push_back(std::move(w));
     }
+    while (!waiting.empty() && (all || waiting.size() > static_cast<std::size_t>(op.commit_delay))) {
+      const WindowResult& w = waiting.front();
+      const std::vector<std::int32_t> lab = bank->label(w.segments(), w.descriptors.data());
+      // Emit: these labels are final.
+      std::size_t off = 0;
+      for (const FrameRecord& f : w.frames) {
+        EmittedFrame e;
+        e.index = f.index;
+        e.labels = si.paint(f, lab.data() + off);
+        off += static_cast<std::size_t>(f.n_segments);
+        out.push_back(std::move(e));
+      }
+      waiting.pop_front();
+    }
+    si.t.global_clustering += since(t0);
     emitted += out.size();
     return out;
   }
@@ -537,18 +573,19 @@ OnlineSegmenter::OnlineSegmenter(const PipelineParams& params, Backbone& backbon
   if (!(online.novelty > 0)) throw Error(ErrorKind::InvalidArgument, "", "online novelty must be > 0");
   if (!(online.initial_fraction > 0 && online.initial_fraction <= 1))
     throw Error(ErrorKind::InvalidArgument, "", "online initial fraction must be in (0, 1]");
+  if (online.commit_delay < 0) throw Error(ErrorKind::InvalidArgument, "", "online commit delay must be >= 0 windows");
   impl_ = std::make_unique<Impl>(params, backbone, online, std::move(cb));
 }
 OnlineSegmenter::~OnlineSegmenter() = default;
 
 std::vector<EmittedFrame> OnlineSegmenter::push(const ImageView& image) {
   impl_->s().add(image, "", "");
-  return impl_->take_window();
+  return impl_->take_window(false);
 }
 
 std::vector<EmittedFrame> OnlineSegmenter::flush() {
   impl_->s().close_window();
-  return impl_->take_window();
+  return impl_->take_window(true);
 }
 
 int OnlineSegmenter::clusters() const { return impl_->bank ? impl_->bank->clusters() : 0; }
@@ -558,6 +595,10 @@ std::size_t OnlineSegmenter::state_bytes() const {
   std::size_t b = (impl_->bank ? impl_->bank->bytes() : 0) + si.cur_pooled.size() * sizeof(float);
   for (const auto& kv : si.sp_mem) b += kv.second.total() * kv.second.elemSize();
   for (const auto& f : si.cur) b += f.sp_pixels.size() * 8;
+  for (const WindowResult& w : impl_->waiting) {
+    b += w.descriptors.size() * sizeof(float) + w.seg_pixels.size() * sizeof(std::uint32_t);
+    for (const FrameRecord& f : w.frames) b += f.sp_pixels.size() * 8;
+  }
   return b;
 }
 

@@ -9,6 +9,7 @@ namespace frontier_seg {
 namespace {
 
 constexpr char kMagic[8] = {'F', 'S', 'W', 'I', 'N', 'D', '0', '1'};
+constexpr char kFrameMagic[8] = {'F', 'S', 'F', 'R', 'A', 'M', '0', '1'};
 
 class Writer {
  public:
@@ -28,7 +29,11 @@ class Writer {
 
 class Reader {
  public:
-  Reader(const std::string& b, const std::string& p) : bytes(b), path(p) {}
+  Reader(const std::string& b, const std::string& p, const char* magic) : bytes(b), path(p) {
+    need(8);
+    if (std::memcmp(bytes.data(), magic, 8) != 0) fail("bad magic");
+    pos = 8;
+  }
   template <class T>
   T pod() {
     need(sizeof(T));
@@ -57,7 +62,7 @@ class Reader {
     if (n > bytes.size() - pos) fail("truncated");
   }
   [[noreturn]] void fail(const std::string& why) {
-    throw Error(ErrorKind::Input, path, "corrupt window cache file (" + why + "); delete it to recompute");
+    throw Error(ErrorKind::Input, path, "corrupt cache file (" + why + "); delete it to recompute");
   }
   const std::string& bytes;
   const std::string& path;
@@ -90,10 +95,7 @@ std::string serialize(const WindowResult& w) {
 }
 
 WindowResult deserialize_window(const std::string& bytes, const std::string& path) {
-  Reader r(bytes, path);
-  r.need(8);
-  if (std::memcmp(bytes.data(), kMagic, 8) != 0) r.fail("bad magic");
-  r.pos = 8;
+  Reader r(bytes, path, kMagic);
   WindowResult w;
   w.window = r.pod<std::int32_t>();
   w.dim = r.pod<std::int32_t>();
@@ -124,6 +126,42 @@ WindowResult deserialize_window(const std::string& bytes, const std::string& pat
       (!w.seg_label.empty() && w.seg_label.size() != total) || r.pos != bytes.size())
     r.fail("sizes do not agree");
   return w;
+}
+
+std::string serialize(const FrameFeatures& f) {
+  Writer o;
+  o.out.append(kFrameMagic, 8);
+  o.pod<std::uint64_t>(f.rec.index);
+  o.str(f.rec.input);
+  o.str(f.rec.name);
+  o.pod<std::int32_t>(f.rec.width);
+  o.pod<std::int32_t>(f.rec.height);
+  o.pod<std::int32_t>(f.dim);
+  o.vec(f.rec.sp_pixels);
+  o.vec(f.pooled);
+  o.vec(f.cls);
+  o.vec(f.registers);
+  return o.out;
+}
+
+FrameFeatures deserialize_frame(const std::string& bytes, const std::string& path) {
+  Reader r(bytes, path, kFrameMagic);
+  FrameFeatures f;
+  f.rec.index = r.pod<std::uint64_t>();
+  f.rec.input = r.str();
+  f.rec.name = r.str();
+  f.rec.width = r.pod<std::int32_t>();
+  f.rec.height = r.pod<std::int32_t>();
+  f.dim = r.pod<std::int32_t>();
+  f.rec.sp_pixels = r.vec<std::uint32_t>();
+  f.pooled = r.vec<float>();
+  f.cls = r.vec<float>();
+  f.registers = r.vec<float>();
+  const std::size_t d = f.dim > 0 ? static_cast<std::size_t>(f.dim) : 0;
+  if (d == 0 || f.rec.sp_pixels.empty() || f.pooled.size() != f.rec.sp_pixels.size() * d ||
+      (!f.cls.empty() && f.cls.size() != d) || f.registers.size() % d != 0 || r.pos != bytes.size())
+    r.fail("sizes do not agree");
+  return f;
 }
 
 }  // namespace frontier_seg

@@ -32,7 +32,19 @@ struct WindowResult {
   std::size_t segments() const { return seg_pixels.size(); }
 };
 
+/// One frame's per-frame stage, before its window's local clustering: what a rank that computed a
+/// frame of another rank's window hands to that rank.
+struct FrameFeatures {
+  FrameRecord rec;                    ///< sp_segment and n_segments not yet set
+  int dim = 0;
+  std::vector<float> pooled;          ///< sp_pixels.size() x dim raw pooled rows
+  std::vector<float> cls, registers;  ///< the backbone's global tokens (may be empty)
+};
+
 std::string serialize(const WindowResult& w);
+std::string serialize(const FrameFeatures& f);
+/// Throws Error(Input) naming `path` when the bytes are not a valid frame.
+FrameFeatures deserialize_frame(const std::string& bytes, const std::string& path);
 /// Throws Error(Input) naming `path` when the bytes are not a valid window result.
 WindowResult deserialize_window(const std::string& bytes, const std::string& path);
 

@@ -39,8 +39,12 @@ import json; r=json.load(open('$TMP/o$n/run.json')); m=r['mpi']
 assert m['ranks']==$n and len(m['per_rank'])==$n, m
 assert sum(p['frame_count'] for p in m['per_rank'])==30 and len(r['frames'])==30
 assert [p['first_frame'] for p in m['per_rank']]==sorted(p['first_frame'] for p in m['per_rank'])
-assert all(p['peak_rss_mib']>0 and p['timings_s']['total']>0 and p['first_frame']%4==0 for p in m['per_rank'])" &&
-        pass "np $n: run.json mpi block (ranks, per-rank frames, timings, peak memory)" || fail "np $n: run.json mpi block"
+assert all(p['peak_rss_mib']>0 and p['timings_s']['total']>0 and p['first_frame']%4==0 for p in m['per_rank'])
+# The per-frame work is split in equal blocks of frames; windows that cross a block boundary get
+# their last frames from the next rank.
+assert [p['block_first_frame'] for p in m['per_rank']]==[30*r//$n for r in range($n)], m
+assert sum(p['frames_handed_over'] for p in m['per_rank'])==sum(p['frames_received'] for p in m['per_rank'])>0, m" &&
+        pass "np $n: run.json mpi block (ranks, per-rank frames and blocks, hand-over, timings, peak memory)" || fail "np $n: run.json mpi block"
     fi
   else fail "mpirun -np $n"; fi
 done
