@@ -97,6 +97,7 @@ add_library(frontier_seg
   src/io/image_convert.cpp
   src/descriptors/pooling.cpp
   src/descriptors/region_descriptor.cpp
+  src/clustering/assignment.cpp
   src/clustering/kmeans.cpp
   src/temporal/window.cpp
   src/temporal/segmenter.cpp

@@ -276,8 +276,8 @@ void bench_mpi(const fs::path& tmp, const std::string& cli, const std::string& m
       std::ofstream l(list);
       for (const auto& p : paths) l << p << "\n";
     }
-    // Default window (100): 160 frames are 2 windows of 100 and 60 frames, so the ranks' shares are
-    // unequal (bound 160/100 = 1.6x); with --window 40 each rank gets 2 windows of 40.
+    // Default window (100): 160 frames are 2 windows of 100 and 60 frames; the ranks compute 80
+    // frames each and rank 1 hands frames 80-99 to window 0's owner. --window 40: 2 windows each.
     for (const char* window : {"40", "100"}) {
     auto args = [&](const std::string& out) {
       return std::vector<std::string>{"segment", list, "-o", out, "--backbone", "mobilenetv2", "--weights", mnv2, "--threads", "1", "-q",

@@ -2,6 +2,12 @@
 
 #include <set>
 
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+#include <random>
+
+#include "clustering/assignment.hpp"
 #include "frontier_seg/error.hpp"
 #include "frontier_seg/kmeans.hpp"
 #include "temporal/global_kmeans.hpp"
@@ -163,4 +169,33 @@ TEST(GlobalKMeans, OneRankMatchesKMeans) {
     }
     EXPECT_LT(err / ref, 1e-12) << "centroids of exact sums vs double sums";
   }
+}
+
+TEST(MinCostAssignment, MatchesBruteForceOnRandomMatrices) {
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(0, 10);
+  for (int n = 1; n <= 7; ++n)
+    for (int trial = 0; trial < 20; ++trial) {
+      std::vector<double> c(static_cast<std::size_t>(n * n));
+      for (auto& v : c) v = trial % 3 == 0 ? std::floor(u(rng)) : u(rng);  // with ties, too
+      const std::vector<int> col = min_cost_assignment(n, c.data());
+      std::vector<int> seen(static_cast<std::size_t>(n), 0);
+      double got = 0;
+      for (int i = 0; i < n; ++i) {
+        ASSERT_GE(col[static_cast<std::size_t>(i)], 0);
+        ASSERT_LT(col[static_cast<std::size_t>(i)], n);
+        ++seen[static_cast<std::size_t>(col[static_cast<std::size_t>(i)])];
+        got += c[static_cast<std::size_t>(i * n + col[static_cast<std::size_t>(i)])];
+      }
+      for (int s : seen) ASSERT_EQ(s, 1) << "not a permutation";
+      std::vector<int> perm(static_cast<std::size_t>(n));
+      std::iota(perm.begin(), perm.end(), 0);
+      double best = 1e300;
+      do {
+        double t = 0;
+        for (int i = 0; i < n; ++i) t += c[static_cast<std::size_t>(i * n + perm[static_cast<std::size_t>(i)])];
+        best = std::min(best, t);
+      } while (std::next_permutation(perm.begin(), perm.end()));
+      EXPECT_NEAR(got, best, 1e-9) << "n " << n << " trial " << trial;
+    }
 }

@@ -14,25 +14,6 @@
 
 namespace frontier_seg {
 
-/// How the persistent global model follows the stream (see OnlineSegmenter).
-struct OnlineParams {
-  /// Merged segments kept for refitting the bank: the most recent whole windows up to this many
-  /// segments (~10 windows of 10 frames). Bounds memory and per-window work.
-  int reservoir = 5000;
-  /// Pixel-weighted Lloyd iterations over the reservoir per window, warm-started from the bank.
-  int refit_iterations = 5;
-  /// A merged segment whose squared distance to its nearest centroid exceeds `novelty` times the
-  /// bank's mean squared distance (over the reservoir) seeds new clusters, while fewer than K exist.
-  float novelty = 2.5f;
-  /// Share of the K centroids the first window may create; the rest stay free for terrain that
-  /// appears later.
-  float initial_fraction = 1.0f;
-  /// Windows a window's labels wait for: it is labelled by the bank after the next
-  /// `commit_delay` windows have been taken in, so terrain that starts at its end is already
-  /// clustered. Latency: 1 + commit_delay windows.
-  int commit_delay = 2;
-};
-
 /// One frame whose labels are final.
 struct EmittedFrame {
   std::size_t index = 0;  ///< position in the stream (0-based)

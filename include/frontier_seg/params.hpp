@@ -86,4 +86,28 @@ PipelineParams preset_params(const std::string& preset, const std::string& backb
 /// Throws frontier_seg::Error(InvalidArgument) naming the first parameter out of range.
 void validate(const PipelineParams& p);
 
+/// How the persistent global model follows the stream (see OnlineSegmenter).
+struct OnlineParams {
+  /// Merged segments kept for refitting the bank: the most recent whole windows up to this many
+  /// segments (~10 windows of 10 frames). Bounds memory and per-window work.
+  int reservoir = 5000;
+  /// Pixel-weighted Lloyd iterations over the reservoir per window, warm-started from the bank.
+  int refit_iterations = 5;
+  /// A merged segment whose squared distance to its nearest centroid exceeds `novelty` times the
+  /// bank's mean squared distance (over the reservoir) seeds new clusters, while fewer than K exist.
+  float novelty = 2.5f;
+  /// Share of the K centroids the first window may create; the rest stay free for terrain that
+  /// appears later.
+  float initial_fraction = 1.0f;
+  /// Windows a window's labels wait for: it is labelled by the bank after the next
+  /// `commit_delay` windows have been taken in, so terrain that starts at its end is already
+  /// clustered. Latency: 1 + commit_delay windows.
+  int commit_delay = 1;
+  /// Every `recluster_every` windows (0: never) the centroids that have members in the reservoir
+  /// are replaced by a fresh pixel-weighted k-means of it, each new centre given the id of the old
+  /// one it is matched to (one-to-one, least total squared distance), so that the bank escapes the
+  /// first window's partition while ids keep their nearest meaning.
+  int recluster_every = 0;
+};
+
 }  // namespace frontier_seg

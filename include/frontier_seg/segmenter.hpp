@@ -99,11 +99,10 @@ struct SegmentJob {
   /// Continue an interrupted run: finished windows cached in OUTDIR/cache are loaded instead of
   /// recomputed. The cache must come from a run with the same input and parameters.
   bool resume = false;
-  /// Streaming mode (OnlineSegmenter): labels are final 1 + online_delay windows after a frame arrives.
+  /// Streaming mode (OnlineSegmenter): labels are final 1 + online_params.commit_delay windows
+  /// after a frame arrives.
   bool online = false;
-  int online_reservoir = 5000;
-  float online_novelty = 2.5f, online_initial = 1.0f;
-  int online_delay = 2;
+  OnlineParams online_params;
   /// Called for every frame whose labels were just written (index, seconds since the frame was read).
   std::function<void(std::size_t, double)> on_frame_written;
   std::string command_line;    ///< recorded in run.json

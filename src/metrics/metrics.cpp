@@ -4,71 +4,31 @@
 #include <cmath>
 #include <limits>
 
+#include "clustering/assignment.hpp"
 #include "frontier_seg/error.hpp"
 
 namespace frontier_seg {
 
 namespace {
 
-// Maximum-weight assignment of rows to columns (Hungarian algorithm, O(n^3)) on a square matrix
-// padded from k x c. Returns, per row, its column or -1.
+// Maximum-weight assignment of rows to columns on the square matrix padded from k x c. Returns,
+// per row, its column or -1.
 std::vector<int> hungarian_max(int k, int c, const std::uint64_t* w) {
   const int n = std::max(k, c);
-  // Minimise cost = max - w; potentials u, v; p[j] = row matched to column j (1-based).
   std::uint64_t mx = 0;
   for (int i = 0; i < k * c; ++i) mx = std::max(mx, w[i]);
-  auto cost = [&](int i, int j) -> double {
-    if (i >= k || j >= c) return static_cast<double>(mx);
-    return static_cast<double>(mx - w[static_cast<std::size_t>(i) * c + j]);
-  };
-  const double inf = std::numeric_limits<double>::infinity();
-  std::vector<double> u(static_cast<std::size_t>(n) + 1, 0), v(static_cast<std::size_t>(n) + 1, 0);
-  std::vector<int> p(static_cast<std::size_t>(n) + 1, 0), way(static_cast<std::size_t>(n) + 1, 0);
-  for (int i = 1; i <= n; ++i) {
-    p[0] = i;
-    int j0 = 0;
-    std::vector<double> minv(static_cast<std::size_t>(n) + 1, inf);
-    std::vector<char> used(static_cast<std::size_t>(n) + 1, 0);
-    do {
-      used[static_cast<std::size_t>(j0)] = 1;
-      const int i0 = p[static_cast<std::size_t>(j0)];
-      double delta = inf;
-      int j1 = 0;
-      for (int j = 1; j <= n; ++j) {
-        if (used[static_cast<std::size_t>(j)]) continue;
-        const double cur = cost(i0 - 1, j - 1) - u[static_cast<std::size_t>(i0)] - v[static_cast<std::size_t>(j)];
-        if (cur < minv[static_cast<std::size_t>(j)]) {
-          minv[static_cast<std::size_t>(j)] = cur;
-          way[static_cast<std::size_t>(j)] = j0;
-        }
-        if (minv[static_cast<std::size_t>(j)] < delta) {
-          delta = minv[static_cast<std::size_t>(j)];
-          j1 = j;
-        }
-      }
-      for (int j = 0; j <= n; ++j) {
-        if (used[static_cast<std::size_t>(j)]) {
-          u[static_cast<std::size_t>(p[static_cast<std::size_t>(j)])] += delta;
-          v[static_cast<std::size_t>(j)] -= delta;
-        } else {
-          minv[static_cast<std::size_t>(j)] -= delta;
-        }
-      }
-      j0 = j1;
-    } while (p[static_cast<std::size_t>(j0)] != 0);
-    do {
-      const int j1 = way[static_cast<std::size_t>(j0)];
-      p[static_cast<std::size_t>(j0)] = p[static_cast<std::size_t>(j1)];
-      j0 = j1;
-    } while (j0);
-  }
+  // Minimise cost = max - w.
+  std::vector<double> cost(static_cast<std::size_t>(n) * static_cast<std::size_t>(n), static_cast<double>(mx));
+  for (int i = 0; i < k; ++i)
+    for (int j = 0; j < c; ++j)
+      cost[static_cast<std::size_t>(i) * static_cast<std::size_t>(n) + static_cast<std::size_t>(j)] =
+          static_cast<double>(mx - w[static_cast<std::size_t>(i) * static_cast<std::size_t>(c) + static_cast<std::size_t>(j)]);
+  const std::vector<int> col = min_cost_assignment(n, cost.data());
   std::vector<int> out(static_cast<std::size_t>(k), -1);
-  for (int j = 1; j <= n; ++j) {
-    const int i = p[static_cast<std::size_t>(j)] - 1;
-    if (i >= 0 && i < k && j - 1 < c) {
-      // A cluster with no overlap with its assigned class is effectively unmatched.
-      out[static_cast<std::size_t>(i)] = w[static_cast<std::size_t>(i) * c + (j - 1)] > 0 ? j - 1 : -1;
-    }
+  for (int i = 0; i < k; ++i) {
+    const int j = col[static_cast<std::size_t>(i)];
+    // A cluster with no overlap with its assigned class is effectively unmatched.
+    if (j < c && w[static_cast<std::size_t>(i) * static_cast<std::size_t>(c) + static_cast<std::size_t>(j)] > 0) out[static_cast<std::size_t>(i)] = j;
   }
   return out;
 }

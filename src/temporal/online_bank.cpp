@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "clustering/assignment.hpp"
 #include "frontier_seg/kmeans.hpp"
 
 namespace frontier_seg {
@@ -62,7 +63,7 @@ void OnlineBank::absorb(std::size_t m, const float* x, const std::uint32_t* pixe
     reservoir_rows_ -= reservoir_.front().w.size();
     reservoir_.pop_front();
   }
-  refit();
+  refit(wseed);
 }
 
 std::vector<std::int32_t> OnlineBank::label(std::size_t m, const float* x) const {
@@ -71,7 +72,36 @@ std::vector<std::int32_t> OnlineBank::label(std::size_t m, const float* x) const
   return lab;
 }
 
-void OnlineBank::refit() {
+void OnlineBank::recluster(const std::vector<float>& x, const std::vector<float>& w, std::uint64_t seed) {
+  const std::size_t n = w.size();
+  const int k = clusters();
+  std::vector<std::int32_t> lab(n);
+  assign_nearest(n, d_, x.data(), k, centroids_.data(), lab.data(), nullptr);
+  std::vector<char> has(static_cast<std::size_t>(k), 0);
+  for (const std::int32_t l : lab) has[static_cast<std::size_t>(l)] = 1;
+  std::vector<int> live;  // ids with recent members; the others keep their centres for terrain that returns
+  for (int c = 0; c < k; ++c)
+    if (has[static_cast<std::size_t>(c)]) live.push_back(c);
+  const int kl = static_cast<int>(live.size());
+  if (kl < 2) return;
+  const KMeansResult km = cluster_rows(x, w, d_, kl, seed);
+  if (km.k != kl) return;
+  const std::size_t ukl = static_cast<std::size_t>(kl);
+  std::vector<double> cost(ukl * ukl);
+  for (std::size_t i = 0; i < ukl; ++i)
+    for (std::size_t j = 0; j < ukl; ++j) {
+      const float* a = centroids_.data() + static_cast<std::size_t>(live[i]) * d_;
+      const float* b = km.centroids.data() + j * d_;
+      double s = 0;
+      for (std::size_t q = 0; q < d_; ++q) s += (static_cast<double>(a[q]) - b[q]) * (static_cast<double>(a[q]) - b[q]);
+      cost[i * ukl + j] = s;
+    }
+  const std::vector<int> col = min_cost_assignment(kl, cost.data());
+  for (std::size_t i = 0; i < ukl; ++i)
+    std::copy_n(km.centroids.data() + static_cast<std::size_t>(col[i]) * d_, d_, centroids_.data() + static_cast<std::size_t>(live[i]) * d_);
+}
+
+void OnlineBank::refit(std::uint64_t seed) {
   std::vector<float> x;
   std::vector<float> w;
   x.reserve(reservoir_rows_ * d_);
@@ -79,6 +109,7 @@ void OnlineBank::refit() {
     x.insert(x.end(), win.x.begin(), win.x.end());
     w.insert(w.end(), win.w.begin(), win.w.end());
   }
+  if (p_.recluster_every > 0 && windows_ % static_cast<std::uint64_t>(p_.recluster_every) == 0) recluster(x, w, seed ^ 0xA5A5A5A5u);
   const std::size_t n = w.size();
   const int k = clusters();
   std::vector<std::int32_t> lab(n);

@@ -29,7 +29,8 @@ class OnlineBank {
   std::size_t bytes() const;
 
  private:
-  void refit();
+  void refit(std::uint64_t seed);
+  void recluster(const std::vector<float>& x, const std::vector<float>& w, std::uint64_t seed);
   int K_;
   std::size_t d_;
   OnlineParams p_;

@@ -424,12 +424,7 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   std::unique_ptr<OnlineSegmenter> online;
   std::map<std::size_t, std::pair<cv::Mat, Clock::time_point>> pending;  // online: frames awaiting their labels
   if (job.online) {
-    OnlineParams op;
-    op.reservoir = job.online_reservoir;
-    op.novelty = job.online_novelty;
-    op.initial_fraction = job.online_initial;
-    op.commit_delay = job.online_delay;
-    online = std::make_unique<OnlineSegmenter>(job.params, *backbone, op, cb);
+    online = std::make_unique<OnlineSegmenter>(job.params, *backbone, job.online_params, cb);
   }
   auto emit = [&](std::vector<EmittedFrame> done) {
     for (EmittedFrame& e : done) {
@@ -543,7 +538,12 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   if (const double mib = peak_rss_mib(); mib >= 0) run["peak_rss_mib"] = mib;
   run["clusters"] = online ? online->clusters() : seg.clusters();
   if (!online) run["cluster_sizes"] = seg.cluster_sizes();
-  if (online) run["online"] = {{"reservoir", job.online_reservoir}, {"refit_iterations", OnlineParams{}.refit_iterations}, {"novelty", job.online_novelty}, {"initial_fraction", job.online_initial}, {"commit_delay", job.online_delay}, {"window", job.params.window}, {"latency_frames", (1 + job.online_delay) * job.params.window}};
+  if (online) {
+    const OnlineParams& op = job.online_params;
+    run["online"] = {{"reservoir", op.reservoir}, {"refit_iterations", op.refit_iterations}, {"novelty", op.novelty},
+                     {"initial_fraction", op.initial_fraction}, {"commit_delay", op.commit_delay}, {"recluster_every", op.recluster_every}, {"window", job.params.window},
+                     {"latency_frames", (1 + op.commit_delay) * job.params.window}};
+  }
   if (!job.video.empty()) run["video"] = rank_job.video;
   if (!job.output_bag.empty()) run["output_bag"] = rank_job.output_bag;
   std::size_t n_frames = refs.size();
