@@ -69,6 +69,24 @@ class Reader {
   std::size_t pos = 0;
 };
 
+// A frame's identity and superpixel sizes, as both files store them.
+void put_record(Writer& o, const FrameRecord& f) {
+  o.pod<std::uint64_t>(f.index);
+  o.str(f.input);
+  o.str(f.name);
+  o.pod<std::int32_t>(f.width);
+  o.pod<std::int32_t>(f.height);
+  o.vec(f.sp_pixels);
+}
+void get_record(Reader& r, FrameRecord& f) {
+  f.index = r.pod<std::uint64_t>();
+  f.input = r.str();
+  f.name = r.str();
+  f.width = r.pod<std::int32_t>();
+  f.height = r.pod<std::int32_t>();
+  f.sp_pixels = r.vec<std::uint32_t>();
+}
+
 }  // namespace
 
 std::string serialize(const WindowResult& w) {
@@ -79,12 +97,7 @@ std::string serialize(const WindowResult& w) {
   o.pod<std::int32_t>(w.local_k);
   o.pod<std::uint64_t>(w.frames.size());
   for (const auto& f : w.frames) {
-    o.pod<std::uint64_t>(f.index);
-    o.str(f.input);
-    o.str(f.name);
-    o.pod<std::int32_t>(f.width);
-    o.pod<std::int32_t>(f.height);
-    o.vec(f.sp_pixels);
+    put_record(o, f);
     o.vec(f.sp_segment);
     o.pod<std::int32_t>(f.n_segments);
   }
@@ -105,12 +118,7 @@ WindowResult deserialize_window(const std::string& bytes, const std::string& pat
   std::size_t total = 0;
   for (std::uint64_t i = 0; i < nf; ++i) {
     FrameRecord f;
-    f.index = r.pod<std::uint64_t>();
-    f.input = r.str();
-    f.name = r.str();
-    f.width = r.pod<std::int32_t>();
-    f.height = r.pod<std::int32_t>();
-    f.sp_pixels = r.vec<std::uint32_t>();
+    get_record(r, f);
     f.sp_segment = r.vec<std::int32_t>();
     f.n_segments = r.pod<std::int32_t>();
     if (f.sp_pixels.size() != f.sp_segment.size() || f.n_segments < 0) r.fail("frame record");
@@ -131,13 +139,8 @@ WindowResult deserialize_window(const std::string& bytes, const std::string& pat
 std::string serialize(const FrameFeatures& f) {
   Writer o;
   o.out.append(kFrameMagic, 8);
-  o.pod<std::uint64_t>(f.rec.index);
-  o.str(f.rec.input);
-  o.str(f.rec.name);
-  o.pod<std::int32_t>(f.rec.width);
-  o.pod<std::int32_t>(f.rec.height);
+  put_record(o, f.rec);
   o.pod<std::int32_t>(f.dim);
-  o.vec(f.rec.sp_pixels);
   o.vec(f.pooled);
   o.vec(f.cls);
   o.vec(f.registers);
@@ -147,13 +150,8 @@ std::string serialize(const FrameFeatures& f) {
 FrameFeatures deserialize_frame(const std::string& bytes, const std::string& path) {
   Reader r(bytes, path, kFrameMagic);
   FrameFeatures f;
-  f.rec.index = r.pod<std::uint64_t>();
-  f.rec.input = r.str();
-  f.rec.name = r.str();
-  f.rec.width = r.pod<std::int32_t>();
-  f.rec.height = r.pod<std::int32_t>();
+  get_record(r, f.rec);
   f.dim = r.pod<std::int32_t>();
-  f.rec.sp_pixels = r.vec<std::uint32_t>();
   f.pooled = r.vec<float>();
   f.cls = r.vec<float>();
   f.registers = r.vec<float>();
