@@ -92,15 +92,10 @@ TEST(Online, RepeatedSceneKeepsItsLabelsAcrossWindows) {
   fst::TempDir t;
   auto f = frames(t, 1);
   std::vector<cv::Mat> same(9, f[0]);
-  // Also when the bank is re-clustered from scratch every window: the matching keeps the ids.
-  for (int recluster : {0, 1}) {
-    OnlineParams op;
-    op.recluster_every = recluster;
-    auto out = run_all(same, online_params(), nullptr, nullptr, op);
-    std::size_t agree = 0;
-    for (std::size_t p = 0; p < out[0].labels.labels.size(); ++p) agree += out[0].labels.labels[p] == out[8].labels.labels[p];
-    EXPECT_GT(static_cast<double>(agree) / out[0].labels.labels.size(), 0.9) << "recluster every " << recluster;
-  }
+  auto out = run_all(same, online_params());
+  std::size_t agree = 0;
+  for (std::size_t p = 0; p < out[0].labels.labels.size(); ++p) agree += out[0].labels.labels[p] == out[8].labels.labels[p];
+  EXPECT_GT(static_cast<double>(agree) / out[0].labels.labels.size(), 0.9);
 }
 
 TEST(Online, TerrainThatAppearsLaterGetsItsOwnClusters) {
@@ -145,9 +140,7 @@ TEST(Online, RejectsBadParameters) {
   op = OnlineParams{};
   op.commit_delay = -1;
   EXPECT_THROW(OnlineSegmenter(p, *bb, op), Error);
-  op = OnlineParams{};
-  op.recluster_every = -1;
-  EXPECT_THROW(OnlineSegmenter(p, *bb, op), Error);
+
   p.per_frame = true;
   EXPECT_THROW(OnlineSegmenter(p, *bb), Error);
 }

@@ -102,7 +102,6 @@ void add_pipeline_options(CLI::App* c, SegmentJob& job) {
   c->add_option("--online-initial", job.online_params.initial_fraction, "online: share of K the first window may use")->capture_default_str();
   c->add_option("--online-delay", job.online_params.commit_delay, "online: windows a window's labels wait for (latency 1 + this)")->capture_default_str();
   c->add_option("--online-refit", job.online_params.refit_iterations, "online: Lloyd iterations over the reservoir per window")->capture_default_str();
-  c->add_option("--online-recluster", job.online_params.recluster_every, "online: re-cluster the reservoir every N windows, ids matched (0: never)")->capture_default_str();
   c->add_option("--video", job.video, "also write the overlay as a video (e.g. out.mp4)");
   c->add_flag("--side-by-side", job.side_by_side, "video frames show input | overlay");
   c->add_option("--fps", job.fps, "video frame rate (default: the input video's, else 10)");

@@ -103,11 +103,6 @@ struct OnlineParams {
   /// `commit_delay` windows have been taken in, so terrain that starts at its end is already
   /// clustered. Latency: 1 + commit_delay windows.
   int commit_delay = 1;
-  /// Every `recluster_every` windows (0: never) the centroids that have members in the reservoir
-  /// are replaced by a fresh pixel-weighted k-means of it, each new centre given the id of the old
-  /// one it is matched to (one-to-one, least total squared distance), so that the bank escapes the
-  /// first window's partition while ids keep their nearest meaning.
-  int recluster_every = 0;
 };
 
 }  // namespace frontier_seg

@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <cmath>
 
-#include "clustering/assignment.hpp"
 #include "frontier_seg/kmeans.hpp"
 
 namespace frontier_seg {
@@ -19,10 +18,11 @@ std::size_t OnlineBank::bytes() const {
 
 namespace {
 // Pixel-weighted k-means of `rows` (k-means++ seeding, our deterministic k-means).
-KMeansResult cluster_rows(const std::vector<float>& x, const std::vector<float>& w, std::size_t d, int k, std::uint64_t seed) {
+KMeansResult cluster_rows(const std::vector<float>& x, const std::vector<float>& w, std::size_t d, int k, std::uint64_t seed,
+                          int restarts = 3) {
   KMeansParams kp;
   kp.k = k;
-  kp.n_init = 3;
+  kp.n_init = restarts;
   kp.max_iter = 50;
   kp.seed = seed;
   return kmeans(w.size(), d, x.data(), kp, w.data());
@@ -37,10 +37,13 @@ void OnlineBank::absorb(std::size_t m, const float* x, const std::uint32_t* pixe
   for (std::size_t i = 0; i < m; ++i) win.w[i] = static_cast<float>(pixels[i]);
   if (m == 0) return;
   if (centroids_.empty()) {
-    // The first window opens the bank with a share of K; the rest waits for terrain to come.
-    const int k = std::max(1, std::min<int>(static_cast<int>(std::lround(p_.initial_fraction * K_)), static_cast<int>(m)));
-    centroids_ = cluster_rows(win.x, win.w, d_, k, wseed).centroids;
-  } else if (clusters() < K_ && threshold_ > 0) {
+    // Nothing is emitted before the first window's commit delay is over: until then the windows
+    // only gather, and the bank opens on all of them at once.
+    add_to_reservoir(std::move(win));
+    if (windows_ >= 1 + static_cast<std::uint64_t>(p_.commit_delay)) open(wseed);
+    return;
+  }
+  if (clusters() < K_ && threshold_ > 0) {
     std::vector<std::int32_t> lab(m);
     std::vector<float> dist(m);
     assign_nearest(m, d_, win.x.data(), clusters(), centroids_.data(), lab.data(), dist.data());
@@ -57,59 +60,50 @@ void OnlineBank::absorb(std::size_t m, const float* x, const std::uint32_t* pixe
       centroids_.insert(centroids_.end(), km.centroids.begin(), km.centroids.end());
     }
   }
-  reservoir_rows_ += m;
+  add_to_reservoir(std::move(win));
+  refit();
+}
+
+void OnlineBank::add_to_reservoir(Window&& win) {
+  reservoir_rows_ += win.w.size();
   reservoir_.push_back(std::move(win));
   while (reservoir_.size() > 1 && reservoir_rows_ > static_cast<std::size_t>(p_.reservoir)) {
     reservoir_rows_ -= reservoir_.front().w.size();
     reservoir_.pop_front();
   }
-  refit(wseed);
 }
 
-std::vector<std::int32_t> OnlineBank::label(std::size_t m, const float* x) const {
+void OnlineBank::open(std::uint64_t seed) {
+  std::vector<float> x, w;
+  reservoir_rows(x, w);
+  if (w.empty()) return;
+  // A share of K for the terrain seen so far; the rest waits for terrain to come. Once, so with
+  // the global stage's restarts.
+  const int k = std::max(1, std::min<int>(static_cast<int>(std::lround(p_.initial_fraction * K_)), static_cast<int>(w.size())));
+  centroids_ = cluster_rows(x, w, d_, k, seed, kOpenRestarts).centroids;
+  refit();
+}
+
+std::vector<std::int32_t> OnlineBank::label(std::size_t m, const float* x) {
+  if (centroids_.empty()) open(seed_);  // the stream ended within the first commit delay
   std::vector<std::int32_t> lab(m);
-  if (m > 0) assign_nearest(m, d_, x, clusters(), centroids_.data(), lab.data(), nullptr);
+  if (m > 0 && clusters() > 0) assign_nearest(m, d_, x, clusters(), centroids_.data(), lab.data(), nullptr);
   return lab;
 }
 
-void OnlineBank::recluster(const std::vector<float>& x, const std::vector<float>& w, std::uint64_t seed) {
-  const std::size_t n = w.size();
-  const int k = clusters();
-  std::vector<std::int32_t> lab(n);
-  assign_nearest(n, d_, x.data(), k, centroids_.data(), lab.data(), nullptr);
-  std::vector<char> has(static_cast<std::size_t>(k), 0);
-  for (const std::int32_t l : lab) has[static_cast<std::size_t>(l)] = 1;
-  std::vector<int> live;  // ids with recent members; the others keep their centres for terrain that returns
-  for (int c = 0; c < k; ++c)
-    if (has[static_cast<std::size_t>(c)]) live.push_back(c);
-  const int kl = static_cast<int>(live.size());
-  if (kl < 2) return;
-  const KMeansResult km = cluster_rows(x, w, d_, kl, seed);
-  if (km.k != kl) return;
-  const std::size_t ukl = static_cast<std::size_t>(kl);
-  std::vector<double> cost(ukl * ukl);
-  for (std::size_t i = 0; i < ukl; ++i)
-    for (std::size_t j = 0; j < ukl; ++j) {
-      const float* a = centroids_.data() + static_cast<std::size_t>(live[i]) * d_;
-      const float* b = km.centroids.data() + j * d_;
-      double s = 0;
-      for (std::size_t q = 0; q < d_; ++q) s += (static_cast<double>(a[q]) - b[q]) * (static_cast<double>(a[q]) - b[q]);
-      cost[i * ukl + j] = s;
-    }
-  const std::vector<int> col = min_cost_assignment(kl, cost.data());
-  for (std::size_t i = 0; i < ukl; ++i)
-    std::copy_n(km.centroids.data() + static_cast<std::size_t>(col[i]) * d_, d_, centroids_.data() + static_cast<std::size_t>(live[i]) * d_);
-}
-
-void OnlineBank::refit(std::uint64_t seed) {
-  std::vector<float> x;
-  std::vector<float> w;
+void OnlineBank::reservoir_rows(std::vector<float>& x, std::vector<float>& w) const {
+  x.clear();
+  w.clear();
   x.reserve(reservoir_rows_ * d_);
   for (const Window& win : reservoir_) {
     x.insert(x.end(), win.x.begin(), win.x.end());
     w.insert(w.end(), win.w.begin(), win.w.end());
   }
-  if (p_.recluster_every > 0 && windows_ % static_cast<std::uint64_t>(p_.recluster_every) == 0) recluster(x, w, seed ^ 0xA5A5A5A5u);
+}
+
+void OnlineBank::refit() {
+  std::vector<float> x, w;
+  reservoir_rows(x, w);
   const std::size_t n = w.size();
   const int k = clusters();
   std::vector<std::int32_t> lab(n);

@@ -541,7 +541,7 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   if (online) {
     const OnlineParams& op = job.online_params;
     run["online"] = {{"reservoir", op.reservoir}, {"refit_iterations", op.refit_iterations}, {"novelty", op.novelty},
-                     {"initial_fraction", op.initial_fraction}, {"commit_delay", op.commit_delay}, {"recluster_every", op.recluster_every}, {"window", job.params.window},
+                     {"initial_fraction", op.initial_fraction}, {"commit_delay", op.commit_delay}, {"window", job.params.window},
                      {"latency_frames", (1 + op.commit_delay) * job.params.window}};
   }
   if (!job.video.empty()) run["video"] = rank_job.video;
