@@ -18,11 +18,10 @@ std::size_t OnlineBank::bytes() const {
 
 namespace {
 // Pixel-weighted k-means of `rows` (k-means++ seeding, our deterministic k-means).
-KMeansResult cluster_rows(const std::vector<float>& x, const std::vector<float>& w, std::size_t d, int k, std::uint64_t seed,
-                          int restarts = 3) {
+KMeansResult cluster_rows(const std::vector<float>& x, const std::vector<float>& w, std::size_t d, int k, std::uint64_t seed) {
   KMeansParams kp;
   kp.k = k;
-  kp.n_init = restarts;
+  kp.n_init = 3;
   kp.max_iter = 50;
   kp.seed = seed;
   return kmeans(w.size(), d, x.data(), kp, w.data());
@@ -37,13 +36,10 @@ void OnlineBank::absorb(std::size_t m, const float* x, const std::uint32_t* pixe
   for (std::size_t i = 0; i < m; ++i) win.w[i] = static_cast<float>(pixels[i]);
   if (m == 0) return;
   if (centroids_.empty()) {
-    // Nothing is emitted before the first window's commit delay is over: until then the windows
-    // only gather, and the bank opens on all of them at once.
-    add_to_reservoir(std::move(win));
-    if (windows_ >= 1 + static_cast<std::uint64_t>(p_.commit_delay)) open(wseed);
-    return;
-  }
-  if (clusters() < K_ && threshold_ > 0) {
+    // The first window opens the bank with a share of K; the rest waits for terrain to come.
+    const int k = std::max(1, std::min<int>(static_cast<int>(std::lround(p_.initial_fraction * K_)), static_cast<int>(m)));
+    centroids_ = cluster_rows(win.x, win.w, d_, k, wseed).centroids;
+  } else if (clusters() < K_ && threshold_ > 0) {
     std::vector<std::int32_t> lab(m);
     std::vector<float> dist(m);
     assign_nearest(m, d_, win.x.data(), clusters(), centroids_.data(), lab.data(), dist.data());
@@ -60,50 +56,29 @@ void OnlineBank::absorb(std::size_t m, const float* x, const std::uint32_t* pixe
       centroids_.insert(centroids_.end(), km.centroids.begin(), km.centroids.end());
     }
   }
-  add_to_reservoir(std::move(win));
-  refit();
-}
-
-void OnlineBank::add_to_reservoir(Window&& win) {
-  reservoir_rows_ += win.w.size();
+  reservoir_rows_ += m;
   reservoir_.push_back(std::move(win));
   while (reservoir_.size() > 1 && reservoir_rows_ > static_cast<std::size_t>(p_.reservoir)) {
     reservoir_rows_ -= reservoir_.front().w.size();
     reservoir_.pop_front();
   }
-}
-
-void OnlineBank::open(std::uint64_t seed) {
-  std::vector<float> x, w;
-  reservoir_rows(x, w);
-  if (w.empty()) return;
-  // A share of K for the terrain seen so far; the rest waits for terrain to come. Once, so with
-  // the global stage's restarts.
-  const int k = std::max(1, std::min<int>(static_cast<int>(std::lround(p_.initial_fraction * K_)), static_cast<int>(w.size())));
-  centroids_ = cluster_rows(x, w, d_, k, seed, kOpenRestarts).centroids;
   refit();
 }
 
-std::vector<std::int32_t> OnlineBank::label(std::size_t m, const float* x) {
-  if (centroids_.empty()) open(seed_);  // the stream ended within the first commit delay
+std::vector<std::int32_t> OnlineBank::label(std::size_t m, const float* x) const {
   std::vector<std::int32_t> lab(m);
-  if (m > 0 && clusters() > 0) assign_nearest(m, d_, x, clusters(), centroids_.data(), lab.data(), nullptr);
+  if (m > 0) assign_nearest(m, d_, x, clusters(), centroids_.data(), lab.data(), nullptr);
   return lab;
 }
 
-void OnlineBank::reservoir_rows(std::vector<float>& x, std::vector<float>& w) const {
-  x.clear();
-  w.clear();
+void OnlineBank::refit() {
+  std::vector<float> x;
+  std::vector<float> w;
   x.reserve(reservoir_rows_ * d_);
   for (const Window& win : reservoir_) {
     x.insert(x.end(), win.x.begin(), win.x.end());
     w.insert(w.end(), win.w.begin(), win.w.end());
   }
-}
-
-void OnlineBank::refit() {
-  std::vector<float> x, w;
-  reservoir_rows(x, w);
   const std::size_t n = w.size();
   const int k = clusters();
   std::vector<std::int32_t> lab(n);

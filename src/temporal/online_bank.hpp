@@ -22,23 +22,17 @@ class OnlineBank {
   /// reservoir, warm-started from the bank, move each centroid to the mean of its recent members
   /// (a centroid without members keeps its place and its id).
   void absorb(std::size_t m, const float* x, const std::uint32_t* pixels);
-  /// Each of m segments' nearest centroid: its cluster id. The bank opens on the first
-  /// 1 + commit_delay windows (or on what it has, if labels are asked for sooner).
-  std::vector<std::int32_t> label(std::size_t m, const float* x);
+  /// Each of m segments' nearest centroid: its cluster id.
+  std::vector<std::int32_t> label(std::size_t m, const float* x) const;
   int clusters() const { return static_cast<int>(centroids_.size() / d_); }
   /// Bytes held (bank and reservoir): bounded by K and OnlineParams::reservoir.
   std::size_t bytes() const;
 
  private:
-  struct Window;
-  void add_to_reservoir(Window&& win);
-  void open(std::uint64_t seed);
-  void reservoir_rows(std::vector<float>& x, std::vector<float>& w) const;
   void refit();
   int K_;
   std::size_t d_;
   OnlineParams p_;
-  static constexpr int kOpenRestarts = 10;  // the default preset's global restarts
   std::uint64_t seed_;
   std::uint64_t windows_ = 0;
   std::vector<float> centroids_;  // clusters x d
