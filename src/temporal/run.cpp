@@ -170,8 +170,8 @@ class OutputWriter {
   std::string tmp_video_;
 };
 
-// A rank's share of the input. The per-frame work (superpixels, features, pooling: ~95 % of a
-// run) is split by frames, equal blocks per rank; a window belongs to the rank that holds its first
+// A rank's share of the input. The per-frame work (decoding, superpixels, features, pooling: two
+// thirds of a MobileNetV2 run, more with DINOv2) is split by frames, equal blocks per rank; a window belongs to the rank that holds its first
 // frame. So a rank's block starts with the last frames of the previous rank's last window
 // ("foreign": computed first and handed over through the shared cache, so its owner never waits
 // long) and its own last window ends in the next rank's block (read from there). Splitting by
@@ -181,7 +181,6 @@ struct Shard {
   int first_window = 0, end_window = INT_MAX;           // the windows this rank owns
   std::size_t first_frame = 0, end_frame = SIZE_MAX;   // their frames
   std::size_t begin = 0, end = SIZE_MAX;               // the frames this rank decodes and computes
-  std::size_t window = 1;
   std::size_t total = 0;
   int ranks = 1;
   std::size_t foreign() const { return std::min(end, first_frame) - begin; }
@@ -201,7 +200,7 @@ Shard shard_of(const FrameSource& src, const SegmentJob& job, int rank, int rank
   if (s.total == 0)
     throw Error(ErrorKind::InvalidArgument, job.input,
                 "the input's length is not known up front (a camera or a stream), so it cannot be split over ranks; run one rank");
-  const std::size_t w = s.window = job.params.per_frame ? 1 : static_cast<std::size_t>(job.params.window);
+  const std::size_t w = job.params.per_frame ? 1 : static_cast<std::size_t>(job.params.window);
   const std::size_t r = static_cast<std::size_t>(rank), n = static_cast<std::size_t>(ranks);
   s.begin = s.total * r / n;
   const std::size_t w0 = (s.begin + w - 1) / w;

@@ -273,7 +273,7 @@ struct Segmenter::Impl {
   // Adds a computed frame (here or on another rank) as the next frame of the current window.
   void append(FrameFeatures&& ff, const std::string& source) {
     if (ff.rec.index != n_frames)
-      throw Error(ErrorKind::Input, source, "frame " + std::to_string(ff.rec.index) + " arrived source frame " + std::to_string(n_frames) + " was expected");
+      throw Error(ErrorKind::Input, source, "frame " + std::to_string(ff.rec.index) + " arrived where frame " + std::to_string(n_frames) + " was expected");
     if (dim == 0) dim = ff.dim;
     if (ff.dim != dim) throw Error(ErrorKind::Input, source, "frame features of another dimension");
     cur_pooled.insert(cur_pooled.end(), ff.pooled.begin(), ff.pooled.end());
@@ -538,17 +538,20 @@ struct OnlineSegmenter::Impl {
   std::vector<EmittedFrame> take_window(bool all) {
     Segmenter::Impl& si = s();
     std::vector<EmittedFrame> out;
-    auto t0 = Clock::now();
     if (!si.windows.empty()) {
+      const auto t0 = Clock::now();
       WindowResult w = std::move(si.windows.back());
       si.windows.clear();
       if (!bank) bank = std::make_unique<OnlineBank>(si.p.k_global, static_cast<std::size_t>(si.dim), op, si.p.seed);
       bank->absorb(w.segments(), w.descriptors.data(), w.seg_pixels.data());
       waiting.push_back(std::move(w));
+      si.t.global_clustering += since(t0);
     }
     while (!waiting.empty() && (all || waiting.size() > static_cast<std::size_t>(op.commit_delay))) {
       const WindowResult& w = waiting.front();
+      const auto t0 = Clock::now();
       const std::vector<std::int32_t> lab = bank->label(w.segments(), w.descriptors.data());
+      si.t.global_clustering += since(t0);
       // Emit: these labels are final.
       std::size_t off = 0;
       for (const FrameRecord& f : w.frames) {
@@ -560,7 +563,6 @@ struct OnlineSegmenter::Impl {
       }
       waiting.pop_front();
     }
-    si.t.global_clustering += since(t0);
     emitted += out.size();
     return out;
   }
