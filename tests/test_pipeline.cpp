@@ -241,3 +241,25 @@ TEST(RunSegment, SkipBadRecordsTheFrame) {
   ASSERT_EQ(s.skipped.size(), 1u);
   EXPECT_NE(s.skipped[0].find("2.png"), std::string::npos);
 }
+
+TEST(Segmenter, FramesComputedElsewhereGiveTheSameLabels) {
+  // The distributed map's hand-over without MPI: frames 5-7 (the end of window 1) computed by a
+  // second segmenter sharing the cache, serialised, and added to the first.
+  fst::TempDir t;
+  const std::vector<cv::Mat> frames = demo_frames(t, 10);
+  const PipelineParams p = small_params();
+  const std::vector<LabelMap> ref = segment(frames, p, t / "ref");
+  auto bb = make_backbone(BackboneOptions{});
+  Segmenter owner(p, *bb, t / "cache"), helper(p, *bb, t / "cache");
+  std::vector<std::string> handed;
+  for (std::size_t i = 5; i < 8; ++i) handed.push_back(helper.compute_frame(view_of(frames[i], PixelFormat::BGR8), i, "", ""));
+  EXPECT_EQ(helper.frames(), 0u) << "compute_frame adds nothing";
+  for (std::size_t i = 0; i < 5; ++i) owner.add_frame(view_of(frames[i], PixelFormat::BGR8));
+  EXPECT_THROW(owner.add_computed_frame(handed[1], "6.bin"), Error) << "frame 6 where 5 is due";
+  for (const std::string& b : handed) owner.add_computed_frame(b, "frame.bin");
+  for (std::size_t i = 8; i < 10; ++i) owner.add_frame(view_of(frames[i], PixelFormat::BGR8));
+  owner.finish();
+  ASSERT_EQ(owner.frames(), 10u);
+  for (std::size_t i = 0; i < 10; ++i) EXPECT_EQ(owner.labels(i).labels, ref[i].labels) << "frame " << i;
+  EXPECT_THROW(owner.add_computed_frame(handed[0].substr(0, 20), "5.bin"), Error);
+}
