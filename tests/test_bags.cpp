@@ -187,3 +187,35 @@ TEST(Bags, OurMcapReadsBackIndexedAndStreamed) {
   auto streamed = open_bag(t / "cut.mcap");
   check(*streamed, "streamed");
 }
+
+TEST(Bags, CompressedImageStatingAHugeSizeIsRefusedBeforeDecoding) {
+  // A JPEG frame header claiming 30000 x 30000 (found by fuzz_db3_message: the decoder allocated
+  // 2.2 GB for such a header) and a PNG IHDR claiming 2^20 x 2^20.
+  const std::vector<std::uint8_t> jpeg = {0xFF, 0xD8, 0xFF, 0xE0, 0x00, 0x04, 0x00, 0x00, 0xFF, 0xC0, 0x00, 0x11, 0x08,
+                                          0x75, 0x30, 0x75, 0x30, 0x03, 0x01, 0x22, 0x00, 0x02, 0x11, 0x01, 0x03, 0x11, 0x01};
+  const std::vector<std::uint8_t> png = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n', 0, 0, 0, 13, 'I', 'H', 'D', 'R',
+                                   0, 0x10, 0, 0, 0, 0x10, 0, 0, 8, 2, 0, 0, 0};
+  for (const auto* bytes : {&jpeg, &png}) {
+    ImageMsg m;
+    m.kind = ImageKind::Compressed;
+    m.encoding = bytes == &jpeg ? "jpeg" : "png";
+    m.data = bytes->data();
+    m.size = bytes->size();
+    try {
+      to_bgr(m, "bag#/cam#3");
+      FAIL() << m.encoding << " accepted";
+    } catch (const Error& e) {
+      EXPECT_EQ(e.file(), "bag#/cam#3");
+      EXPECT_NE(std::string(e.what()).find("implausible size"), std::string::npos) << e.what();
+    }
+    EXPECT_EQ(image_size(m), cv::Size()) << "info shows such a frame as unreadable";
+  }
+  // A stream without a JPEG or PNG header is refused too.
+  const std::vector<std::uint8_t> junk = {1, 2, 3, 4, 5, 6};
+  ImageMsg m;
+  m.kind = ImageKind::Compressed;
+  m.encoding = "jpeg";
+  m.data = junk.data();
+  m.size = junk.size();
+  EXPECT_THROW(to_bgr(m, "x"), Error);
+}

@@ -25,6 +25,71 @@ void finish(ImageMsg& m, Cursor& c) {
   m.data = c.take(len);
 }
 
+// Compressed frames are decoded into width x height pixels the stream's header states, whatever
+// the message's length: a corrupt header could make the decoder allocate gigabytes (fuzzing found
+// a 2.2 GB one). 2^27 pixels (134 Mpx, 400 MB as BGR) is beyond any robot camera.
+constexpr std::uint64_t kMaxPixels = std::uint64_t(1) << 27;
+
+std::uint32_t be16(const std::uint8_t* p) { return (std::uint32_t(p[0]) << 8) | p[1]; }
+std::uint32_t be32(const std::uint8_t* p) { return (be16(p) << 16) | be16(p + 2); }
+
+// Width and height a JPEG (its frame header, before the first scan) or PNG (IHDR) stream states;
+// false when it states none.
+bool compressed_dims(const std::uint8_t* d, std::size_t n, std::uint32_t& w, std::uint32_t& h) {
+  static const std::uint8_t png[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
+  if (n >= 24 && std::memcmp(d, png, 8) == 0 && std::memcmp(d + 12, "IHDR", 4) == 0) {
+    w = be32(d + 16);
+    h = be32(d + 20);
+    return true;
+  }
+  if (n < 4 || d[0] != 0xFF || d[1] != 0xD8) return false;
+  std::size_t i = 2;
+  while (i + 4 <= n) {
+    if (d[i] != 0xFF) return false;
+    const std::uint8_t mk = d[i + 1];
+    if (mk == 0xFF) {  // fill byte
+      ++i;
+      continue;
+    }
+    if (mk == 0x01 || (mk >= 0xD0 && mk <= 0xD8)) {  // markers without a length
+      i += 2;
+      continue;
+    }
+    if (mk == 0xDA || mk == 0xD9) return false;  // a scan or the end before any frame header
+    const std::uint32_t len = be16(d + i + 2);
+    const bool sof = mk >= 0xC0 && mk <= 0xCF && mk != 0xC4 && mk != 0xC8 && mk != 0xCC;
+    if (sof) {
+      if (len < 7 || i + 9 > n) return false;
+      h = be16(d + i + 5);
+      w = be16(d + i + 7);
+      return true;
+    }
+    if (len < 2) return false;
+    i += 2 + len;
+  }
+  return false;
+}
+
+bool plausible(std::uint32_t w, std::uint32_t h) {
+  return w > 0 && h > 0 && w <= kMaxSide && h <= kMaxSide && std::uint64_t(w) * h <= kMaxPixels;
+}
+
+// Decodes a JPEG or PNG frame after checking the size its header states.
+cv::Mat decode_compressed(const ImageMsg& m, int flags, const std::string& what) {
+  std::uint32_t w = 0, h = 0;
+  if (!compressed_dims(m.data, m.size, w, h))
+    throw Error(ErrorKind::Input, what, "compressed image (" + m.encoding + ") has no JPEG or PNG header");
+  if (!plausible(w, h))
+    throw Error(ErrorKind::Input, what, "compressed image states an implausible size " + std::to_string(w) + "x" + std::to_string(h));
+  cv::Mat img;
+  try {
+    img = cv::imdecode(cv::Mat(1, static_cast<int>(m.size), CV_8U, const_cast<std::uint8_t*>(m.data)), flags);
+  } catch (const cv::Exception&) {
+    img.release();
+  }
+  return img;
+}
+
 }  // namespace
 
 ImageMsg decode_ros1(ImageKind kind, const std::uint8_t* p, std::size_t n, const std::string& what) {
@@ -123,14 +188,7 @@ cv::Mat to_bgr(const ImageMsg& m, const std::string& what) {
     for (char& ch : f) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
     if (f.find("jpeg") == std::string::npos && f.find("jpg") == std::string::npos && f.find("png") == std::string::npos)
       throw Error(ErrorKind::Input, what, "unsupported CompressedImage format '" + m.encoding + "' (expected jpeg or png)");
-    cv::Mat bgr;
-    if (m.size > 0) {
-      try {
-        bgr = cv::imdecode(cv::Mat(1, static_cast<int>(m.size), CV_8U, const_cast<std::uint8_t*>(m.data)), cv::IMREAD_COLOR);
-      } catch (const cv::Exception&) {
-        bgr.release();
-      }
-    }
+    const cv::Mat bgr = decode_compressed(m, cv::IMREAD_COLOR, what);
     if (bgr.empty()) throw Error(ErrorKind::Input, what, "compressed image (" + m.encoding + ") does not decode");
     return bgr;
   }
@@ -187,12 +245,9 @@ cv::Mat to_bgr(const ImageMsg& m, const std::string& what) {
 
 cv::Size image_size(const ImageMsg& m) {
   if (m.kind == ImageKind::Raw) return {static_cast<int>(m.width), static_cast<int>(m.height)};
-  cv::Mat img;
-  try {
-    if (m.size > 0) img = cv::imdecode(cv::Mat(1, static_cast<int>(m.size), CV_8U, const_cast<std::uint8_t*>(m.data)), cv::IMREAD_UNCHANGED);
-  } catch (const cv::Exception&) {
-  }
-  return img.size();
+  std::uint32_t w = 0, h = 0;
+  if (!compressed_dims(m.data, m.size, w, h) || !plausible(w, h)) return {};
+  return {static_cast<int>(w), static_cast<int>(h)};
 }
 
 namespace {
