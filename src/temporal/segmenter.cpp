@@ -524,7 +524,6 @@ struct OnlineSegmenter::Impl {
   Segmenter seg;  // reused for the per-window local stage (superpixels, features, local k-means, merge)
   OnlineParams op;
   std::unique_ptr<OnlineBank> bank;  // made when the first window's dimension is known
-  std::size_t emitted = 0;
 
   Impl(const PipelineParams& p, Backbone& bb, const OnlineParams& o, Callbacks cb) : seg(p, bb, "", std::move(cb)), op(o) {
     seg.impl_->memory_sp = true;
@@ -563,7 +562,6 @@ struct OnlineSegmenter::Impl {
       }
       waiting.pop_front();
     }
-    emitted += out.size();
     return out;
   }
 };
