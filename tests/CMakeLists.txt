@@ -9,6 +9,7 @@ add_executable(frontier_seg_tests
   test_metrics.cpp
   test_ground_truth.cpp
   test_window.cpp
+  test_shard.cpp
   test_pipeline.cpp
   test_camvid.cpp
   test_backbones.cpp

@@ -28,6 +28,7 @@
 #include "io/label_io.hpp"
 #include "io/run_json.hpp"
 #include "temporal/comm.hpp"
+#include "temporal/shard.hpp"
 #include "viz/palette.hpp"
 
 namespace fs = std::filesystem;
@@ -177,44 +178,14 @@ class OutputWriter {
 // long) and its own last window ends in the next rank's block (read from there). Splitting by
 // windows instead capped 160 frames at the default window of 100 on 2 ranks at 1.6x (100 + 60).
 // The last rank reads to the end (a video's frame count is only an estimate).
-struct Shard {
-  int first_window = 0, end_window = INT_MAX;           // the windows this rank owns
-  std::size_t first_frame = 0, end_frame = SIZE_MAX;   // their frames
-  std::size_t begin = 0, end = SIZE_MAX;               // the frames this rank decodes and computes
-  std::size_t total = 0;
-  int ranks = 1;
-  std::size_t foreign() const { return std::min(end, first_frame) - begin; }
-  // The rank whose block holds frame i.
-  int producer(std::size_t i) const {
-    for (int r = ranks - 1; r > 0; --r)
-      if (i >= total * static_cast<std::size_t>(r) / static_cast<std::size_t>(ranks)) return r;
-    return 0;
-  }
-};
-
 Shard shard_of(const FrameSource& src, const SegmentJob& job, int rank, int ranks) {
-  Shard s;
-  s.ranks = ranks;
-  if (ranks == 1) return s;
-  s.total = src.size_hint();
-  if (s.total == 0)
+  if (ranks == 1) return Shard{};
+  const std::size_t total = src.size_hint();
+  if (total == 0)
     throw Error(ErrorKind::InvalidArgument, job.input,
                 "the input's length is not known up front (a camera or a stream), so it cannot be split over ranks; run one rank");
   const std::size_t w = job.params.per_frame ? 1 : static_cast<std::size_t>(job.params.window);
-  const std::size_t r = static_cast<std::size_t>(rank), n = static_cast<std::size_t>(ranks);
-  s.begin = s.total * r / n;
-  const std::size_t w0 = (s.begin + w - 1) / w;
-  s.first_window = static_cast<int>(w0);
-  if (rank < ranks - 1) {
-    s.end = s.total * (r + 1) / n;
-    const std::size_t w1 = std::max(w0, (s.end + w - 1) / w);
-    s.end_window = static_cast<int>(w1);
-    s.end_frame = w1 * w;
-  }
-  // A rank whose block holds no window's first frame owns nothing: all its frames are foreign.
-  s.first_frame = std::min(w0 * w, s.end);
-  if (s.first_window == s.end_window) s.end_frame = s.first_frame;
-  return s;
+  return make_shard(total, w, rank, ranks, job.params.per_frame ? 0.0 : local_clustering_share(job.backbone.name));
 }
 
 // The shared cache's hand-over of frames computed for another rank's window: FRAME.bin (the
@@ -357,7 +328,7 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   if (rank == 0) fs::remove_all(fs::path(cache_dir) / "frames", ec);
   comm.barrier();  // the cache is ready before any rank writes into it
 
-  // Sharded: equal blocks of frames per rank, each rank decoding only its own block.
+  // Sharded: blocks of frames of equal cost per rank (balanced_bounds), each rank decoding only its own block.
   const Shard shard = shard_of(*src, job, rank, ranks);
 
   Segmenter seg(job.params, *backbone, cache_dir, cb);

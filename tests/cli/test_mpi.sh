@@ -40,9 +40,12 @@ assert m['ranks']==$n and len(m['per_rank'])==$n, m
 assert sum(p['frame_count'] for p in m['per_rank'])==30 and len(r['frames'])==30
 assert [p['first_frame'] for p in m['per_rank']]==sorted(p['first_frame'] for p in m['per_rank'])
 assert all(p['peak_rss_mib']>0 and p['timings_s']['total']>0 and p['first_frame']%4==0 for p in m['per_rank'])
-# The per-frame work is split in equal blocks of frames; windows that cross a block boundary get
-# their last frames from the next rank.
-assert [p['block_first_frame'] for p in m['per_rank']]==[30*r//$n for r in range($n)], m
+# The per-frame work is split in contiguous blocks of frames, one per rank, of about equal size
+# (the colour backbone's window clustering is cheap: no block moves by more than a window); windows
+# that cross a block boundary get their last frames from the next rank.
+b=[p['block_first_frame'] for p in m['per_rank']]+[30]
+assert b[0]==0 and b==sorted(b) and all(abs(b[r]-30*r//$n)<=4 for r in range($n)), m
+assert [p['first_frame'] for p in m['per_rank']]==[min((b[r]+3)//4*4, b[r+1]) for r in range($n)], m
 assert sum(p['frames_handed_over'] for p in m['per_rank'])==sum(p['frames_received'] for p in m['per_rank'])>0, m" &&
         pass "np $n: run.json mpi block (ranks, per-rank frames and blocks, hand-over, timings, peak memory)" || fail "np $n: run.json mpi block"
     fi
