@@ -101,6 +101,16 @@ bool have_mpi() {
 void comm_init(int* argc, char*** argv) {
 #ifdef FS_HAVE_MPI
   if (!under_launcher()) return;
+  // Every rank on this node (mpirun sets both before exec): shared memory is the only transport
+  // needed, and OpenMPI's default selection first probes libfabric / PSM2 / UCX for the network:
+  // MPI_Init + Finalize of 2 ranks took 0.54 s with the defaults, 0.31 s with these. Only where the
+  // user has not chosen; a job spanning nodes keeps OpenMPI's own choice.
+  const char* local = std::getenv("OMPI_COMM_WORLD_LOCAL_SIZE");
+  const char* world = std::getenv("OMPI_COMM_WORLD_SIZE");
+  if (local && world && std::strcmp(local, world) == 0) {
+    setenv("OMPI_MCA_pml", "ob1", 0);
+    setenv("OMPI_MCA_btl", "self,vader", 0);
+  }
   int provided = 0;
   MPI_Init_thread(argc, argv, MPI_THREAD_FUNNELED, &provided);
   g_initialized = true;
