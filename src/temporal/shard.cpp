@@ -10,15 +10,12 @@ int Shard::producer(std::size_t i) const {
   return 0;
 }
 
-// Measured with one thread: 160 CamVid frames at window 100 spent 3.5 s in local k-means against
-// 11.6 s in their own work with MobileNetV2 (0.30; 0.31 at window 40), 0.15 with the colour
-// backbone. A DINOv2 ViT-B frame costs ~16x a MobileNetV2 one and its 768-d descriptors ~1.7x the
-// k-means work: ~0.03.
-double local_clustering_share(const std::string& backbone) {
-  if (backbone == "mobilenetv2") return 0.30;
-  if (backbone == "color") return 0.15;
-  return 0.03;
-}
+// Measured with one thread on 160 CamVid frames: local k-means 3.5 s against 11.6 s of the frames'
+// own work with MobileNetV2 at window 100 (0.30; 0.31 at window 40); with the colour backbone
+// 0.78 s against 24.0 s (0.03: its texture features cost more, its descriptors are short). A
+// DINOv2 ViT-B frame costs ~16x a MobileNetV2 one and its 768-d descriptors ~1.7x the k-means
+// work: ~0.03.
+double local_clustering_share(const std::string& backbone) { return backbone == "mobilenetv2" ? 0.30 : 0.03; }
 
 // Equal cost rather than equal frames: with 160 frames in windows of 100 on 2 ranks, blocks of 80
 // left rank 1 idle for ~1.2 s while rank 0 clustered the longer window; this split gives rank 0
