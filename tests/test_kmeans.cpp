@@ -171,6 +171,48 @@ TEST(GlobalKMeans, OneRankMatchesKMeans) {
   }
 }
 
+TEST(GlobalKMeans, FixedPointSumsAreExactOnEveryPath) {
+  // The split 64-bit sums (and their fallback for large weights) against one 128-bit
+  // multiply-add per entry.
+  std::mt19937 rng(3);
+  for (const double wmax : {1.0, 262144.0, 4294967295.0})
+    for (const double amp : {1.0, 1000.0}) {
+      const std::size_t n = 700, d = 37;
+      const int k = 6;
+      std::vector<float> x(n * d);
+      std::normal_distribution<float> nd(0.f, static_cast<float>(amp));
+      for (auto& v : x) v = nd(rng);
+      std::vector<std::uint32_t> w(n);
+      std::vector<std::int32_t> lab(n);
+      for (std::size_t i = 0; i < n; ++i) {
+        w[i] = static_cast<std::uint32_t>(1 + (rng() % static_cast<std::uint64_t>(wmax)));
+        lab[i] = static_cast<std::int32_t>(rng() % k);
+      }
+      double maxabs = 0, maxw = 0;
+      for (float v : x) maxabs = std::max(maxabs, static_cast<double>(std::fabs(v)));
+      for (auto v : w) maxw = std::max(maxw, static_cast<double>(v));
+      const int e = static_cast<int>(std::ceil(std::log2(maxabs)));
+      const double scale = std::ldexp(1.0, std::clamp(60 - e, 0, 40));
+      std::vector<Int128> got(static_cast<std::size_t>(k) * d, 0), want(got.size(), 0);
+      add_fixed_point_sums(n, d, x.data(), w.data(), lab.data(), k, scale, maxabs, maxw, got.data());
+      for (std::size_t i = 0; i < n; ++i)
+        for (std::size_t j = 0; j < d; ++j) {
+          const double t = static_cast<double>(x[i * d + j]) * scale;
+          want[static_cast<std::size_t>(lab[i]) * d + j] +=
+              static_cast<Int128>(w[i]) * static_cast<Int128>(static_cast<std::int64_t>(t + std::copysign(0.5, t)));
+        }
+      EXPECT_TRUE(got == want) << "max weight " << wmax << ", |x| ~ " << amp;
+      std::vector<Int128> unweighted(got.size(), 0), ref(got.size(), 0);
+      add_fixed_point_sums(n, d, x.data(), nullptr, lab.data(), k, scale, maxabs, 1, unweighted.data());
+      for (std::size_t i = 0; i < n; ++i)
+        for (std::size_t j = 0; j < d; ++j) {
+          const double t = static_cast<double>(x[i * d + j]) * scale;
+          ref[static_cast<std::size_t>(lab[i]) * d + j] += static_cast<std::int64_t>(t + std::copysign(0.5, t));
+        }
+      EXPECT_TRUE(unweighted == ref) << "unweighted, |x| ~ " << amp;
+    }
+}
+
 TEST(MinCostAssignment, MatchesBruteForceOnRandomMatrices) {
   std::mt19937 rng(7);
   std::uniform_real_distribution<double> u(0, 10);

@@ -23,6 +23,12 @@ struct GlobalKMeans {
   std::uint64_t bytes_per_iteration = 0;  ///< sent by this rank per Lloyd iteration
 };
 
+/// sums[l * d + j] += w_i * round(x_ij * scale) over the points i with labels[i] = l (w null: 1),
+/// exactly, in 128-bit integers. max_abs >= every |x_ij|, max_abs * scale < 2^61; max_w >= every
+/// w_i. The same integers whatever the thread count or the order of the points.
+void add_fixed_point_sums(std::size_t n, std::size_t d, const float* x, const std::uint32_t* w, const std::int32_t* labels,
+                          int k, double scale, double max_abs, double max_w, Int128* sums);
+
 /// `x`: this rank's n_local segments (rank order = global order), `w`: their pixel counts (null:
 /// unweighted). Collective: every rank calls it.
 GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const float* x, const std::uint32_t* w,
