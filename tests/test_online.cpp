@@ -2,6 +2,8 @@
 // bounded state; deterministic under a seed; labels consistent across windows.
 #include <gtest/gtest.h>
 
+#include <fstream>
+#include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/videoio.hpp>
 
@@ -69,22 +71,29 @@ TEST(Online, StateIsBoundedAndDoesNotGrowWithTheStream) {
   auto f = frames(t, 4);
   std::vector<cv::Mat> longer;
   for (int r = 0; r < 8; ++r) longer.insert(longer.end(), f.begin(), f.end());  // 32 frames
-  std::vector<std::size_t> state;
-  OnlineParams op;
-  op.reservoir = 60;  // reached within the first windows: the state must stop growing there
-  run_all(longer, online_params(), &state, nullptr, op);
-  std::size_t early = 0, late = 0;
-  for (std::size_t i = 0; i < 9; ++i) early = std::max(early, state[i]);
-  for (std::size_t i = 20; i < state.size(); ++i) late = std::max(late, state[i]);
-  EXPECT_LE(late, early + early / 5) << "state grew from " << early << " to " << late << " bytes";
+  for (const char* update : {"mean", "reservoir"}) {
+    std::vector<std::size_t> state;
+    OnlineParams op;
+    op.update = update;
+    op.reservoir = 60;  // reached within the first windows: the state must stop growing there
+    run_all(longer, online_params(), &state, nullptr, op);
+    std::size_t early = 0, late = 0;
+    for (std::size_t i = 0; i < 9; ++i) early = std::max(early, state[i]);
+    for (std::size_t i = 20; i < state.size(); ++i) late = std::max(late, state[i]);
+    EXPECT_LE(late, early + early / 5) << update << ": state grew from " << early << " to " << late << " bytes";
+  }
 }
 
 TEST(Online, DeterministicUnderSeed) {
   fst::TempDir t;
   auto f = frames(t, 7);
-  auto a = run_all(f, online_params()), b = run_all(f, online_params());
-  ASSERT_EQ(a.size(), b.size());
-  for (std::size_t i = 0; i < a.size(); ++i) EXPECT_EQ(a[i].labels.labels, b[i].labels.labels);
+  for (const char* update : {"mean", "reservoir"}) {
+    OnlineParams op;
+    op.update = update;
+    auto a = run_all(f, online_params(), nullptr, nullptr, op), b = run_all(f, online_params(), nullptr, nullptr, op);
+    ASSERT_EQ(a.size(), b.size());
+    for (std::size_t i = 0; i < a.size(); ++i) EXPECT_EQ(a[i].labels.labels, b[i].labels.labels) << update;
+  }
 }
 
 TEST(Online, RepeatedSceneKeepsItsLabelsAcrossWindows) {
@@ -92,10 +101,14 @@ TEST(Online, RepeatedSceneKeepsItsLabelsAcrossWindows) {
   fst::TempDir t;
   auto f = frames(t, 1);
   std::vector<cv::Mat> same(9, f[0]);
-  auto out = run_all(same, online_params());
-  std::size_t agree = 0;
-  for (std::size_t p = 0; p < out[0].labels.labels.size(); ++p) agree += out[0].labels.labels[p] == out[8].labels.labels[p];
-  EXPECT_GT(static_cast<double>(agree) / out[0].labels.labels.size(), 0.9);
+  for (const char* update : {"mean", "reservoir"}) {
+    OnlineParams op;
+    op.update = update;
+    auto out = run_all(same, online_params(), nullptr, nullptr, op);
+    std::size_t agree = 0;
+    for (std::size_t p = 0; p < out[0].labels.labels.size(); ++p) agree += out[0].labels.labels[p] == out[8].labels.labels[p];
+    EXPECT_GT(static_cast<double>(agree) / out[0].labels.labels.size(), 0.9) << update;
+  }
 }
 
 TEST(Online, TerrainThatAppearsLaterGetsItsOwnClusters) {
@@ -106,29 +119,33 @@ TEST(Online, TerrainThatAppearsLaterGetsItsOwnClusters) {
   std::vector<cv::Mat> stream(f);
   for (const cv::Mat& m : f) stream.push_back(cv::Scalar(255, 255, 255) - m);
   PipelineParams p = online_params();
-  OnlineParams op;
-  op.initial_fraction = 0.5;
-  auto bb = make_backbone(BackboneOptions{});
-  OnlineSegmenter os(p, *bb, op);
-  std::vector<EmittedFrame> out;
-  int after_first_scene = 0;
-  for (std::size_t i = 0; i < stream.size(); ++i) {
-    for (auto& e : os.push(view_of(stream[i], PixelFormat::BGR8))) out.push_back(std::move(e));
-    if (i == 5) after_first_scene = os.clusters();
-  }
-  for (auto& e : os.flush()) out.push_back(std::move(e));
-  ASSERT_EQ(out.size(), 12u);
-  EXPECT_GE(after_first_scene, 4);  // the first window opens half of K = 8
-  ASSERT_LT(after_first_scene, p.k_global);
-  EXPECT_GT(os.clusters(), after_first_scene);
-  EXPECT_LE(os.clusters(), p.k_global);
-  std::size_t new_ids = 0, total = 0;
-  for (std::size_t i = 6; i < 12; ++i)
-    for (auto l : out[i].labels.labels) {
-      new_ids += l >= after_first_scene;
-      ++total;
+  for (const char* update : {"mean", "reservoir"}) {
+    SCOPED_TRACE(update);
+    OnlineParams op;
+    op.update = update;
+    op.initial_fraction = 0.5;
+    auto bb = make_backbone(BackboneOptions{});
+    OnlineSegmenter os(p, *bb, op);
+    std::vector<EmittedFrame> out;
+    int after_first_scene = 0;
+    for (std::size_t i = 0; i < stream.size(); ++i) {
+      for (auto& e : os.push(view_of(stream[i], PixelFormat::BGR8))) out.push_back(std::move(e));
+      if (i == 5) after_first_scene = os.clusters();
     }
-  EXPECT_GT(static_cast<double>(new_ids) / total, 0.5) << "the inverted scene was mostly merged into the old clusters";
+    for (auto& e : os.flush()) out.push_back(std::move(e));
+    ASSERT_EQ(out.size(), 12u);
+    EXPECT_GE(after_first_scene, 4);  // the first window opens half of K = 8
+    ASSERT_LT(after_first_scene, p.k_global);
+    EXPECT_GT(os.clusters(), after_first_scene);
+    EXPECT_LE(os.clusters(), p.k_global);
+    std::size_t new_ids = 0, total = 0;
+    for (std::size_t i = 6; i < 12; ++i)
+      for (auto l : out[i].labels.labels) {
+        new_ids += l >= after_first_scene;
+        ++total;
+      }
+    EXPECT_GT(static_cast<double>(new_ids) / total, 0.5) << "the inverted scene was mostly merged into the old clusters";
+  }
 }
 
 TEST(Online, RejectsBadParameters) {
@@ -139,6 +156,9 @@ TEST(Online, RejectsBadParameters) {
   EXPECT_THROW(OnlineSegmenter(p, *bb, op), Error);
   op = OnlineParams{};
   op.commit_delay = -1;
+  EXPECT_THROW(OnlineSegmenter(p, *bb, op), Error);
+  op = OnlineParams{};
+  op.update = "lloyd";
   EXPECT_THROW(OnlineSegmenter(p, *bb, op), Error);
 
   p.per_frame = true;
@@ -167,6 +187,13 @@ TEST(RunSegment, OnlineModeWritesTheSameOutputsAndAVideo) {
   EXPECT_TRUE(fs::exists(t / "out/run.json"));
   EXPECT_TRUE(fs::exists(t / "out/labels/0006.png"));
   EXPECT_TRUE(fs::exists(t / "out/overlay/0006.jpg"));
+  {
+    std::ifstream in(t / "out/run.json");
+    const nlohmann::json r = nlohmann::json::parse(in);
+    EXPECT_EQ(r.at("mode"), "online");
+    EXPECT_EQ(r.at("online").at("update"), "mean");  // the default, recorded
+    EXPECT_EQ(r.at("online").at("commit_delay"), 1);
+  }
   cv::VideoCapture cap(t / "out/overlay.mp4");
   ASSERT_TRUE(cap.isOpened());
   EXPECT_EQ(static_cast<int>(cap.get(cv::CAP_PROP_FRAME_WIDTH)), 320);  // side by side

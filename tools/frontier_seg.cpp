@@ -97,11 +97,12 @@ void add_pipeline_options(CLI::App* c, SegmentJob& job) {
   c->add_flag("--keep-cache", job.keep_cache, "keep OUTDIR/cache after success");
   c->add_flag("--resume", job.resume, "continue an interrupted run from the windows cached in OUTDIR");
   c->add_flag("--online", job.online, "streaming mode: labels final 1 + --online-delay windows after each frame");
-  c->add_option("--online-reservoir", job.online_params.reservoir, "online: recent merged segments the bank is refitted to")->capture_default_str();
+  c->add_option("--online-reservoir", job.online_params.reservoir, "online, update reservoir: recent merged segments the bank is refitted to")->capture_default_str();
   c->add_option("--online-novelty", job.online_params.novelty, "online: distance factor that starts a new cluster")->capture_default_str();
   c->add_option("--online-initial", job.online_params.initial_fraction, "online: share of K the first window may use")->capture_default_str();
   c->add_option("--online-delay", job.online_params.commit_delay, "online: windows a window's labels wait for (latency 1 + this)")->capture_default_str();
-  c->add_option("--online-refit", job.online_params.refit_iterations, "online: Lloyd iterations over the reservoir per window")->capture_default_str();
+  c->add_option("--online-update", job.online_params.update, "online: how centroids follow the stream: mean (running mean of all they took in) | reservoir (refit to recent segments)")->capture_default_str();
+  c->add_option("--online-refit", job.online_params.refit_iterations, "online, update reservoir: Lloyd iterations over the reservoir per window")->capture_default_str();
   c->add_option("--video", job.video, "also write the overlay as a video (e.g. out.mp4)");
   c->add_flag("--side-by-side", job.side_by_side, "video frames show input | overlay");
   c->add_option("--fps", job.fps, "video frame rate (default: the input video's, else 10)");

@@ -88,13 +88,15 @@ void validate(const PipelineParams& p);
 
 /// How the persistent global model follows the stream (see OnlineSegmenter).
 struct OnlineParams {
-  /// Merged segments kept for refitting the bank: the most recent whole windows up to this many
-  /// segments (~10 windows of 10 frames). Bounds memory and per-window work.
+  /// update "reservoir": merged segments kept for refitting the bank, the most recent whole
+  /// windows up to this many segments (~10 windows of 10 frames). Bounds memory and per-window work.
   int reservoir = 5000;
-  /// Pixel-weighted Lloyd iterations over the reservoir per window, warm-started from the bank.
+  /// update "reservoir": pixel-weighted Lloyd iterations over the reservoir per window,
+  /// warm-started from the bank.
   int refit_iterations = 5;
   /// A merged segment whose squared distance to its nearest centroid exceeds `novelty` times the
-  /// bank's mean squared distance (over the reservoir) seeds new clusters, while fewer than K exist.
+  /// bank's mean squared distance (over the segments it took in: all of them with "mean", the
+  /// reservoir's otherwise) seeds new clusters, while fewer than K exist.
   float novelty = 2.5f;
   /// Share of the K centroids the first window may create; the rest stay free for terrain that
   /// appears later.
@@ -103,6 +105,10 @@ struct OnlineParams {
   /// `commit_delay` windows have been taken in, so terrain that starts at its end is already
   /// clustered. Latency: 1 + commit_delay windows.
   int commit_delay = 1;
+  /// How the bank's centroids follow the stream: "mean" (each centroid the running mean of every
+  /// segment it took in) or "reservoir" (`refit_iterations` Lloyd iterations over the most recent
+  /// `reservoir` segments every window).
+  std::string update = "mean";
 };
 
 }  // namespace frontier_seg

@@ -1,7 +1,9 @@
 #pragma once
 // The online mode's global model: a bank of at most K centroids whose ids, once emitted, keep
-// their meaning, refitted every window to a bounded reservoir of recent merged segments so that it
-// follows terrain that appears later in the stream.
+// their meaning. Each window's merged segments move the centroids: by a running mean of every
+// segment a centroid took in ("mean", the default), or by Lloyd iterations over a bounded reservoir
+// of recent segments ("reservoir"); segments far from every centroid open new ones while fewer
+// than K exist.
 #include <cstddef>
 #include <cstdint>
 #include <deque>
@@ -16,11 +18,12 @@ class OnlineBank {
   /// K: most centroids; d: descriptor dimension.
   OnlineBank(int K, std::size_t d, const OnlineParams& params, std::uint64_t seed);
   /// Takes one window's merged segments (m x d descriptors, their pixel counts) into the bank:
-  /// they join the reservoir (the oldest windows leave it beyond OnlineParams::reservoir
-  /// segments); segments farther from every centroid than the novelty threshold seed new
-  /// centroids while fewer than K exist; then a few pixel-weighted Lloyd iterations over the
-  /// reservoir, warm-started from the bank, move each centroid to the mean of its recent members
-  /// (a centroid without members keeps its place and its id).
+  /// segments farther from every centroid than the novelty threshold seed new centroids while
+  /// fewer than K exist; then, "mean": each segment joins its nearest centroid's running mean;
+  /// "reservoir": they join the reservoir (the oldest windows leave it beyond
+  /// OnlineParams::reservoir segments) and a few pixel-weighted Lloyd iterations over it,
+  /// warm-started from the bank, move each centroid to the mean of its recent members. A centroid
+  /// without members keeps its place and its id.
   void absorb(std::size_t m, const float* x, const std::uint32_t* pixels);
   /// Each of m segments' nearest centroid: its cluster id.
   std::vector<std::int32_t> label(std::size_t m, const float* x) const;
@@ -30,6 +33,7 @@ class OnlineBank {
 
  private:
   void refit();
+  void running_mean(const std::vector<float>& x, const std::vector<float>& w);
   int K_;
   std::size_t d_;
   OnlineParams p_;
@@ -43,7 +47,9 @@ class OnlineBank {
   };
   std::deque<Window> reservoir_;
   std::size_t reservoir_rows_ = 0;
-  double threshold_ = 0;  // squared distance beyond which a segment is novel (learned)
+  double threshold_ = 0;
+  std::vector<double> mass_;  // "mean": each centroid's pixels so far
+  double spread_sum_ = 0, spread_mass_ = 0;  // "mean": pixel-weighted squared distances to the centroid joined  // squared distance beyond which a segment is novel (learned)
 };
 
 }  // namespace frontier_seg

@@ -510,7 +510,7 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   if (!online) run["cluster_sizes"] = seg.cluster_sizes();
   if (online) {
     const OnlineParams& op = job.online_params;
-    run["online"] = {{"reservoir", op.reservoir}, {"refit_iterations", op.refit_iterations}, {"novelty", op.novelty},
+    run["online"] = {{"update", op.update}, {"reservoir", op.reservoir}, {"refit_iterations", op.refit_iterations}, {"novelty", op.novelty},
                      {"initial_fraction", op.initial_fraction}, {"commit_delay", op.commit_delay}, {"window", job.params.window},
                      {"latency_frames", (1 + op.commit_delay) * job.params.window}};
   }

@@ -574,6 +574,8 @@ OnlineSegmenter::OnlineSegmenter(const PipelineParams& params, Backbone& backbon
   if (!(online.initial_fraction > 0 && online.initial_fraction <= 1))
     throw Error(ErrorKind::InvalidArgument, "", "online initial fraction must be in (0, 1]");
   if (online.commit_delay < 0) throw Error(ErrorKind::InvalidArgument, "", "online commit delay must be >= 0 windows");
+  if (online.update != "mean" && online.update != "reservoir")
+    throw Error(ErrorKind::InvalidArgument, "", "online update must be mean or reservoir, got '" + online.update + "'");
   impl_ = std::make_unique<Impl>(params, backbone, online, std::move(cb));
 }
 OnlineSegmenter::~OnlineSegmenter() = default;
