@@ -26,6 +26,18 @@ KMeansResult cluster_rows(const std::vector<float>& x, const std::vector<float>&
   kp.seed = seed;
   return kmeans(w.size(), d, x.data(), kp, w.data());
 }
+
+// Per cluster: the pixel-weighted sum of its members' rows and their pixels.
+void member_sums(std::size_t n, std::size_t d, const float* x, const float* w, const std::int32_t* lab, int k, std::vector<double>& sum,
+                 std::vector<double>& mass) {
+  sum.assign(static_cast<std::size_t>(k) * d, 0.0);
+  mass.assign(static_cast<std::size_t>(k), 0.0);
+  for (std::size_t i = 0; i < n; ++i) {
+    const std::size_t c = static_cast<std::size_t>(lab[i]);
+    mass[c] += w[i];
+    for (std::size_t j = 0; j < d; ++j) sum[c * d + j] += static_cast<double>(w[i]) * x[i * d + j];
+  }
+}
 }  // namespace
 
 void OnlineBank::absorb(std::size_t m, const float* x, const std::uint32_t* pixels) {
@@ -87,11 +99,9 @@ void OnlineBank::running_mean(const std::vector<float>& x, const std::vector<flo
   std::vector<std::int32_t> lab(n);
   std::vector<float> dist(n);
   assign_nearest(n, d_, x.data(), k, centroids_.data(), lab.data(), dist.data());
-  std::vector<double> sum(static_cast<std::size_t>(k) * d_, 0.0), add(static_cast<std::size_t>(k), 0.0);
+  std::vector<double> sum, add;
+  member_sums(n, d_, x.data(), w.data(), lab.data(), k, sum, add);
   for (std::size_t i = 0; i < n; ++i) {
-    const std::size_t c = static_cast<std::size_t>(lab[i]);
-    add[c] += w[i];
-    for (std::size_t j = 0; j < d_; ++j) sum[c * d_ + j] += static_cast<double>(w[i]) * x[i * d_ + j];
     spread_sum_ += static_cast<double>(w[i]) * dist[i];
     spread_mass_ += w[i];
   }
@@ -117,14 +127,10 @@ void OnlineBank::refit() {
   const int k = clusters();
   std::vector<std::int32_t> lab(n);
   std::vector<float> dist(n);
+  std::vector<double> sum, mass;
   for (int it = 0; it < p_.refit_iterations; ++it) {
     assign_nearest(n, d_, x.data(), k, centroids_.data(), lab.data(), dist.data());
-    std::vector<double> sum(static_cast<std::size_t>(k) * d_, 0.0), mass(static_cast<std::size_t>(k), 0.0);
-    for (std::size_t i = 0; i < n; ++i) {
-      const std::size_t c = static_cast<std::size_t>(lab[i]);
-      mass[c] += w[i];
-      for (std::size_t j = 0; j < d_; ++j) sum[c * d_ + j] += static_cast<double>(w[i]) * x[i * d_ + j];
-    }
+    member_sums(n, d_, x.data(), w.data(), lab.data(), k, sum, mass);
     for (std::size_t c = 0; c < static_cast<std::size_t>(k); ++c)
       if (mass[c] > 0)
         for (std::size_t j = 0; j < d_; ++j) centroids_[c * d_ + j] = static_cast<float>(sum[c * d_ + j] / mass[c]);
