@@ -284,7 +284,8 @@ void bench_mpi(const fs::path& tmp, const std::string& cli, const std::string& m
                                       "--window", window};
     };
     // Three rounds, alternating, the fastest of each: this 2-core VM's other tenants moved one
-    // command by up to 15 % between back-to-back runs (17.7 vs 20.5 s), more than the effects here.
+    // command by 15-25 % between runs minutes apart (17.7 vs 20.5 s, 18.7 vs 22.8 s), more than
+    // the effects measured here.
     double one = 1e300, two = 1e300;
     for (int round = 0; round < (quick ? 1 : 3); ++round) {
       const double a = segment_seconds(cli, args((tmp / "mpi1").string()), 1), b = segment_seconds(cli, args((tmp / "mpi2").string()), 2);

@@ -172,8 +172,8 @@ class OutputWriter {
 };
 
 // A rank's share of the input. The per-frame work (decoding, superpixels, features, pooling: two
-// thirds of a MobileNetV2 run, more with DINOv2) is split by frames, equal blocks per rank; a window belongs to the rank that holds its first
-// frame. So a rank's block starts with the last frames of the previous rank's last window
+// thirds of a MobileNetV2 run, more with DINOv2) is split by frames, in blocks of equal cost
+// (temporal/shard); a window belongs to the rank that holds its first frame. So a rank's block starts with the last frames of the previous rank's last window
 // ("foreign": computed first and handed over through the shared cache, so its owner never waits
 // long) and its own last window ends in the next rank's block (read from there). Splitting by
 // windows instead capped 160 frames at the default window of 100 on 2 ranks at 1.6x (100 + 60).
@@ -328,7 +328,7 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   if (rank == 0) fs::remove_all(fs::path(cache_dir) / "frames", ec);
   comm.barrier();  // the cache is ready before any rank writes into it
 
-  // Sharded: blocks of frames of equal cost per rank (balanced_bounds), each rank decoding only its own block.
+  // Sharded: each rank decodes only its own block.
   const Shard shard = shard_of(*src, job, rank, ranks);
 
   Segmenter seg(job.params, *backbone, cache_dir, cb);
