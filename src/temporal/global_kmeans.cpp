@@ -105,8 +105,9 @@ void add_fixed_point_sums(std::size_t n, std::size_t d, const float* x, const st
     if (batch >= 64) {
       std::vector<std::int64_t> hi(kd, 0), lo(kd, 0);
       std::size_t pending = 0;
+      const i128 unit = static_cast<i128>(1) << s;  // a multiply, not a shift: hi may be negative
       auto flush = [&] {
-        for (std::size_t q = 0; q < kd; ++q) a[q] += (static_cast<i128>(hi[q]) << s) + lo[q];
+        for (std::size_t q = 0; q < kd; ++q) a[q] += static_cast<i128>(hi[q]) * unit + lo[q];
         std::fill(hi.begin(), hi.end(), 0);
         std::fill(lo.begin(), lo.end(), 0);
         pending = 0;
