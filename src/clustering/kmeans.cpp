@@ -146,6 +146,10 @@ __attribute__((target_clones("avx512f", "avx2", "default"))) void small_dots(std
   }
 }
 
+}  // namespace
+
+namespace km {
+
 // Squared distances of all n points to m <= 16 centres (the k-means++ candidates). An sgemm here
 // repacked the whole n x d sample for every new centre, which cost more than the products.
 void few_distances(std::size_t n, std::size_t d, const float* x, const float* xn, std::size_t m, const float* c,
@@ -162,14 +166,16 @@ void few_distances(std::size_t n, std::size_t d, const float* x, const float* xn
   }
 }
 
-}  // namespace
-
-namespace km {
-
 // Greedy k-means++ (as scikit-learn): each new centre is the best of 2 + log(k) candidates drawn
 // proportionally to D^2, judged by the potential it leaves.
 void seed_kmeanspp(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k,
-                   std::mt19937_64& rng, float* centroids) {
+                   std::mt19937_64& rng, float* centroids, const DistanceFn* distances) {
+  auto dist_to = [&](std::size_t m, const float* c, const float* cn, float* out) {
+    if (distances)
+      (*distances)(m, c, cn, out);
+    else
+      few_distances(n, d, x, xn, m, c, cn, out);
+  };
   // With weights a point counts w times: drawn with probability w * D^2, potential sum(w * D^2).
   auto wt = [w](std::size_t i) { return w ? static_cast<double>(w[i]) : 1.0; };
   const int trials = 2 + static_cast<int>(std::log(static_cast<double>(k)));
@@ -186,7 +192,7 @@ void seed_kmeanspp(std::size_t n, std::size_t d, const float* x, const float* xn
   if (first >= n) first = n - 1;
   std::copy(x + first * d, x + first * d + d, centroids);
   float cn0 = xn[first];
-  few_distances(n, d, x, xn, 1, centroids, &cn0, closest.data());
+  dist_to(1, centroids, &cn0, closest.data());
   double pot = 0;
   for (std::size_t i = 0; i < n; ++i) pot += wt(i) * closest[i];
   std::vector<double> cum(n);
@@ -207,7 +213,7 @@ void seed_kmeanspp(std::size_t n, std::size_t d, const float* x, const float* xn
       std::copy(x + id * d, x + id * d + d, cand.data() + static_cast<std::size_t>(t) * d);
       cand_n[static_cast<std::size_t>(t)] = xn[id];
     }
-    few_distances(n, d, x, xn, static_cast<std::size_t>(trials), cand.data(), cand_n.data(), cand_dist.data());
+    dist_to(static_cast<std::size_t>(trials), cand.data(), cand_n.data(), cand_dist.data());
     int best = 0;
     double best_pot = std::numeric_limits<double>::infinity();
     for (int t = 0; t < trials; ++t) {

@@ -3,6 +3,7 @@
 // that its seeding and assignments are those of kmeans() bit for bit.
 #include <cstddef>
 #include <cstdint>
+#include <functional>
 #include <random>
 
 namespace frontier_seg::km {
@@ -12,9 +13,16 @@ double uniform01(std::mt19937_64& rng);
 /// global stage must draw the same sample as kmeans() to give its labels.
 inline std::size_t seeding_sample(std::size_t n, std::size_t k) { return n < 4096 || n < 30 * k ? n : (30 * k > 4096 ? 30 * k : 4096); }
 void row_norms(std::size_t n, std::size_t d, const float* x, float* out);
-/// Greedy k-means++ on n points (weights w may be null).
+/// Squared distances dist[i * m + j] of n points to m <= 16 centres (norms xn, cn). A row's
+/// result depends only on that row and the centres.
+void few_distances(std::size_t n, std::size_t d, const float* x, const float* xn, std::size_t m, const float* c, const float* cn,
+                   float* dist);
+/// Computes few_distances() of all n seeding points to m centres (c, their norms cn) into dist.
+using DistanceFn = std::function<void(std::size_t m, const float* c, const float* cn, float* dist)>;
+/// Greedy k-means++ on n points (weights w may be null). `distances`: how the points' distances
+/// to the candidates are computed (null: few_distances here).
 void seed_kmeanspp(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k, std::mt19937_64& rng,
-                   float* centroids);
+                   float* centroids, const DistanceFn* distances = nullptr);
 /// Nearest centre of every point (labels, squared distance mind); returns the (weighted) inertia.
 /// A point's result depends only on it and the centres, not on the other points or the threads.
 double assign(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k, const float* c,

@@ -240,6 +240,17 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
     }
   };
 
+  // k-means++ on the gathered sample: each rank computes the candidates' distances of a contiguous
+  // share of its rows and the shares are OR-ed together, exactly (a row's distances do not depend
+  // on the other rows), so every rank draws the same centres for 1/N of the distance work.
+  const std::size_t share_lo = sample * static_cast<std::size_t>(comm.rank()) / static_cast<std::size_t>(ranks),
+                    share_hi = sample * static_cast<std::size_t>(comm.rank() + 1) / static_cast<std::size_t>(ranks);
+  const km::DistanceFn share = [&](std::size_t m, const float* cc, const float* ccn, float* out) {
+    std::fill(out, out + sample * m, 0.0f);
+    km::few_distances(share_hi - share_lo, d, xs.data() + share_lo * d, xsn.data() + share_lo, m, cc, ccn, out + share_lo * m);
+    static_assert(sizeof(float) == sizeof(std::uint32_t), "OR-ing float bits");
+    comm.bit_or(reinterpret_cast<std::uint32_t*>(out), sample * m);
+  };
   const std::uint64_t sent0 = comm.sent_bytes;
   int iterations_total = 0;
   for (int run = 0; run < std::max(1, p.n_init); ++run) {
@@ -265,7 +276,7 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
     gather_sample(s, idx, xs, ws);
     xsn.resize(sample);
     km::row_norms(sample, d, xs.data(), xsn.data());
-    km::seed_kmeanspp(sample, d, xs.data(), xsn.data(), w ? ws.data() : nullptr, k, rng, c.data());
+    km::seed_kmeanspp(sample, d, xs.data(), xsn.data(), w ? ws.data() : nullptr, k, rng, c.data(), ranks > 1 ? &share : nullptr);
     double inertia = assign();
     int it = 0;
     for (; it < p.max_iter; ++it) {
