@@ -57,7 +57,7 @@ struct PipelineParams {
   int n_init = 3;            ///< k-means restarts (local and global)
   /// Restarts of the global k-means (0 = n_init). The global stage clusters a few thousand merged
   /// descriptors, so extra restarts are cheap and make its result depend less on the seed
-  /// (20 against 10: the largest 3-seed std of the quality benchmark 1.41 -> 1.24, YCOR's <= 0.75).
+  /// (20 against 10: the largest 3-seed std of the quality benchmark 1.41 -> 1.01, YCOR's <= 0.6).
   int global_restarts = 20;
   /// Global k-means weights each merged segment by its pixel count, so the clusters follow the
   /// terrain's area rather than the number of fragments it was cut into.
