@@ -65,10 +65,6 @@ void gather_sample(Shard& s, const std::vector<std::size_t>& idx, std::vector<fl
   std::memcpy(ws.data(), bits.data() + m * s.d, m * 4);
 }
 
-}  // namespace
-
-namespace {
-
 // w * round(x * scale) split as w * hi * 2^s + w * lo (0 <= lo < 2^s) into two 64-bit sums per
 // entry, which AVX-512 multiplies and adds 8 lanes at a time (vpmullq); the 128-bit sums take them
 // before they could overflow. The centroid sums of 5000 segments x 448 into 50 clusters: 2.0 ms
