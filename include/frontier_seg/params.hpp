@@ -101,7 +101,7 @@ struct OnlineParams {
   float novelty = 2.5f;
   /// Share of the K centroids the first window may create; the rest stay free for terrain that
   /// appears later (0.9 against 1.0 with the running mean, 3 seeds: the 7 visible sets 34.27 vs
-  /// 34.16, the concatenated streams camvid-all 35.7 vs 34.9 and ycor-all 32.0 vs 31.1).
+  /// 34.16, the concatenated streams camvid-all 35.7 vs 34.9 and ycor-all 31.4 vs 31.1).
   float initial_fraction = 0.9f;
   /// Windows a window's labels wait for: it is labelled by the bank after the next
   /// `commit_delay` windows have been taken in, so terrain that starts at its end is already
