@@ -74,8 +74,8 @@ bool plausible(std::uint32_t w, std::uint32_t h) {
   return w > 0 && h > 0 && w <= kMaxSide && h <= kMaxSide && std::uint64_t(w) * h <= kMaxPixels;
 }
 
-// Decodes a JPEG or PNG frame after checking the size its header states.
-cv::Mat decode_compressed(const ImageMsg& m, int flags, const std::string& what) {
+// Decodes a JPEG or PNG frame into BGR after checking the size its header states.
+cv::Mat decode_compressed(const ImageMsg& m, const std::string& what) {
   std::uint32_t w = 0, h = 0;
   if (!compressed_dims(m.data, m.size, w, h))
     throw Error(ErrorKind::Input, what, "compressed image (" + m.encoding + ") has no JPEG or PNG header");
@@ -83,7 +83,7 @@ cv::Mat decode_compressed(const ImageMsg& m, int flags, const std::string& what)
     throw Error(ErrorKind::Input, what, "compressed image states an implausible size " + std::to_string(w) + "x" + std::to_string(h));
   cv::Mat img;
   try {
-    img = cv::imdecode(cv::Mat(1, static_cast<int>(m.size), CV_8U, const_cast<std::uint8_t*>(m.data)), flags);
+    img = cv::imdecode(cv::Mat(1, static_cast<int>(m.size), CV_8U, const_cast<std::uint8_t*>(m.data)), cv::IMREAD_COLOR);
   } catch (const cv::Exception&) {
     img.release();
   }
@@ -188,7 +188,7 @@ cv::Mat to_bgr(const ImageMsg& m, const std::string& what) {
     for (char& ch : f) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
     if (f.find("jpeg") == std::string::npos && f.find("jpg") == std::string::npos && f.find("png") == std::string::npos)
       throw Error(ErrorKind::Input, what, "unsupported CompressedImage format '" + m.encoding + "' (expected jpeg or png)");
-    const cv::Mat bgr = decode_compressed(m, cv::IMREAD_COLOR, what);
+    const cv::Mat bgr = decode_compressed(m, what);
     if (bgr.empty()) throw Error(ErrorKind::Input, what, "compressed image (" + m.encoding + ") does not decode");
     return bgr;
   }
