@@ -1,6 +1,7 @@
 // frontier-seg: the command-line tool. Owns stderr (messages, progress bar) and maps
 // frontier_seg::Error kinds to exit codes.
 #include <CLI/CLI.hpp>
+#include <malloc.h>
 #include <unistd.h>
 
 #include <atomic>
@@ -201,17 +202,25 @@ int info_command(const std::string& path, bool as_json) {
 
 int run_main(int argc, char** argv);
 
+// libgomp's default spin-waiting makes every OpenMP barrier burn a core; on a robot computer
+// shared with other processes that turned a 2 s ViT forward into 26 s here, and even on an idle
+// machine passive waiting measured 10 % faster. libgomp reads the policy when it loads, before
+// main; the executable's .preinit_array runs before any shared library's initialiser, so the
+// default is set there (unless the user chose one). Re-executing the tool with it set, as
+// before, cost every command 0.18 s (a second load of OpenCV's ~260 libraries).
+extern "C" void fs_default_wait_policy(int, char**, char**) { ::setenv("OMP_WAIT_POLICY", "PASSIVE", 0); }
+__attribute__((section(".preinit_array"), used)) void (*const fs_preinit)(int, char**, char**) = fs_default_wait_policy;
+
 // Under mpirun/srun every rank runs this; a rank that fails ends the whole job (MPI_Abort) so
 // that no rank waits forever in a collective for it.
 int main(int argc, char** argv) {
-  if (std::getenv("OMP_WAIT_POLICY") == nullptr) {
-    // libgomp's default spin-waiting makes every OpenMP barrier burn a core; on a robot computer
-    // shared with other processes that turned a 2 s ViT forward into 26 s here, and even on an idle
-    // machine passive waiting measured 10 % faster. The policy is read when libgomp loads, so set it
-    // and start again once (unless the user chose one).
-    ::setenv("OMP_WAIT_POLICY", "PASSIVE", 1);
-    ::execv("/proc/self/exe", argv);  // returns only on failure: carry on with the default policy
-  }
+  // Frames allocate and free buffers of several MB (feature maps, pooling and k-means scratch);
+  // glibc serves them by mmap and returns them on free, so every frame faulted its pages in
+  // again. Kept on the heap instead (160 CamVid frames, MobileNetV2, 1 thread, the same limits
+  // set through GLIBC_TUNABLES, side by side): system time 1.7 -> 0.8 s; on 2 ranks, where both
+  // page-fault at once, 3.4 -> 1.6 s and wall 13.8 -> 11.7 s; peak RSS +19 MiB (287 -> 306).
+  ::mallopt(M_MMAP_THRESHOLD, 32 << 20);
+  ::mallopt(M_TRIM_THRESHOLD, 1 << 30);
   comm_init(&argc, &argv);
   const int rc = run_main(argc, argv);
   if (rc != 0 && world().size() > 1) comm_abort(rc);

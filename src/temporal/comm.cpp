@@ -1,4 +1,5 @@
 // MPI behind Comm (built when CMake finds MPI: FS_HAVE_MPI).
+#include <climits>
 #include <cstdlib>
 #include <cstring>
 
@@ -45,9 +46,29 @@ class MpiComm : public Comm {
     in_pieces(n, 16, [&](std::size_t o, int c) { MPI_Allreduce(MPI_IN_PLACE, v + o, c, i128_, sum_op_, MPI_COMM_WORLD); });
     sent_bytes += n * 16;
   }
-  void bit_or(std::uint32_t* v, std::size_t n) override {
-    in_pieces(n, 4, [&](std::size_t o, int c) { MPI_Allreduce(MPI_IN_PLACE, v + o, c, MPI_UINT32_T, MPI_BOR, MPI_COMM_WORLD); });
-    sent_bytes += n * 4;
+  // Only the owner's bytes travel: the sample gather as an allreduce (bitwise OR of rows zeroed
+  // elsewhere) moved and reduced all of them, 7.3 MB per restart; with 20 restarts on 6400
+  // segments that made 2 ranks slower than one (1.59 vs 1.12 s for the global stage).
+  void allgather_in_place(void* buf, const std::vector<std::size_t>& bytes) override {
+    std::size_t total = 0;
+    for (std::size_t b : bytes) total += b;
+    sent_bytes += bytes[static_cast<std::size_t>(rank_)];
+    if (total <= static_cast<std::size_t>(INT_MAX)) {
+      std::vector<int> counts(bytes.size()), offs(bytes.size(), 0);
+      for (std::size_t r = 0; r < bytes.size(); ++r) {
+        counts[r] = static_cast<int>(bytes[r]);
+        if (r) offs[r] = offs[r - 1] + counts[r - 1];
+      }
+      MPI_Allgatherv(MPI_IN_PLACE, 0, MPI_BYTE, buf, counts.data(), offs.data(), MPI_BYTE, MPI_COMM_WORLD);
+      return;
+    }
+    std::size_t off = 0;  // past MPI's int counts: each rank's part by broadcast, in pieces
+    for (std::size_t r = 0; r < bytes.size(); ++r) {
+      in_pieces(bytes[r], 1, [&](std::size_t o, int c) {
+        MPI_Bcast(static_cast<char*>(buf) + off + o, c, MPI_BYTE, static_cast<int>(r), MPI_COMM_WORLD);
+      });
+      off += bytes[r];
+    }
   }
   void max(double* v, std::size_t n) override {
     MPI_Allreduce(MPI_IN_PLACE, v, static_cast<int>(n), MPI_DOUBLE, MPI_MAX, MPI_COMM_WORLD);

@@ -18,8 +18,9 @@ class Comm {
   virtual int size() const { return 1; }
   /// Exact element-wise sums over ranks (integers: the order of addition cannot matter).
   virtual void sum(Int128* v, std::size_t n) { (void)v, (void)n; }
-  /// Element-wise bitwise OR over ranks: gathers rows that exactly one rank filled in.
-  virtual void bit_or(std::uint32_t* v, std::size_t n) { (void)v, (void)n; }
+  /// In place: rank r's `bytes[r]` bytes, at offset bytes[0] + ... + bytes[r-1] of `buf`, are
+  /// filled in by rank r; afterwards every rank holds all of them.
+  virtual void allgather_in_place(void* buf, const std::vector<std::size_t>& bytes) { (void)buf, (void)bytes; }
   virtual void max(double* v, std::size_t n) { (void)v, (void)n; }
   /// Every rank's string, in rank order.
   virtual std::vector<std::string> allgather(const std::string& s) { return {s}; }

@@ -47,22 +47,37 @@ struct Shard {
 };
 
 // The rows kmeans() seeds on (a partial Fisher-Yates sample of the global indices, or all),
-// gathered onto every rank by OR-ing the bit patterns only their owners filled in.
+// gathered onto every rank: each owner packs its rows (and weights) in sample order, the packs
+// are gathered in rank order and every rank puts each row back in its sample position.
 void gather_sample(Shard& s, const std::vector<std::size_t>& idx, std::vector<float>& xs, std::vector<float>& ws) {
-  const std::size_t m = idx.size();
-  std::vector<std::uint32_t> bits(m * s.d + m, 0);
-  for (std::size_t i = 0; i < m; ++i) {
-    if (idx[i] < s.offset || idx[i] >= s.offset + s.n_local) continue;
-    const std::size_t li = idx[i] - s.offset;
-    std::memcpy(bits.data() + i * s.d, s.x + li * s.d, s.d * 4);
-    const float wi = s.w ? static_cast<float>(s.w[li]) : 1.0f;
-    std::memcpy(bits.data() + m * s.d + i, &wi, 4);
+  const std::size_t m = idx.size(), row = s.d + 1, ranks = s.counts.size();
+  std::vector<std::vector<std::size_t>> pos(ranks);  // sample positions held by each rank
+  std::vector<std::size_t> start(ranks + 1, 0);
+  for (std::size_t r = 0; r < ranks; ++r) start[r + 1] = start[r] + s.counts[r];
+  for (std::size_t i = 0; i < m; ++i)
+    pos[static_cast<std::size_t>(std::upper_bound(start.begin() + 1, start.end(), idx[i]) - start.begin() - 1)].push_back(i);
+  std::vector<std::size_t> bytes(ranks), first(ranks + 1, 0);
+  for (std::size_t r = 0; r < ranks; ++r) {
+    bytes[r] = pos[r].size() * row * 4;
+    first[r + 1] = first[r] + pos[r].size();
   }
-  s.comm.bit_or(bits.data(), bits.size());
+  std::vector<float> packed(m * row);
+  const std::size_t me = static_cast<std::size_t>(s.comm.rank());
+  for (std::size_t t = 0; t < pos[me].size(); ++t) {
+    const std::size_t li = idx[pos[me][t]] - s.offset;
+    float* dst = packed.data() + (first[me] + t) * row;
+    std::copy(s.x + li * s.d, s.x + (li + 1) * s.d, dst);
+    dst[s.d] = s.w ? static_cast<float>(s.w[li]) : 1.0f;
+  }
+  s.comm.allgather_in_place(packed.data(), bytes);
   xs.resize(m * s.d);
   ws.resize(m);
-  std::memcpy(xs.data(), bits.data(), m * s.d * 4);
-  std::memcpy(ws.data(), bits.data() + m * s.d, m * 4);
+  for (std::size_t r = 0; r < ranks; ++r)
+    for (std::size_t t = 0; t < pos[r].size(); ++t) {
+      const float* src = packed.data() + (first[r] + t) * row;
+      std::copy(src, src + s.d, xs.data() + pos[r][t] * s.d);
+      ws[pos[r][t]] = src[s.d];
+    }
 }
 
 // w * round(x * scale) split as w * hi * 2^s + w * lo (0 <= lo < 2^s) into two 64-bit sums per
@@ -237,15 +252,15 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
   };
 
   // k-means++ on the gathered sample: each rank computes the candidates' distances of a contiguous
-  // share of its rows and the shares are OR-ed together, exactly (a row's distances do not depend
+  // share of its rows and the shares are gathered, exactly (a row's distances do not depend
   // on the other rows), so every rank draws the same centres for 1/N of the distance work.
-  const std::size_t share_lo = sample * static_cast<std::size_t>(comm.rank()) / static_cast<std::size_t>(ranks),
-                    share_hi = sample * static_cast<std::size_t>(comm.rank() + 1) / static_cast<std::size_t>(ranks);
+  auto share_lo = [&](int r) { return sample * static_cast<std::size_t>(r) / static_cast<std::size_t>(ranks); };
+  const std::size_t lo = share_lo(comm.rank()), hi = share_lo(comm.rank() + 1);
   const km::DistanceFn share = [&](std::size_t m, const float* cc, const float* ccn, float* out) {
-    std::fill(out, out + sample * m, 0.0f);
-    km::few_distances(share_hi - share_lo, d, xs.data() + share_lo * d, xsn.data() + share_lo, m, cc, ccn, out + share_lo * m);
-    static_assert(sizeof(float) == sizeof(std::uint32_t), "OR-ing float bits");
-    comm.bit_or(reinterpret_cast<std::uint32_t*>(out), sample * m);
+    km::few_distances(hi - lo, d, xs.data() + lo * d, xsn.data() + lo, m, cc, ccn, out + lo * m);
+    std::vector<std::size_t> bytes(static_cast<std::size_t>(ranks));
+    for (int r = 0; r < ranks; ++r) bytes[static_cast<std::size_t>(r)] = (share_lo(r + 1) - share_lo(r)) * m * sizeof(float);
+    comm.allgather_in_place(out, bytes);
   };
   const std::uint64_t sent0 = comm.sent_bytes;
   int iterations_total = 0;
