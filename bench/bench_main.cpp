@@ -283,11 +283,11 @@ void bench_mpi(const fs::path& tmp, const std::string& cli, const std::string& m
       return std::vector<std::string>{"segment", list, "-o", out, "--backbone", "mobilenetv2", "--weights", mnv2, "--threads", "1", "-q",
                                       "--window", window};
     };
-    // Three rounds, alternating, the fastest of each: this 2-core VM's other tenants moved one
+    // Five rounds, alternating, the fastest of each: this 2-core VM's other tenants moved one
     // command by 15-25 % between runs minutes apart (17.7 vs 20.5 s, 18.7 vs 22.8 s), more than
     // the effects measured here.
     double one = 1e300, two = 1e300;
-    for (int round = 0; round < (quick ? 1 : 3); ++round) {
+    for (int round = 0; round < (quick ? 1 : 5); ++round) {
       const double a = segment_seconds(cli, args((tmp / "mpi1").string()), 1), b = segment_seconds(cli, args((tmp / "mpi2").string()), 2);
       one = a < 0 || one < 0 ? -1 : std::min(one, a);
       two = b < 0 || two < 0 ? -1 : std::min(two, b);
@@ -300,7 +300,7 @@ void bench_mpi(const fs::path& tmp, const std::string& cli, const std::string& m
       if (jb.is_object() && jb.contains("mpi"))
         for (const auto& r : jb["mpi"]["per_rank"]) rss2 = std::max(rss2, r.value("peak_rss_mib", -1.0));
     }
-    row(std::string("segment 160 CamVid, mobilenetv2, 1 thread, --window ") + window + (quick ? "" : ", best of 3"), fmt("1 process %.1f s", one) + fmt(", 2 ranks %.1f s", two),
+    row(std::string("segment 160 CamVid, mobilenetv2, 1 thread, --window ") + window + (quick ? "" : ", best of 5"), fmt("1 process %.1f s", one) + fmt(", 2 ranks %.1f s", two),
         fmt("%.2fx throughput (target >= 1.7x)", one / two));
     row("  peak RSS: 1 process vs largest rank of 2", fmt("%.0f MiB", rss1) + fmt(" vs %.0f MiB", rss2), "");
     g_out[std::string("mpi_window_") + window] = {{"one_process_s", one}, {"two_ranks_s", two}, {"speedup", one / two},
