@@ -4,7 +4,6 @@
 #include <cmath>
 #include <limits>
 #include <random>
-#include <cstring>
 #include <unordered_map>
 
 #include <omp.h>
