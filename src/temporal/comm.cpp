@@ -1,4 +1,5 @@
 // MPI behind Comm (built when CMake finds MPI: FS_HAVE_MPI).
+#include <algorithm>
 #include <climits>
 #include <cstdlib>
 #include <cstring>
@@ -75,15 +76,17 @@ class MpiComm : public Comm {
     sent_bytes += n * 8;
   }
   std::vector<std::string> allgather(const std::string& s) override {
-    int len = static_cast<int>(s.size());
-    std::vector<int> lens(static_cast<std::size_t>(size_)), offs(static_cast<std::size_t>(size_), 0);
-    MPI_Allgather(&len, 1, MPI_INT, lens.data(), 1, MPI_INT, MPI_COMM_WORLD);
-    for (int r = 1; r < size_; ++r) offs[r] = offs[r - 1] + lens[r - 1];
-    std::string all(static_cast<std::size_t>(offs.back() + lens.back()), '\0');
-    MPI_Allgatherv(s.data(), len, MPI_CHAR, all.data(), lens.data(), offs.data(), MPI_CHAR, MPI_COMM_WORLD);
-    sent_bytes += s.size();
+    unsigned long long len = s.size();
+    std::vector<unsigned long long> lens(static_cast<std::size_t>(size_));
+    MPI_Allgather(&len, 1, MPI_UNSIGNED_LONG_LONG, lens.data(), 1, MPI_UNSIGNED_LONG_LONG, MPI_COMM_WORLD);
+    const std::vector<std::size_t> bytes(lens.begin(), lens.end());
+    std::vector<std::size_t> offs(bytes.size() + 1, 0);
+    for (std::size_t r = 0; r < bytes.size(); ++r) offs[r + 1] = offs[r] + bytes[r];
+    std::string all(offs.back(), '\0');
+    std::copy(s.begin(), s.end(), all.begin() + static_cast<std::ptrdiff_t>(offs[static_cast<std::size_t>(rank_)]));
+    allgather_in_place(all.data(), bytes);
     std::vector<std::string> out;
-    for (int r = 0; r < size_; ++r) out.push_back(all.substr(static_cast<std::size_t>(offs[r]), static_cast<std::size_t>(lens[r])));
+    for (std::size_t r = 0; r < bytes.size(); ++r) out.push_back(all.substr(offs[r], bytes[r]));
     return out;
   }
   void bcast(void* p, std::size_t bytes, int root) override {

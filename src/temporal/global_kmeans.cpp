@@ -51,10 +51,7 @@ struct Shard {
 void gather_sample(Shard& s, const std::vector<std::size_t>& idx, std::vector<float>& xs, std::vector<float>& ws) {
   const std::size_t m = idx.size(), row = s.d + 1, ranks = s.counts.size();
   std::vector<std::vector<std::size_t>> pos(ranks);  // sample positions held by each rank
-  std::vector<std::size_t> start(ranks + 1, 0);
-  for (std::size_t r = 0; r < ranks; ++r) start[r + 1] = start[r] + s.counts[r];
-  for (std::size_t i = 0; i < m; ++i)
-    pos[static_cast<std::size_t>(std::upper_bound(start.begin() + 1, start.end(), idx[i]) - start.begin() - 1)].push_back(i);
+  for (std::size_t i = 0; i < m; ++i) pos[static_cast<std::size_t>(s.owner(idx[i]))].push_back(i);
   std::vector<std::size_t> bytes(ranks), first(ranks + 1, 0);
   for (std::size_t r = 0; r < ranks; ++r) {
     bytes[r] = pos[r].size() * row * 4;
@@ -255,11 +252,12 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
   // on the other rows), so every rank draws the same centres for 1/N of the distance work.
   auto share_lo = [&](int r) { return sample * static_cast<std::size_t>(r) / static_cast<std::size_t>(ranks); };
   const std::size_t lo = share_lo(comm.rank()), hi = share_lo(comm.rank() + 1);
+  std::vector<std::size_t> share_rows(static_cast<std::size_t>(ranks)), share_bytes(share_rows.size());
+  for (int r = 0; r < ranks; ++r) share_rows[static_cast<std::size_t>(r)] = share_lo(r + 1) - share_lo(r);
   const km::DistanceFn share = [&](std::size_t m, const float* cc, const float* ccn, float* out) {
     km::few_distances(hi - lo, d, xs.data() + lo * d, xsn.data() + lo, m, cc, ccn, out + lo * m);
-    std::vector<std::size_t> bytes(static_cast<std::size_t>(ranks));
-    for (int r = 0; r < ranks; ++r) bytes[static_cast<std::size_t>(r)] = (share_lo(r + 1) - share_lo(r)) * m * sizeof(float);
-    comm.allgather_in_place(out, bytes);
+    for (std::size_t r = 0; r < share_rows.size(); ++r) share_bytes[r] = share_rows[r] * m * sizeof(float);
+    comm.allgather_in_place(out, share_bytes);
   };
   const std::uint64_t sent0 = comm.sent_bytes;
   int iterations_total = 0;
