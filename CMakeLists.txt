@@ -107,6 +107,7 @@ add_library(frontier_seg
   src/temporal/comm.cpp
   src/temporal/global_kmeans.cpp
   src/temporal/shard.cpp
+  src/temporal/steal.cpp
   src/metrics/metrics.cpp
   src/metrics/ground_truth.cpp
   src/metrics/eval_job.cpp

@@ -135,6 +135,11 @@ class FileListSource : public FrameSource {
     return true;
   }
   std::size_t size_hint() const override { return paths_.size(); }
+  bool seek(std::size_t i) override {
+    if (i > paths_.size()) return false;
+    pos_ = i;
+    return true;
+  }
 
  private:
   std::vector<std::string> paths_, names_;

@@ -33,6 +33,9 @@ class FrameSource {
   virtual double fps() const { return 0; }
   /// Number of frames if known up front, else 0.
   virtual std::size_t size_hint() const = 0;
+  /// Moves to frame i at no decoding cost (the next next() returns it) where the source allows
+  /// (folders and lists); false, and nothing moved, elsewhere.
+  virtual bool seek(std::size_t) { return false; }
   /// Opens a folder, list file (.txt/.lst/.list), single image, video, or bag (ROS 1 .bag,
   /// .mcap, .db3, rosbag2 folder; `topic` picks the image topic). Throws Error(Input).
   static std::unique_ptr<FrameSource> open(const std::string& input, int stride = 1, const std::string& topic = "");

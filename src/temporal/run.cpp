@@ -8,6 +8,7 @@
 #include <thread>
 #include <cstdint>
 #include <cstdio>
+#include <functional>
 #include <map>
 #include <opencv2/videoio.hpp>
 #include <filesystem>
@@ -29,6 +30,7 @@
 #include "io/run_json.hpp"
 #include "temporal/comm.hpp"
 #include "temporal/shard.hpp"
+#include "temporal/steal.hpp"
 #include "viz/palette.hpp"
 
 namespace fs = std::filesystem;
@@ -178,14 +180,15 @@ class OutputWriter {
 // long) and its own last window ends in the next rank's block (read from there). Splitting by
 // windows instead capped 160 frames at the default window of 100 on 2 ranks at 1.6x (100 + 60).
 // The last rank reads to the end (a video's frame count is only an estimate).
+std::size_t shard_window(const SegmentJob& job) { return job.params.per_frame ? 1 : static_cast<std::size_t>(job.params.window); }
+double shard_share(const SegmentJob& job) { return job.params.per_frame ? 0.0 : local_clustering_share(job.backbone.name); }
 Shard shard_of(const FrameSource& src, const SegmentJob& job, int rank, int ranks) {
   if (ranks == 1) return Shard{};
   const std::size_t total = src.size_hint();
   if (total == 0)
     throw Error(ErrorKind::InvalidArgument, job.input,
                 "the input's length is not known up front (a camera or a stream), so it cannot be split over ranks; run one rank");
-  const std::size_t w = job.params.per_frame ? 1 : static_cast<std::size_t>(job.params.window);
-  return make_shard(total, w, rank, ranks, job.params.per_frame ? 0.0 : local_clustering_share(job.backbone.name));
+  return make_shard(total, shard_window(job), rank, ranks, shard_share(job));
 }
 
 // The shared cache's hand-over of frames computed for another rank's window: FRAME.bin (the
@@ -222,22 +225,25 @@ std::string per_rank(const std::string& path, int rank, int ranks) {
   return (p.parent_path() / (p.stem().string() + ".rank" + std::to_string(rank) + p.extension().string())).string();
 }
 
-// Adds the frames [max(end of the block, next), end_frame) of this rank's last window from the
-// ranks that computed them, waiting for each; stops early where a producer's block ended. Returns
-// the seconds spent waiting.
-double take_handover(Segmenter& seg, const Shard& shard, const std::string& cache_dir, std::size_t first,
-                     std::vector<FrameRef>& refs, const Callbacks& cb) {
+// Adds frames [first + refs.size(), to) of this rank's windows from the files the ranks that
+// computed them hand over, waiting for each. `end_marker(i)` names the file written when frame i's
+// producer has made all its frames (a block can hold fewer frames than the size hint said), or is
+// empty for a claimed frame, which will come. Stops early where a producer ended; returns the
+// seconds spent waiting.
+double take_handover(Segmenter& seg, const std::string& cache_dir, std::size_t first, std::size_t to,
+                     const std::function<std::string(std::size_t)>& end_marker, std::vector<FrameRef>& refs,
+                     std::size_t hint, const Callbacks& cb) {
   double waited = 0;
   std::error_code ec;
-  for (std::size_t i = std::max(shard.end, first + refs.size()); i < shard.end_frame; ++i) {
+  for (std::size_t i = first + refs.size(); i < to; ++i) {
     const std::string leaf = std::to_string(i);
     const std::string bin = handover_path(cache_dir, leaf + ".bin");
-    const std::string end = handover_path(cache_dir, "end." + std::to_string(shard.producer(i)));
+    const std::string end = end_marker(i);
     const auto t0 = Clock::now();
     bool have = false;
     for (;;) {
       if ((have = fs::exists(bin, ec))) break;
-      if (fs::exists(end, ec)) {  // written after the producer's last frame
+      if (!end.empty() && fs::exists(end, ec)) {  // written after the producer's last frame
         have = fs::exists(bin, ec);
         break;
       }
@@ -251,9 +257,19 @@ double take_handover(Segmenter& seg, const Shard& shard, const std::string& cach
     r.index = first + refs.size();
     seg.add_computed_frame(read_file(bin), bin);
     refs.push_back(r);
-    if (cb.progress) cb.progress("frames", refs.size(), shard.end_frame - first);
+    if (cb.progress) cb.progress("frames", refs.size(), hint);
   }
   return waited;
+}
+
+// Test hook: FRONTIER_SEG_TEST_SLOW_RANK=R:MS makes rank R spend MS more milliseconds on every
+// frame it computes, so the tests can make either neighbour the slow one and check that the frames
+// it loses to the other still give the labels of one process.
+double test_delay_s(int rank) {
+  const char* v = std::getenv("FRONTIER_SEG_TEST_SLOW_RANK");
+  int r = -1, ms = 0;
+  if (!v || std::sscanf(v, "%d:%d", &r, &ms) != 2 || r != rank || ms <= 0) return 0;
+  return ms / 1000.0;
 }
 
 }  // namespace
@@ -333,13 +349,81 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
 
   Segmenter seg(job.params, *backbone, cache_dir, cb);
   std::size_t handed_over = 0, received = 0;  // frames computed here for another rank's window, and the reverse
+  std::size_t taken = 0, given = 0;            // frames taken from a neighbour's run, and lost to one
   double decode_s = 0;
   cv::Mat bgr;
   FrameRef ref;
+  // This rank's run of frames is [shard.begin, run_end); its windows' frames [first_frame, own_end).
+  const std::size_t n_input = src->size_hint();
+  const std::size_t run_end = std::min(shard.end, n_input), own_end = std::min(shard.end_frame, n_input);
+  const std::size_t window = shard_window(job);
+  const double share = shard_share(job);
+  // Local k-means still to run, in frames, once the run has reached frame x.
+  auto kmeans_left = [&](std::size_t x) {
+    const std::size_t from = std::max(shard.first_frame, x / window * window);
+    return own_end > from ? share * static_cast<double>(own_end - from) : 0.0;
+  };
+  // Frames move between neighbours' runs (temporal/steal) where a frame can be read by its index
+  // and every rank numbers the frames alike (a skipped bad frame shifts the numbering).
+  bool stealing = false;
+  const StealBoard board(cache_dir + "/frames");
+  const double delay_s = test_delay_s(rank);
+  double busy_s = 0;  // computing this rank's frames (not its windows' k-means)
+  std::size_t computed = 0;
+  auto frame_done = [&](Clock::time_point t0, double excluded) {
+    if (delay_s > 0) std::this_thread::sleep_for(std::chrono::duration<double>(delay_s));
+    busy_s += std::chrono::duration<double>(Clock::now() - t0).count() - excluded;
+    ++computed;
+  };
+  auto spf = [&] { return computed ? busy_s / static_cast<double>(computed) : 0.0; };
+  auto publish = [&](std::size_t next) {
+    if (stealing) board.publish(rank, {wall_seconds(), next, spf(), kmeans_left(next)});
+  };
+  auto hand_over = [&](std::size_t index, const FrameRef& r, const std::string& bytes) {
+    const std::string leaf = std::to_string(index);
+    write_text_atomic(handover_path(cache_dir, leaf + ".json"), ref_to_json(r).dump());
+    write_file_atomic(handover_path(cache_dir, leaf + ".bin"), bytes.data(), bytes.size());
+  };
+  // Takes frames stop - 1, stop - 2, ... of `victim`'s run (down to `lo`) while that ends the job
+  // sooner; `own_left` is this rank's own work left, in frames. `stop` follows the frames taken.
+  // With `wait`, a victim that has not published its pace yet (its first frame can take longer than
+  // this rank's whole run) is waited for: every rank publishes when its run ends.
+  auto steal_from = [&](int victim, std::size_t& stop, std::size_t lo, double own_left, bool wait) {
+    std::unique_ptr<FrameSource> from;  // opened at the first frame taken
+    Pace p;
+    for (;;) {
+      if (stop <= lo) return;
+      if (board.read(victim, p)) break;
+      if (!wait) return;
+      if (cb.should_abort && cb.should_abort()) throw Error(ErrorKind::Interrupted, "", "interrupted");
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    }
+    while (stop > lo && board.read(victim, p) && worth_stealing(p, stop, wall_seconds(), own_left, spf()) && board.claim(stop - 1)) {
+      --stop;
+      if (!from) from = FrameSource::open(job.input, job.stride, job.topic);
+      const auto t0 = Clock::now();
+      FrameRef r;
+      if (!from->seek(stop) || !from->next(bgr, r))
+        throw Error(ErrorKind::Input, job.input, "frame " + std::to_string(stop) + " is missing (the input changed while it was read?)");
+      hand_over(stop, r, seg.compute_frame(view_of(bgr, PixelFormat::BGR8), stop, r.input, r.name));
+      frame_done(t0, 0);
+      ++taken;
+      if (victim < rank) publish(shard.first_frame);  // where this rank's own run will start
+    }
+  };
+  // Where the neighbours' runs end, after the frames taken from them so far, and begin.
+  std::size_t prev_stop = shard.begin, prev_lo = 0, next_stop = 0, next_lo = 0;
   if (ranks > 1) {
     seg.distribute(comm, shard.first_window, shard.first_frame);
+    stealing = src->seek(shard.begin) && !job.skip_bad;
+    if (rank > 0) prev_lo = shard_of(*src, job, rank - 1, ranks).first_frame;
+    if (rank + 1 < ranks) {
+      const Shard next = shard_of(*src, job, rank + 1, ranks);
+      next_stop = std::min(next.end, n_input);
+      next_lo = next.first_frame;
+    }
     FrameRef r;
-    for (std::size_t i = 0; i < shard.begin && src->skip(r); ++i) {
+    for (std::size_t i = 0; !stealing && i < shard.begin && src->skip(r); ++i) {
     }
     // The frames of the previous rank's last window first: its owner waits for them.
     ensure_writable_dir(cache_dir + "/frames");
@@ -349,13 +433,16 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
       if (!prefetch.next(bgr, ref, sum.skipped, cb)) break;
       decode_s += std::chrono::duration<double>(Clock::now() - t0).count();
       const std::size_t index = shard.begin + handed_over++;
-      const std::string bytes = seg.compute_frame(view_of(bgr, PixelFormat::BGR8), index, ref.input, ref.name);
-      const std::string leaf = std::to_string(index);
-      write_text_atomic(handover_path(cache_dir, leaf + ".json"), ref_to_json(ref).dump());
-      write_file_atomic(handover_path(cache_dir, leaf + ".bin"), bytes.data(), bytes.size());
+      hand_over(index, ref, seg.compute_frame(view_of(bgr, PixelFormat::BGR8), index, ref.input, ref.name));
+      frame_done(t0, 0);
+      publish(index + 1);
     }
     write_text_atomic(handover_path(cache_dir, "end." + std::to_string(rank)), std::to_string(handed_over));
     if (!sum.skipped.empty()) write_text_atomic(skipped_path, nlohmann::json(sum.skipped).dump() + "\n");
+    // Then, while the previous rank is slower, the far end of its run.
+    if (stealing && rank > 0)
+      steal_from(rank - 1, prev_stop, prev_lo, static_cast<double>(run_end - std::min(run_end, shard.first_frame)) + kmeans_left(shard.first_frame),
+                 false);
   }
   double wait_s = 0;  // waiting for frames of the next block
   std::vector<FrameRef> refs;
@@ -416,12 +503,16 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
       if (sum.skipped.size() != nskipped && !job.online) write_text_atomic(skipped_path, nlohmann::json(sum.skipped).dump() + "\n");
       decode_s += std::chrono::duration<double>(Clock::now() - t0).count();
       ref.index = first + refs.size();
+      if (stealing && !board.claim(ref.index)) return false;  // a neighbour took the rest of the run
       refs.push_back(ref);
       if (online) {
         pending[ref.index] = {out.needs_images() ? bgr.clone() : cv::Mat(), t0};
         emit(online->push(view_of(bgr, PixelFormat::BGR8)));
       } else {
+        const double clustering_s = seg.times().local_clustering;
         seg.add_frame(view_of(bgr, PixelFormat::BGR8), ref.input, ref.name);
+        frame_done(t0, seg.times().local_clustering - clustering_s);
+        publish(ref.index + 1);
       }
       if (cb.progress) cb.progress("frames", refs.size(), hint);
       return true;
@@ -431,11 +522,23 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
       while (take(prefetch)) {
       }
     }
+    if (stealing) {
+      // While a neighbour is slower, the far end of its run; then the frames of this rank's run
+      // that a neighbour took (claimed, so they will come).
+      publish(run_end);  // this rank's run is over
+      if (rank > 0) steal_from(rank - 1, prev_stop, prev_lo, kmeans_left(run_end), true);
+      if (rank + 1 < ranks) steal_from(rank + 1, next_stop, next_lo, kmeans_left(run_end), true);
+      if (first + refs.size() < run_end) {
+        given = run_end - first - refs.size();
+        wait_s += take_handover(seg, cache_dir, first, run_end, [](std::size_t) { return std::string(); }, refs, hint, cb);
+      }
+    }
     // The rest of this rank's last window lies in the next block(s).
     if (shard.end_frame != SIZE_MAX && first + refs.size() < shard.end_frame) {
       if (sum.skipped.size() == skipped_before) {
         const std::size_t before = refs.size();
-        wait_s = take_handover(seg, shard, cache_dir, first, refs, cb);
+        auto producer_end = [&](std::size_t i) { return handover_path(cache_dir, "end." + std::to_string(shard.producer(i))); };
+        wait_s += take_handover(seg, cache_dir, first, shard.end_frame, producer_end, refs, hint, cb);
         received = refs.size() - before;
       } else {
         // Frames skipped here moved this block's numbering off the next one's: decode the rest of
@@ -523,6 +626,7 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
     const nlohmann::json mine = {{"rank", rank}, {"frames", frames}, {"skipped", sum.skipped},
                                  {"first_frame", first}, {"frame_count", refs.size()}, {"resumed_windows", sum.resumed_windows},
                                  {"block_first_frame", shard.begin}, {"frames_handed_over", handed_over}, {"frames_received", received},
+                                 {"frames_taken", taken}, {"frames_given", given},
                                  {"timings_s", run["timings_s"]}, {"peak_rss_mib", peak_rss_mib()},
                                  {"global_bytes_per_iteration", seg.global_bytes_per_iteration()},
                                  {"video", rank_job.video}, {"output_bag", rank_job.output_bag}};

@@ -51,6 +51,21 @@ assert sum(p['frames_handed_over'] for p in m['per_rank'])==sum(p['frames_receiv
     fi
   else fail "mpirun -np $n"; fi
 done
+# Work stealing: whichever neighbour is slow (a test hook adds 150 ms to each frame of one rank),
+# the other computes frames from the far end of its run; each frame is computed once and the
+# labels stay those of one process.
+for case in "2 0" "2 1" "3 1"; do
+  read -r n slow <<<"$case"
+  if FRONTIER_SEG_TEST_SLOW_RANK=$slow:150 "${MPIRUN[@]}" -x FRONTIER_SEG_TEST_SLOW_RANK -np $n "$FS" segment "$frames" -o "$TMP/st$n$slow" "${P[@]}" &&
+     same_labels "$TMP/st$n$slow" "$TMP/ref" &&
+     $PY -c "
+import json; m=json.load(open('$TMP/st$n$slow/run.json'))['mpi']['per_rank']
+taken=[p['frames_taken'] for p in m]; given=[p['frames_given'] for p in m]
+assert sum(taken)==sum(given)>0 and given[$slow]>0 and taken[$slow]==0, (taken, given)
+assert sum(p['frame_count'] for p in m)==30, m"; then
+    pass "np $n, rank $slow slow: its neighbour took frames of its run, labels identical"
+  else fail "np $n, rank $slow slow: work stealing"; fi
+done
 "$FS" segment "$frames" -o "$TMP/pf_ref" "${P[@]}" --per-frame || fail "per-frame reference"
 "${MPIRUN[@]}" -np 2 "$FS" segment "$frames" -o "$TMP/pf2" "${P[@]}" --per-frame && same_labels "$TMP/pf2" "$TMP/pf_ref" &&
   pass "np 2 --per-frame identical" || fail "np 2 --per-frame"
@@ -71,11 +86,12 @@ rm -rf "$TMP/rs/labels" "$TMP/rs/run.json"
   $PY -c "import json; m=json.load(open('$TMP/rs/run.json'))['mpi']; assert sum(p['resumed_windows'] for p in m['per_rank'])==8, m" &&
   pass "cache of 3 ranks resumed by 2: all 8 windows reused, labels identical" || fail "resume with another N"
 
-# A bad frame in rank 1's share: the job stops, naming rank 1 and the file; --resume finishes it.
+# A bad frame in rank 1's block: the job stops, naming the rank that read it (rank 1, or rank 0
+# where it took the far end of rank 1's run) and the file; --resume finishes it.
 mkdir -p "$TMP/bad" && cp "$frames"/*.png "$TMP/bad/"
 cp "$TMP/bad/0029.png" "$TMP/good29.png" && echo broken > "$TMP/bad/0029.png"
 err=$("${MPIRUN[@]}" -np 2 "$FS" segment "$TMP/bad" -o "$TMP/fault" "${P[@]}" 2>&1 >/dev/null); rc=$?
-if [[ $rc -ne 0 && $rc -ne 124 ]] && grep -q "rank 1: .*0029.png" <<<"$err"; then pass "failing rank: job stopped (exit $rc), message names rank 1 and the frame"
+if [[ $rc -ne 0 && $rc -ne 124 ]] && grep -Eq "rank [01]: .*0029.png" <<<"$err"; then pass "failing rank: job stopped (exit $rc), message names the rank and the frame"
 else fail "failing rank: exit $rc, $err"; fi
 [[ ! -e "$TMP/fault/run.json" ]] && pass "no run.json after the failure" || fail "run.json after a failed job"
 cp "$TMP/good29.png" "$TMP/bad/0029.png"

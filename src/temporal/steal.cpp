@@ -1,0 +1,56 @@
+#include "temporal/steal.hpp"
+
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <chrono>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <sstream>
+
+#include "frontier_seg/error.hpp"
+#include "io/atomic_file.hpp"
+
+namespace frontier_seg {
+
+bool worth_stealing(const Pace& victim, std::size_t stop, double now, double own_left, double own_spf) {
+  if (victim.spf <= 0 || own_spf <= 0 || stop <= victim.next + 1) return false;  // the victim may be on `next` now
+  const double victim_end = victim.at + (static_cast<double>(stop - victim.next) + victim.after) * victim.spf;
+  // A quarter frame of margin: a stolen frame also costs its hand-over files, and paces are noisy.
+  return now + (own_left + 1.25) * own_spf < victim_end;
+}
+
+bool StealBoard::claim(std::size_t i) const {
+  const std::string path = dir_ + "/claim." + std::to_string(i);
+  const int fd = ::open(path.c_str(), O_CREAT | O_EXCL | O_WRONLY | O_CLOEXEC, 0644);
+  if (fd >= 0) {
+    ::close(fd);
+    return true;
+  }
+  if (errno == EEXIST) return false;
+  throw Error(ErrorKind::Output, path, std::string("cannot create a frame claim: ") + std::strerror(errno));
+}
+
+bool StealBoard::claimed(std::size_t i) const { return ::access((dir_ + "/claim." + std::to_string(i)).c_str(), F_OK) == 0; }
+
+void StealBoard::publish(int rank, const Pace& p) const {
+  char text[128];
+  std::snprintf(text, sizeof text, "%.6f %zu %.6f %.3f\n", p.at, p.next, p.spf, p.after);
+  write_text_atomic(dir_ + "/pace." + std::to_string(rank), text);
+}
+
+bool StealBoard::read(int rank, Pace& p) const {
+  std::ifstream f(dir_ + "/pace." + std::to_string(rank));
+  Pace q;
+  if (!(f >> q.at >> q.next >> q.spf >> q.after)) return false;  // not yet published (renames are atomic)
+  p = q;
+  return true;
+}
+
+double wall_seconds() {
+  return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+}
+
+}  // namespace frontier_seg

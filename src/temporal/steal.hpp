@@ -1,0 +1,48 @@
+#pragma once
+// Work stealing between neighbouring ranks of `mpirun -np N segment`. The split of shard.hpp is
+// right for ranks of equal speed, but two vCPUs of one VM ran 25 % apart for whole runs (features
+// 42 vs 32 ms per frame), and which one is slow changes from run to run, so no split made up front
+// can hold. Each rank computes its run of frames (its block, in order) and publishes its pace after
+// every frame; a rank with time to spare takes frames from the far end of a slower neighbour's
+// run, one at a time, while that ends the job sooner. Every frame of a run is claimed (an O_EXCL
+// file) before it is computed, so each is computed exactly once whoever is faster; stolen frames
+// reach their window's owner through the hand-over files of run.cpp, and since a frame's features
+// do not depend on who computed them the labels never change.
+#include <cstddef>
+#include <string>
+
+namespace frontier_seg {
+
+/// What a rank publishes after each frame of its run.
+struct Pace {
+  double at = 0;         ///< wall clock of the publication (seconds since the epoch)
+  std::size_t next = 0;  ///< the next frame of its run
+  double spf = 0;        ///< its seconds per frame so far
+  double after = 0;      ///< its work after the run ends, in frames (local k-means of its open windows)
+};
+
+/// Whether a thief with `own_left` frames of work left at `own_spf` seconds each should, at time
+/// `now`, take frame stop - 1 from a victim whose run ends at `stop` (after the frames taken so
+/// far): yes while the thief, with that frame, still ends before the victim would.
+bool worth_stealing(const Pace& victim, std::size_t stop, double now, double own_left, double own_spf);
+
+/// Claim files and pace records in a folder all ranks see (the cache's hand-over folder).
+class StealBoard {
+ public:
+  explicit StealBoard(std::string dir) : dir_(std::move(dir)) {}
+  /// Claims frame i; false when another rank claimed it first (O_CREAT | O_EXCL: atomic on local
+  /// filesystems and NFSv3+). Throws Error(Output) when the folder cannot be written.
+  bool claim(std::size_t i) const;
+  bool claimed(std::size_t i) const;
+  void publish(int rank, const Pace& p) const;
+  /// The last pace `rank` published; false before its first.
+  bool read(int rank, Pace& p) const;
+
+ private:
+  std::string dir_;
+};
+
+/// The wall clock in seconds since the epoch: paces are compared across processes.
+double wall_seconds();
+
+}  // namespace frontier_seg
