@@ -44,6 +44,19 @@ TEST(FrameSource, FolderInNaturalOrderSkippingNonImages) {
   EXPECT_EQ(refs[1].name, "f2");
   EXPECT_EQ(refs[2].name, "f10");
   EXPECT_EQ(src->size_hint(), 3u);
+  // Random access (a rank taking frames from the far end of a neighbour's run): seek, then next.
+  cv::Mat img;
+  FrameRef r;
+  ASSERT_TRUE(src->seek(1));
+  ASSERT_TRUE(src->next(img, r));
+  EXPECT_EQ(r.name, "f2");
+  EXPECT_EQ(img.at<cv::Vec3b>(0, 0)[0], 2);
+  ASSERT_TRUE(src->seek(0));
+  ASSERT_TRUE(src->next(img, r));
+  EXPECT_EQ(r.name, "f1");
+  EXPECT_TRUE(src->seek(3));  // the end: next() says so
+  EXPECT_FALSE(src->next(img, r));
+  EXPECT_FALSE(src->seek(4));
 }
 
 TEST(FrameSource, FolderOfFrameFoldersTakesTheRgbImages) {
@@ -140,4 +153,5 @@ TEST(FrameSource, VideoFileWithStride) {
   ASSERT_EQ(refs.size(), 3u);
   EXPECT_EQ(refs[1].input, path + "#3");
   EXPECT_EQ(refs[2].name, "clip_000006");
+  EXPECT_FALSE(src->seek(0));  // a video is read in order
 }

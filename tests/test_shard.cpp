@@ -2,9 +2,16 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <atomic>
+#include <cmath>
 #include <random>
+#include <thread>
+#include <vector>
 
+#include "frontier_seg/error.hpp"
 #include "temporal/shard.hpp"
+#include "temporal/steal.hpp"
+#include "test_util.hpp"
 
 using namespace frontier_seg;
 
@@ -88,4 +95,109 @@ TEST(Shard, EveryWindowHasOneOwnerAndEveryFrameOneProducer) {
       ASSERT_LE(owner[i], producer[i]);  // hand-over goes to an earlier rank only
     }
   }
+}
+
+namespace {
+
+// One thief, one victim, simulated with exact paces. The victim computes frames 0, 1, ... of its
+// run of n at sv seconds each (claiming each as it starts it), then `after` frames of k-means; the
+// thief is free from t_free, steals from the top by worth_stealing(), then has `own_left` frames of
+// its own. Returns the makespan.
+double simulate(std::size_t n, double sv, double after, double t_free, double st, double own_left) {
+  double now = t_free;
+  std::size_t stop = n;
+  for (;;) {
+    const std::size_t done = std::min<std::size_t>(n, static_cast<std::size_t>(std::floor(now / sv)));
+    Pace p;
+    p.at = static_cast<double>(done) * sv;
+    p.next = done;
+    p.spf = sv;
+    p.after = after;
+    const std::size_t claimed = std::min(n, done + 1);  // the victim has started frame `done`
+    if (stop == 0 || stop - 1 < claimed || !worth_stealing(p, stop, now, own_left, st)) break;
+    --stop;
+    now += st;
+  }
+  return std::max((static_cast<double>(stop) + after) * sv, now + own_left * st);
+}
+
+// The best the thief could have done knowing both speeds: it takes frames s..n-1 from the top, and
+// can take frame s only where it gets there before the victim does.
+double best_makespan(std::size_t n, double sv, double after, double t_free, double st, double own_left) {
+  double best = 1e300;
+  for (std::size_t s = 0; s <= n; ++s) {
+    const double thief_at_s = t_free + static_cast<double>(n - s - (s < n)) * st;
+    if (s < n && thief_at_s >= static_cast<double>(s) * sv) continue;
+    best = std::min(best, std::max((static_cast<double>(s) + after) * sv, t_free + static_cast<double>(n - s) * st + own_left * st));
+  }
+  return best;
+}
+
+}  // namespace
+
+TEST(Steal, BalancesASlowerNeighbourWithinAFrameOfTheBest) {
+  // 160 frames at window 100 on 2 ranks (rank 1 computes frames 74-99 first, then its own 60 and
+  // their k-means: 78 frames of work), with either side up to 40 % slower; and a thief that is
+  // done with everything, facing victims of every pace.
+  for (double slow : {1.0, 1.1, 1.25, 1.4}) {
+    SCOPED_TRACE(slow);
+    const double a = simulate(74, slow, 30, 26, 1.0, 78), b = best_makespan(74, slow, 30, 26, 1.0, 78);
+    EXPECT_LE(a, b + slow + 1.25);
+    if (slow > 1.1) EXPECT_LT(a, std::max((74 + 30) * slow, 26.0 + 78) - 5) << "stealing must pay off";
+    const double c = simulate(86, slow, 18, 104, 1.0, 0), d = best_makespan(86, slow, 18, 104, 1.0, 0);
+    EXPECT_LE(c, d + slow + 1.25);
+    for (double t_free : {10.0, 40.0, 70.0}) {
+      const double e = simulate(100, slow, 10, t_free, 0.8, 5), f = best_makespan(100, slow, 10, t_free, 0.8, 5);
+      EXPECT_LE(e, f + slow + 1.25 * 0.8) << t_free;
+    }
+  }
+  // Equal speeds on the split made for them: nothing moves.
+  Pace p;
+  p.at = 26;
+  p.next = 26;
+  p.spf = 1;
+  p.after = 30;
+  EXPECT_FALSE(worth_stealing(p, 74, 26, 78, 1));
+  p.spf = 0;  // no pace measured yet
+  EXPECT_FALSE(worth_stealing(p, 74, 0, 0, 1));
+}
+
+TEST(Steal, EveryFrameIsClaimedOnceAndPacesRoundTrip) {
+  fst::TempDir t;
+  const StealBoard board(t.path());
+  // Two claimers from either end of 2000 frames, as a victim and a thief, then both over all.
+  constexpr std::size_t n = 2000;
+  std::vector<std::atomic<int>> owner(n);
+  for (auto& o : owner) o = -1;
+  auto run = [&](int who, bool down) {
+    for (std::size_t k = 0; k < n; ++k) {
+      const std::size_t i = down ? n - 1 - k : k;
+      if (board.claim(i)) {
+        int expected = -1;
+        EXPECT_TRUE(owner[i].compare_exchange_strong(expected, who)) << i;
+      }
+    }
+  };
+  std::thread a(run, 0, false), b(run, 1, true), c(run, 2, false);
+  a.join();
+  b.join();
+  c.join();
+  std::size_t by[3] = {0, 0, 0};
+  for (std::size_t i = 0; i < n; ++i) {
+    ASSERT_GE(owner[i].load(), 0) << i;
+    EXPECT_TRUE(board.claimed(i));
+    ++by[owner[i].load()];
+  }
+  EXPECT_EQ(by[0] + by[1] + by[2], n);
+  EXPECT_FALSE(board.claimed(n));
+
+  Pace p;
+  EXPECT_FALSE(board.read(3, p));
+  board.publish(3, {1797000000.25, 41, 0.0625, 12.5});
+  ASSERT_TRUE(board.read(3, p));
+  EXPECT_DOUBLE_EQ(p.at, 1797000000.25);
+  EXPECT_EQ(p.next, 41u);
+  EXPECT_DOUBLE_EQ(p.spf, 0.0625);
+  EXPECT_DOUBLE_EQ(p.after, 12.5);
+  EXPECT_THROW(StealBoard(t / "missing/folder").claim(0), Error);
 }
