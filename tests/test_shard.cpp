@@ -143,7 +143,9 @@ TEST(Steal, BalancesASlowerNeighbourWithinAFrameOfTheBest) {
     SCOPED_TRACE(slow);
     const double a = simulate(74, slow, 30, 26, 1.0, 78), b = best_makespan(74, slow, 30, 26, 1.0, 78);
     EXPECT_LE(a, b + slow + 1.25);
-    if (slow > 1.1) EXPECT_LT(a, std::max((74 + 30) * slow, 26.0 + 78) - 5) << "stealing must pay off";
+    if (slow > 1.1) {
+      EXPECT_LT(a, std::max((74 + 30) * slow, 26.0 + 78) - 5) << "stealing must pay off";
+    }
     const double c = simulate(86, slow, 18, 104, 1.0, 0), d = best_makespan(86, slow, 18, 104, 1.0, 0);
     EXPECT_LE(c, d + slow + 1.25);
     for (double t_free : {10.0, 40.0, 70.0}) {
