@@ -118,7 +118,8 @@ double simulate(std::size_t n, double sv, double after, double t_free, double st
     --stop;
     now += st;
   }
-  return std::max((static_cast<double>(stop) + after) * sv, now + own_left * st);
+  // The victim's k-means waits for the last frame taken from it.
+  return std::max(std::max(static_cast<double>(stop) * sv, stop < n ? now : 0.0) + after * sv, now + own_left * st);
 }
 
 // The best the thief could have done knowing both speeds: it takes frames s..n-1 from the top, and
@@ -128,7 +129,8 @@ double best_makespan(std::size_t n, double sv, double after, double t_free, doub
   for (std::size_t s = 0; s <= n; ++s) {
     const double thief_at_s = t_free + static_cast<double>(n - s - (s < n)) * st;
     if (s < n && thief_at_s >= static_cast<double>(s) * sv) continue;
-    best = std::min(best, std::max((static_cast<double>(s) + after) * sv, t_free + static_cast<double>(n - s) * st + own_left * st));
+    const double delivered = t_free + static_cast<double>(n - s) * st;
+    best = std::min(best, std::max(std::max(static_cast<double>(s) * sv, s < n ? delivered : 0.0) + after * sv, delivered + own_left * st));
   }
   return best;
 }
@@ -152,6 +154,11 @@ TEST(Steal, BalancesASlowerNeighbourWithinAFrameOfTheBest) {
       const double e = simulate(100, slow, 10, t_free, 0.8, 5), f = best_makespan(100, slow, 10, t_free, 0.8, 5);
       EXPECT_LE(e, f + slow + 1.25 * 0.8) << t_free;
     }
+    // Window 40: both ranks end their runs with a window's k-means (12 frames' work); the thief
+    // looks before its own. Taking frames must never make the job end later.
+    const double g = simulate(80, slow, 12, 80, 1.0, 12), h = best_makespan(80, slow, 12, 80, 1.0, 12);
+    EXPECT_LE(g, h + slow + 1.25);
+    EXPECT_LE(g, std::max((80 + 12) * slow, 80.0 + 12) + 1e-9);
   }
   // Equal speeds on the split made for them: nothing moves.
   Pace p;

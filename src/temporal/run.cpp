@@ -413,6 +413,11 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   };
   // Where the neighbours' runs end, after the frames taken from them so far, and begin.
   std::size_t prev_stop = shard.begin, prev_lo = 0, next_stop = 0, next_lo = 0;
+  // After this rank's own run: from either neighbour, waiting for its first pace if need be.
+  auto steal_around = [&](double own_left) {
+    if (rank > 0) steal_from(rank - 1, prev_stop, prev_lo, own_left, true);
+    if (rank + 1 < ranks) steal_from(rank + 1, next_stop, next_lo, own_left, true);
+  };
   if (ranks > 1) {
     seg.distribute(comm, shard.first_window, shard.first_frame);
     stealing = src->seek(shard.begin) && !job.skip_bad;
@@ -510,9 +515,20 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
         emit(online->push(view_of(bgr, PixelFormat::BGR8)));
       } else {
         const double clustering_s = seg.times().local_clustering;
-        seg.add_frame(view_of(bgr, PixelFormat::BGR8), ref.input, ref.name);
-        frame_done(t0, seg.times().local_clustering - clustering_s);
-        publish(ref.index + 1);
+        if (stealing && ref.index + 1 == own_end && own_end == run_end) {
+          // The frame that closes this rank's last window: take frames from a slower neighbour
+          // before that window's k-means, which only this rank can run (at window 40 on 2 ranks
+          // the neighbour was otherwise still on its frames when this rank finished clustering).
+          const std::string bytes = seg.compute_frame(view_of(bgr, PixelFormat::BGR8), ref.index, ref.input, ref.name);
+          frame_done(t0, 0);
+          publish(run_end);
+          steal_around(kmeans_left(ref.index));
+          seg.add_computed_frame(bytes, ref.input);
+        } else {
+          seg.add_frame(view_of(bgr, PixelFormat::BGR8), ref.input, ref.name);
+          frame_done(t0, seg.times().local_clustering - clustering_s);
+          publish(ref.index + 1);
+        }
       }
       if (cb.progress) cb.progress("frames", refs.size(), hint);
       return true;
@@ -526,8 +542,7 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
       // While a neighbour is slower, the far end of its run; then the frames of this rank's run
       // that a neighbour took (claimed, so they will come).
       publish(run_end);  // this rank's run is over
-      if (rank > 0) steal_from(rank - 1, prev_stop, prev_lo, kmeans_left(run_end), true);
-      if (rank + 1 < ranks) steal_from(rank + 1, next_stop, next_lo, kmeans_left(run_end), true);
+      steal_around(kmeans_left(run_end));
       if (first + refs.size() < run_end) {
         given = run_end - first - refs.size();
         wait_s += take_handover(seg, cache_dir, first, run_end, [](std::size_t) { return std::string(); }, refs, hint, cb);

@@ -17,9 +17,12 @@ namespace frontier_seg {
 
 bool worth_stealing(const Pace& victim, std::size_t stop, double now, double own_left, double own_spf) {
   if (victim.spf <= 0 || own_spf <= 0 || stop <= victim.next + 1) return false;  // the victim may be on `next` now
-  const double victim_end = victim.at + (static_cast<double>(stop - victim.next) + victim.after) * victim.spf;
+  // The frame must arrive before the victim would have finished it itself: the top of a run
+  // belongs to its owner's last window, whose k-means (`after`) waits for every frame. Measured:
+  // without this, at window 40 on 2 ranks the thief took 8-13 frames and the job ended later.
   // A quarter frame of margin: a stolen frame also costs its hand-over files, and paces are noisy.
-  return now + (own_left + 1.25) * own_spf < victim_end;
+  const double victim_frames_end = victim.at + static_cast<double>(stop - victim.next) * victim.spf;
+  return now + 1.25 * own_spf < victim_frames_end && now + (own_left + 1.25) * own_spf < victim_frames_end + victim.after * victim.spf;
 }
 
 bool StealBoard::claim(std::size_t i) const {

@@ -23,7 +23,8 @@ struct Pace {
 
 /// Whether a thief with `own_left` frames of work left at `own_spf` seconds each should, at time
 /// `now`, take frame stop - 1 from a victim whose run ends at `stop` (after the frames taken so
-/// far): yes while the thief, with that frame, still ends before the victim would.
+/// far): yes while the frame arrives before the victim would have computed it and the thief, with
+/// that frame, still ends before the victim would.
 bool worth_stealing(const Pace& victim, std::size_t stop, double now, double own_left, double own_spf);
 
 /// Claim files and pace records in a folder all ranks see (the cache's hand-over folder).
