@@ -349,7 +349,7 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
 
   Segmenter seg(job.params, *backbone, cache_dir, cb);
   std::size_t handed_over = 0, received = 0;  // frames computed here for another rank's window, and the reverse
-  std::size_t taken = 0, given = 0;            // frames taken from a neighbour's run, and lost to one
+  std::size_t given = 0;                       // frames of this rank's run a neighbour took
   double decode_s = 0;
   cv::Mat bgr;
   FrameRef ref;
@@ -363,72 +363,42 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
     const std::size_t from = std::max(shard.first_frame, x / window * window);
     return own_end > from ? share * static_cast<double>(own_end - from) : 0.0;
   };
-  // Frames move between neighbours' runs (temporal/steal) where a frame can be read by its index
-  // and every rank numbers the frames alike (a skipped bad frame shifts the numbering).
-  bool stealing = false;
-  const StealBoard board(cache_dir + "/frames");
-  const double delay_s = test_delay_s(rank);
-  double busy_s = 0;  // computing this rank's frames (not its windows' k-means)
-  std::size_t computed = 0;
-  auto frame_done = [&](Clock::time_point t0, double excluded) {
-    if (delay_s > 0) std::this_thread::sleep_for(std::chrono::duration<double>(delay_s));
-    busy_s += std::chrono::duration<double>(Clock::now() - t0).count() - excluded;
-    ++computed;
-  };
-  auto spf = [&] { return computed ? busy_s / static_cast<double>(computed) : 0.0; };
-  auto publish = [&](std::size_t next) {
-    if (stealing) board.publish(rank, {wall_seconds(), next, spf(), kmeans_left(next)});
-  };
   auto hand_over = [&](std::size_t index, const FrameRef& r, const std::string& bytes) {
     const std::string leaf = std::to_string(index);
     write_text_atomic(handover_path(cache_dir, leaf + ".json"), ref_to_json(r).dump());
     write_file_atomic(handover_path(cache_dir, leaf + ".bin"), bytes.data(), bytes.size());
   };
-  // Takes frames stop - 1, stop - 2, ... of `victim`'s run (down to `lo`) while that ends the job
-  // sooner; `own_left` is this rank's own work left, in frames. `stop` follows the frames taken.
-  // With `wait`, a victim that has not published its pace yet (its first frame can take longer than
-  // this rank's whole run) is waited for: every rank publishes when its run ends.
-  auto steal_from = [&](int victim, std::size_t& stop, std::size_t lo, double own_left, bool wait) {
-    std::unique_ptr<FrameSource> from;  // opened at the first frame taken
-    Pace p;
-    for (;;) {
-      if (stop <= lo) return;
-      if (board.read(victim, p)) break;
-      if (!wait) return;
-      if (cb.should_abort && cb.should_abort()) throw Error(ErrorKind::Interrupted, "", "interrupted");
-      std::this_thread::sleep_for(std::chrono::milliseconds(2));
-    }
-    while (stop > lo && board.read(victim, p) && worth_stealing(p, stop, wall_seconds(), own_left, spf()) && board.claim(stop - 1)) {
-      --stop;
-      if (!from) from = FrameSource::open(job.input, job.stride, job.topic);
-      const auto t0 = Clock::now();
-      FrameRef r;
-      if (!from->seek(stop) || !from->next(bgr, r))
-        throw Error(ErrorKind::Input, job.input, "frame " + std::to_string(stop) + " is missing (the input changed while it was read?)");
-      hand_over(stop, r, seg.compute_frame(view_of(bgr, PixelFormat::BGR8), stop, r.input, r.name));
-      frame_done(t0, 0);
-      ++taken;
-      if (victim < rank) publish(shard.first_frame);  // where this rank's own run will start
-    }
+  if (ranks > 1) seg.distribute(comm, shard.first_window, shard.first_frame);
+  // Frames move between neighbours' runs (temporal/steal) where a frame can be read by its index
+  // and every rank numbers the frames alike (a skipped bad frame shifts the numbering).
+  const bool seekable = ranks > 1 && src->seek(shard.begin);
+  WorkStealing::Run prev_run, next_run;
+  if (rank > 0) prev_run = {shard_of(*src, job, rank - 1, ranks).first_frame, shard.begin};
+  if (rank + 1 < ranks) {
+    const Shard next = shard_of(*src, job, rank + 1, ranks);
+    next_run = {next.first_frame, std::min(next.end, n_input)};
+  }
+  WorkStealing steal(cache_dir + "/frames", rank, seekable && !job.skip_bad, prev_run, next_run, test_delay_s(rank));
+  std::unique_ptr<FrameSource> steal_src;  // the thief's own reader, opened at the first frame taken
+  auto compute_taken = [&](std::size_t i) {
+    if (!steal_src) steal_src = FrameSource::open(job.input, job.stride, job.topic);
+    const auto t0 = Clock::now();
+    FrameRef r;
+    if (!steal_src->seek(i) || !steal_src->next(bgr, r))
+      throw Error(ErrorKind::Input, job.input, "frame " + std::to_string(i) + " is missing (the input changed while it was read?)");
+    hand_over(i, r, seg.compute_frame(view_of(bgr, PixelFormat::BGR8), i, r.input, r.name));
+    steal.frame_done(t0);
+    if (i < shard.begin) steal.publish(shard.first_frame, kmeans_left(shard.first_frame));  // where this rank's run goes on
   };
-  // Where the neighbours' runs end, after the frames taken from them so far, and begin.
-  std::size_t prev_stop = shard.begin, prev_lo = 0, next_stop = 0, next_lo = 0;
-  // After this rank's own run: from either neighbour, waiting for its first pace if need be.
+  auto aborted = [&] { return cb.should_abort && cb.should_abort(); };
+  // After this rank's own run: from either neighbour.
   auto steal_around = [&](double own_left) {
-    if (rank > 0) steal_from(rank - 1, prev_stop, prev_lo, own_left, true);
-    if (rank + 1 < ranks) steal_from(rank + 1, next_stop, next_lo, own_left, true);
+    if (rank > 0) steal.take(true, own_left, true, compute_taken, aborted);
+    if (rank + 1 < ranks) steal.take(false, own_left, true, compute_taken, aborted);
   };
   if (ranks > 1) {
-    seg.distribute(comm, shard.first_window, shard.first_frame);
-    stealing = src->seek(shard.begin) && !job.skip_bad;
-    if (rank > 0) prev_lo = shard_of(*src, job, rank - 1, ranks).first_frame;
-    if (rank + 1 < ranks) {
-      const Shard next = shard_of(*src, job, rank + 1, ranks);
-      next_stop = std::min(next.end, n_input);
-      next_lo = next.first_frame;
-    }
     FrameRef r;
-    for (std::size_t i = 0; !stealing && i < shard.begin && src->skip(r); ++i) {
+    for (std::size_t i = 0; !seekable && i < shard.begin && src->skip(r); ++i) {
     }
     // The frames of the previous rank's last window first: its owner waits for them.
     ensure_writable_dir(cache_dir + "/frames");
@@ -439,15 +409,15 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
       decode_s += std::chrono::duration<double>(Clock::now() - t0).count();
       const std::size_t index = shard.begin + handed_over++;
       hand_over(index, ref, seg.compute_frame(view_of(bgr, PixelFormat::BGR8), index, ref.input, ref.name));
-      frame_done(t0, 0);
-      publish(index + 1);
+      steal.frame_done(t0);
+      steal.publish(index + 1, kmeans_left(index + 1));
     }
     write_text_atomic(handover_path(cache_dir, "end." + std::to_string(rank)), std::to_string(handed_over));
     if (!sum.skipped.empty()) write_text_atomic(skipped_path, nlohmann::json(sum.skipped).dump() + "\n");
     // Then, while the previous rank is slower, the far end of its run.
-    if (stealing && rank > 0)
-      steal_from(rank - 1, prev_stop, prev_lo, static_cast<double>(run_end - std::min(run_end, shard.first_frame)) + kmeans_left(shard.first_frame),
-                 false);
+    if (rank > 0 && steal.spf() > 0)
+      steal.take(true, static_cast<double>(run_end - std::min(run_end, shard.first_frame)) + kmeans_left(shard.first_frame), false,
+                 compute_taken, aborted);
   }
   double wait_s = 0;  // waiting for frames of the next block
   std::vector<FrameRef> refs;
@@ -508,26 +478,26 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
       if (sum.skipped.size() != nskipped && !job.online) write_text_atomic(skipped_path, nlohmann::json(sum.skipped).dump() + "\n");
       decode_s += std::chrono::duration<double>(Clock::now() - t0).count();
       ref.index = first + refs.size();
-      if (stealing && !board.claim(ref.index)) return false;  // a neighbour took the rest of the run
+      if (!steal.claim(ref.index)) return false;  // a neighbour took the rest of the run
       refs.push_back(ref);
       if (online) {
         pending[ref.index] = {out.needs_images() ? bgr.clone() : cv::Mat(), t0};
         emit(online->push(view_of(bgr, PixelFormat::BGR8)));
       } else {
         const double clustering_s = seg.times().local_clustering;
-        if (stealing && ref.index + 1 == own_end && own_end == run_end) {
+        if (steal.on() && ref.index + 1 == own_end && own_end == run_end) {
           // The frame that closes this rank's last window: take frames from a slower neighbour
           // before that window's k-means, which only this rank can run (at window 40 on 2 ranks
           // the neighbour was otherwise still on its frames when this rank finished clustering).
           const std::string bytes = seg.compute_frame(view_of(bgr, PixelFormat::BGR8), ref.index, ref.input, ref.name);
-          frame_done(t0, 0);
-          publish(run_end);
+          steal.frame_done(t0);
+          steal.publish(run_end, 0);
           steal_around(kmeans_left(ref.index));
           seg.add_computed_frame(bytes, ref.input);
         } else {
           seg.add_frame(view_of(bgr, PixelFormat::BGR8), ref.input, ref.name);
-          frame_done(t0, seg.times().local_clustering - clustering_s);
-          publish(ref.index + 1);
+          steal.frame_done(t0, seg.times().local_clustering - clustering_s);
+          steal.publish(ref.index + 1, kmeans_left(ref.index + 1));
         }
       }
       if (cb.progress) cb.progress("frames", refs.size(), hint);
@@ -538,10 +508,10 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
       while (take(prefetch)) {
       }
     }
-    if (stealing) {
+    if (steal.on()) {
       // While a neighbour is slower, the far end of its run; then the frames of this rank's run
       // that a neighbour took (claimed, so they will come).
-      publish(run_end);  // this rank's run is over
+      steal.publish(run_end, kmeans_left(run_end));  // this rank's run is over
       steal_around(kmeans_left(run_end));
       if (first + refs.size() < run_end) {
         given = run_end - first - refs.size();
@@ -641,7 +611,7 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
     const nlohmann::json mine = {{"rank", rank}, {"frames", frames}, {"skipped", sum.skipped},
                                  {"first_frame", first}, {"frame_count", refs.size()}, {"resumed_windows", sum.resumed_windows},
                                  {"block_first_frame", shard.begin}, {"frames_handed_over", handed_over}, {"frames_received", received},
-                                 {"frames_taken", taken}, {"frames_given", given},
+                                 {"frames_taken", steal.taken()}, {"frames_given", given},
                                  {"timings_s", run["timings_s"]}, {"peak_rss_mib", peak_rss_mib()},
                                  {"global_bytes_per_iteration", seg.global_bytes_per_iteration()},
                                  {"video", rank_job.video}, {"output_bag", rank_job.output_bag}};

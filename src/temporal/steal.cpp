@@ -9,6 +9,7 @@
 #include <cstring>
 #include <fstream>
 #include <sstream>
+#include <thread>
 
 #include "frontier_seg/error.hpp"
 #include "io/atomic_file.hpp"
@@ -50,6 +51,37 @@ bool StealBoard::read(int rank, Pace& p) const {
   if (!(f >> q.at >> q.next >> q.spf >> q.after)) return false;  // not yet published (renames are atomic)
   p = q;
   return true;
+}
+
+void WorkStealing::frame_done(Clock::time_point t0, double excluded) {
+  if (delay_s_ > 0) std::this_thread::sleep_for(std::chrono::duration<double>(delay_s_));
+  busy_s_ += std::chrono::duration<double>(Clock::now() - t0).count() - excluded;
+  ++computed_;
+}
+
+void WorkStealing::publish(std::size_t next, double after) const {
+  if (on_) board_.publish(rank_, {wall_seconds(), next, spf(), after});
+}
+
+void WorkStealing::take(bool from_prev, double own_left, bool wait, const std::function<void(std::size_t)>& compute,
+                        const std::function<bool()>& aborted) {
+  if (!on_) return;
+  Run& run = from_prev ? prev_ : next_;
+  const int victim = from_prev ? rank_ - 1 : rank_ + 1;
+  Pace p;
+  for (;;) {
+    if (run.stop <= run.lo) return;
+    if (board_.read(victim, p)) break;
+    if (!wait) return;
+    if (aborted && aborted()) throw Error(ErrorKind::Interrupted, "", "interrupted");
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
+  while (run.stop > run.lo && board_.read(victim, p) && worth_stealing(p, run.stop, wall_seconds(), own_left, spf()) &&
+         board_.claim(run.stop - 1)) {
+    --run.stop;
+    compute(run.stop);
+    ++taken_;
+  }
 }
 
 double wall_seconds() {
