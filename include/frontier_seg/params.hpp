@@ -56,10 +56,9 @@ struct PipelineParams {
   bool per_frame = false;    ///< cluster each frame alone into k_global clusters (non-temporal baseline)
   int n_init = 3;            ///< k-means restarts (local and global)
   /// Restarts of the global k-means (0 = n_init). The global stage clusters a few thousand merged
-  /// descriptors, so extra restarts are cheap and make its result depend less on the seed (the
-  /// largest 3-seed std of the quality benchmark: 10 restarts 1.41, 20 1.01, 25 0.97, no set
-  /// lower than with 20 by more than its std).
-  int global_restarts = 25;
+  /// descriptors, so extra restarts are cheap and make its result depend less on the seed
+  /// (20 against 10: the largest 3-seed std of the quality benchmark 1.41 -> 1.01, YCOR's <= 0.6).
+  int global_restarts = 20;
   /// Global k-means weights each merged segment by its pixel count, so the clusters follow the
   /// terrain's area rather than the number of fragments it was cut into.
   bool weight_by_pixels = true;
