@@ -2,7 +2,7 @@
 /// @file online.hpp
 /// Streaming segmentation: frames in one by one, final labels out 1 + commit_delay windows later,
 /// never relabelled, with memory bounded by those windows plus a bank of at most K global
-/// centroids and its reservoir.
+/// centroids (and, with the "reservoir" update, its bounded reservoir).
 #include <cstdint>
 #include <memory>
 #include <vector>
@@ -22,11 +22,13 @@ struct EmittedFrame {
 
 /// Online segmenter. Per window of params.window frames: the same local stage as offline
 /// (superpixels, features, k-means with k_local, merge); then a bank of at most k_global
-/// centroids that persists across windows takes the window's merged segments into a bounded
-/// reservoir of recent segments, grows by k-means over the novel ones, is refitted to the
-/// reservoir (warm-started, so every id keeps its cluster); commit_delay windows later the
-/// window's segments take their nearest centroid and its frames are emitted, final. Latency:
-/// 1 + commit_delay windows. Deterministic for a given seed. Not thread-safe.
+/// centroids that persists across windows takes the window's merged segments in: segments far
+/// from every centroid open new ones by k-means over the novel segments while fewer than k_global
+/// exist, and each segment moves its nearest centroid (OnlineParams::update: the running mean of
+/// every segment it took in, or Lloyd refits over a bounded reservoir of recent segments; both
+/// warm, so every id keeps its cluster); commit_delay windows later the window's segments take
+/// their nearest centroid and its frames are emitted, final. Latency: 1 + commit_delay windows.
+/// Deterministic for a given seed. Not thread-safe.
 class OnlineSegmenter {
  public:
   OnlineSegmenter(const PipelineParams& params, Backbone& backbone, const OnlineParams& online = {},
