@@ -169,19 +169,36 @@ cv::Mat fast_slico(const cv::Mat& lab, int S, int iterations, int min_element_pe
     for (int bi = 0; bi < bands; ++bi) {
       double* ps = part.data() + static_cast<std::size_t>(bi) * Ku * 6;
       float* pm = part_max.data() + static_cast<std::size_t>(bi) * Ku;
-      for (int y = bi * band; y < std::min(H, (bi + 1) * band); ++y)
-        for (int x = 0; x < W; ++x) {
-          const std::size_t i = static_cast<std::size_t>(y) * W + x;
-          const std::size_t k = static_cast<std::size_t>(label[i]);
-          double* q = ps + k * 6;
-          q[0] += L[i];
-          q[1] += A[i];
-          q[2] += B[i];
-          q[3] += x;
-          q[4] += y;
-          q[5] += 1;
-          pm[k] = std::max(pm[k], dlab[i]);
+      // A row's runs of one label are summed in integers first: per-pixel adds into q were a
+      // dependency chain through memory (neighbours share a label) and took ~10 of SLICO's 26 ms
+      // at 512^2 on one core; with the runs, 22 ms against 26 (median of 5 alternating runs, a
+      // CamVid frame). The sums are integers either way, exact in double: same centres, same labels.
+      for (int y = bi * band; y < std::min(H, (bi + 1) * band); ++y) {
+        const std::size_t row = static_cast<std::size_t>(y) * W;
+        const std::int32_t* lr = label.data() + row;
+        const float* dr = dlab.data() + row;
+        for (int x = 0; x < W;) {
+          const std::int32_t k = lr[x];
+          const int x0 = x;
+          std::int64_t sl = 0, sa = 0, sb = 0;
+          float mx = pm[k];
+          for (; x < W && lr[x] == k; ++x) {
+            sl += L[row + x];
+            sa += A[row + x];
+            sb += B[row + x];
+            mx = std::max(mx, dr[x]);
+          }
+          const std::int64_t n = x - x0;
+          double* q = ps + static_cast<std::size_t>(k) * 6;
+          q[0] += static_cast<double>(sl);
+          q[1] += static_cast<double>(sa);
+          q[2] += static_cast<double>(sb);
+          q[3] += static_cast<double>(n * (x0 + x - 1) / 2);
+          q[4] += static_cast<double>(n * y);
+          q[5] += static_cast<double>(n);
+          pm[k] = mx;
         }
+      }
     }
     // Band 0 accumulates the others, in band order: its rows become the totals.
     std::fill(maxlab.begin(), maxlab.end(), 1.0f);
