@@ -25,16 +25,28 @@ if(FRONTIER_SEG_FUZZ)
   add_compile_definitions(FUZZING_BUILD_MODE_UNSAFE_FOR_PRODUCTION)  # caps decompressed chunk sizes
 endif()
 
-find_package(OpenMP REQUIRED)
-find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs videoio ximgproc)
-find_package(nlohmann_json 3 REQUIRED)
-find_package(CLI11 REQUIRED)
-find_package(PNG REQUIRED)
-find_package(dnnl REQUIRED)
-find_package(PkgConfig REQUIRED)
+# A fresh machine has none of the dependencies: name the missing one and the command that installs
+# them all, instead of CMake's generic "could not find a package configuration file".
+set(FS_SETUP_HINT "run `sudo bash scripts/setup.sh` (it installs every Debian package Frontier-Seg needs), then configure again")
+macro(fs_require name)
+  find_package(${name} ${ARGN} QUIET)
+  if(NOT ${name}_FOUND)
+    message(FATAL_ERROR "${name} not found: ${FS_SETUP_HINT}")
+  endif()
+endmacro()
+fs_require(OpenMP)
+fs_require(OpenCV 4 COMPONENTS core imgproc imgcodecs videoio ximgproc)
+fs_require(nlohmann_json 3)
+fs_require(CLI11)
+fs_require(PNG)
+fs_require(dnnl)
+fs_require(PkgConfig)
 # Bags: MCAP chunks (zstd, lz4 frames), ROS 1 chunks (bz2, lz4), rosbag2 sqlite3, CRC-32 (zlib).
-pkg_check_modules(FS_BAGLIBS REQUIRED IMPORTED_TARGET libzstd liblz4 sqlite3 zlib)
-find_package(BZip2 REQUIRED)
+pkg_check_modules(FS_BAGLIBS QUIET IMPORTED_TARGET libzstd liblz4 sqlite3 zlib)
+if(NOT FS_BAGLIBS_FOUND)
+  message(FATAL_ERROR "libzstd, liblz4, sqlite3 or zlib (pkg-config) not found: ${FS_SETUP_HINT}")
+endif()
+fs_require(BZip2)
 # MPI (OpenMPI from libopenmpi-dev): `mpirun -np N frontier-seg segment ...` shards the windows.
 # Without it the build runs one process, as before.
 option(FRONTIER_SEG_MPI "Build with MPI when it is found" ON)
