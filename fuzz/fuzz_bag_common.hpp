@@ -22,5 +22,15 @@ inline void drain_bag(frontier_seg::bag::BagReader& r) {
         // a bad message: the next one is read (as --skip-bad does)
       }
     }
+    // Seeking through the index (a rank moving to its block): counts and offsets come from the file.
+    try {
+      r.select(t.name);
+      for (std::uint64_t k : {1, 3, 2}) {
+        (void)r.skip(k);
+        BagMessage m;
+        if (!r.next(m)) break;
+      }
+    } catch (const frontier_seg::Error&) {
+    }
   }
 }

@@ -96,6 +96,103 @@ TEST(Bags, ChunkMergerYieldsLogTimeOrderLoadingChunksOnlyWhenDue) {
   EXPECT_EQ(loaded, (std::vector<int>{0, 1, 2}));
 }
 
+TEST(Bags, ChunkMergerSkipsWholeChunksByTheirCountsOnlyWhereOrderAllows) {
+  // a: alone, count known -> passed unread; b overlaps c -> both loaded; d: count unknown -> loaded.
+  std::vector<std::vector<std::uint64_t>> times = {{10, 20, 30}, {40, 50}, {45, 60}, {100, 110}, {200, 210}};
+  std::vector<int> loaded;
+  auto make = [&] {
+    std::vector<ChunkMerger::Chunk> chunks;
+    for (int c = 0; c < 5; ++c)
+      chunks.push_back({times[c][0],
+                        [&, c] {
+                          loaded.push_back(c);
+                          std::vector<BagMessage> ms;
+                          for (std::uint64_t t : times[c]) {
+                            BagMessage m;
+                            m.log_time = t;
+                            ms.push_back(m);
+                          }
+                          return ms;
+                        },
+                        times[c].back(), [&, c]() -> std::int64_t { return c == 3 ? -1 : static_cast<std::int64_t>(times[c].size()); }});
+    return chunks;
+  };
+  ChunkMerger merger;
+  merger.reset(make());
+  BagMessage m;
+  EXPECT_EQ(merger.skip(4), 4u);  // a unread, then 40 from b
+  ASSERT_TRUE(merger.next(m));
+  EXPECT_EQ(m.log_time, 45u);
+  EXPECT_EQ(loaded, (std::vector<int>{1, 2}));
+  EXPECT_EQ(merger.skip(2), 2u);  // 50, 60
+  EXPECT_EQ(merger.skip(2), 2u);  // d has no count: loaded, 100 and 110 passed
+  ASSERT_TRUE(merger.next(m));
+  EXPECT_EQ(m.log_time, 200u);
+  EXPECT_EQ(loaded, (std::vector<int>{1, 2, 3, 4}));
+  EXPECT_EQ(merger.skip(5), 1u);  // only 210 was left
+  EXPECT_FALSE(merger.next(m));
+  // A skip that would end inside an unread chunk loads it and stops at the right message.
+  loaded.clear();
+  merger.reset(make());
+  EXPECT_EQ(merger.skip(2), 2u);
+  ASSERT_TRUE(merger.next(m));
+  EXPECT_EQ(m.log_time, 30u);
+  EXPECT_EQ(loaded, (std::vector<int>{0}));
+}
+
+TEST(Bags, SeekLandsWhereReadingInOrderArrivesInEveryIndexedBag) {
+  // 12 frames, several chunks per bag (independent writers), every stride a rank may use.
+  static fst::TempDir dir;
+  const std::string fx = dir / "fx";
+  const std::string cmd = "bash " FS_SOURCE_DIR "/tests/fixtures/bags/make_all.sh '" + fx + "' 12 32 24 >/dev/null";
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  const std::vector<std::pair<std::string, std::string>> bags = {
+      {"ros1_none.bag", "/camera/image_raw"},   {"ros1_bz2.bag", "/camera/image/compressed"},
+      {"ros1_lz4.bag", "/camera/image_raw"},    {"chunked.mcap", ""},
+      {"rgb8_zstd.mcap", ""},                   {"shuffled.mcap", ""},
+      {"multi.mcap", "/right/image/compressed"}, {"split_mcap", ""},
+      {"humble.db3", "/camera/image_raw"},      {"split_db3", "/camera/image_raw"}};
+  for (const auto& [name, topic] : bags)
+    for (int stride : {1, 2, 5}) {
+      SCOPED_TRACE(name + " --stride " + std::to_string(stride));
+      std::vector<cv::Mat> frames;
+      std::vector<FrameRef> refs;
+      auto seq = FrameSource::open(fx + "/" + name, stride, topic);
+      cv::Mat bgr;
+      FrameRef ref;
+      while (seq->next(bgr, ref)) {
+        frames.push_back(bgr.clone());
+        refs.push_back(ref);
+      }
+      const std::size_t n = frames.size();
+      ASSERT_EQ(n, (12u + stride - 1) / stride);
+      auto src = FrameSource::open(fx + "/" + name, stride, topic);
+      std::vector<std::size_t> order;
+      for (std::size_t i = n; i-- > 0;) order.push_back(i);  // backwards: every seek starts over
+      for (std::size_t i = 0; i < n; i += 2) order.push_back(i);
+      for (std::size_t i : order) {
+        ASSERT_TRUE(src->seek(i)) << i;
+        for (std::size_t j = i; j < std::min(n, i + 2); ++j) {  // and reading goes on from there
+          ASSERT_TRUE(src->next(bgr, ref)) << j;
+          EXPECT_EQ(ref.index, j);
+          EXPECT_EQ(ref.input, refs[j].input);
+          EXPECT_EQ(ref.name, refs[j].name);
+          EXPECT_EQ(ref.message_index, refs[j].message_index);
+          EXPECT_EQ(ref.stamp_ns, refs[j].stamp_ns);
+          EXPECT_EQ(ref.frame_id, refs[j].frame_id);
+          ASSERT_EQ(bgr.size(), frames[j].size());
+          EXPECT_EQ(cv::norm(bgr, frames[j], cv::NORM_INF), 0.0) << j;
+        }
+      }
+      EXPECT_TRUE(src->seek(n));  // the end: next() says so
+      EXPECT_FALSE(src->next(bgr, ref));
+      EXPECT_FALSE(src->seek(n + 1));
+    }
+  // Without an index nothing tells where a message lies: such bags are read in order.
+  EXPECT_FALSE(FrameSource::open(fx + "/ros1_unindexed.bag", 1, "/camera/image_raw")->seek(0));
+  EXPECT_FALSE(FrameSource::open(fx + "/rgb8_nosummary.mcap", 1, "")->seek(0));
+}
+
 TEST(Bags, CdrInBothByteOrders) {
   // sensor_msgs/msg/Image, 2x1 mono8, written by hand in big-endian CDR (encapsulation 00 00).
   const std::uint8_t be[] = {0x00, 0x00, 0x00, 0x00,               // CDR_BE

@@ -34,7 +34,8 @@ class FrameSource {
   /// Number of frames if known up front, else 0.
   virtual std::size_t size_hint() const = 0;
   /// Moves to frame i at no decoding cost (the next next() returns it) where the source allows
-  /// (folders and lists); false, and nothing moved, elsewhere.
+  /// (folders, lists, and bags with an index: whole chunks are passed by their message counts);
+  /// false, and nothing moved, elsewhere (videos, bags without an index).
   virtual bool seek(std::size_t) { return false; }
   /// Opens a folder, list file (.txt/.lst/.list), single image, video, or bag (ROS 1 .bag,
   /// .mcap, .db3, rosbag2 folder; `topic` picks the image topic). Throws Error(Input).

@@ -370,8 +370,11 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   };
   if (ranks > 1) seg.distribute(comm, shard.first_window, shard.first_frame);
   // Frames move between neighbours' runs (temporal/steal) where a frame can be read by its index
-  // and every rank numbers the frames alike (a skipped bad frame shifts the numbering).
-  const bool seekable = ranks > 1 && src->seek(shard.begin);
+  // and every rank numbers the frames alike (a skipped bad frame shifts the numbering). A bag's
+  // index counts the messages of a chunk that --skip-bad would pass unread, so such a bag is read
+  // in order there.
+  const bool index_seek = !(job.skip_bad && bag::is_bag_path(job.input));
+  const bool seekable = ranks > 1 && index_seek && src->seek(shard.begin);
   WorkStealing::Run prev_run, next_run;
   if (rank > 0) prev_run = {shard_of(*src, job, rank - 1, ranks).first_frame, shard.begin};
   if (rank + 1 < ranks) {
@@ -552,8 +555,9 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
     if (out.needs_images() || (sum.resumed_windows > 0 && bag::is_bag_path(job.input))) {
       again = FrameSource::open(job.input, job.stride, job.topic);
       FrameRef r;
-      for (std::size_t i = 0; i < first && again->skip(r); ++i) {
-      }
+      if (!index_seek || !again->seek(first))
+        for (std::size_t i = 0; i < first && again->skip(r); ++i) {
+        }
     }
     for (std::size_t i = 0; i < refs.size(); ++i) {
       if (cb.should_abort && cb.should_abort())

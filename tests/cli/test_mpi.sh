@@ -78,6 +78,22 @@ bash "$SRC/tests/fixtures/bags/make_all.sh" "$TMP/fx" >/dev/null || fail "bag fi
 "$FS" segment "$TMP/fx/ros1_lz4.bag" --topic /camera/image_raw -o "$TMP/bag1" "${P[@]}" || fail "bag reference"
 "${MPIRUN[@]}" -np 3 "$FS" segment "$TMP/fx/ros1_lz4.bag" --topic /camera/image_raw -o "$TMP/bag3" "${P[@]}" &&
   same_labels "$TMP/bag3" "$TMP/bag1" && pass "np 3 on a ROS 1 bag identical" || fail "np 3 on a bag"
+# Indexed bags are read by index: a rank starts at its block and a neighbour takes frames from
+# the far end of a slow rank's run, as in a folder; labels, stamps and overlays as one process.
+for bag in chunked.mcap ros1_lz4.bag humble.db3; do
+  "$FS" segment "$TMP/fx/$bag" --topic /camera/image_raw -o "$TMP/bs1_$bag" "${P[@]}" || fail "$bag reference"
+  if FRONTIER_SEG_TEST_SLOW_RANK=1:150 "${MPIRUN[@]}" -x FRONTIER_SEG_TEST_SLOW_RANK -np 2 "$FS" segment "$TMP/fx/$bag" \
+       --topic /camera/image_raw -o "$TMP/bs2_$bag" "${P[@]}" --overlay &&
+     same_labels "$TMP/bs2_$bag" "$TMP/bs1_$bag" && [[ $(ls "$TMP/bs2_$bag/overlay" | wc -l) == 16 ]] &&
+     $PY -c "
+import json; a=json.load(open('$TMP/bs2_$bag/run.json')); b=json.load(open('$TMP/bs1_$bag/run.json'))
+m=a['mpi']['per_rank']; taken=[p['frames_taken'] for p in m]; given=[p['frames_given'] for p in m]
+assert sum(taken)==sum(given)>0 and given[1]>0, (taken, given)
+key=lambda f: (f['index'], f['stamp_ns'], f['message_index'], f['labels'])
+assert [key(f) for f in a['frames']]==[key(f) for f in b['frames']]"; then
+    pass "np 2 on $bag, rank 1 slow: frames taken by index, labels, stamps and overlays as one process"
+  else fail "np 2 on $bag with a slow rank"; fi
+done
 
 # Resume with another rank count: the windows cached by 3 ranks, finished by 2.
 "${MPIRUN[@]}" -np 3 "$FS" segment "$frames" -o "$TMP/rs" "${P[@]}" --keep-cache || fail "np 3 --keep-cache"

@@ -55,6 +55,36 @@ bool ChunkMerger::next(BagMessage& m) {
   }
 }
 
+std::uint64_t BagReader::skip(std::uint64_t n) {
+  std::uint64_t done = 0;
+  BagMessage m;
+  while (done < n && next(m)) ++done;
+  return done;
+}
+
+std::uint64_t ChunkMerger::skip(std::uint64_t n) {
+  std::uint64_t done = 0;
+  while (done < n) {
+    bool pending = false;
+    for (std::size_t i = 0; i < next_chunk_ && !pending; ++i) pending = loaded_[i].pos < loaded_[i].msgs.size();
+    if (!pending && next_chunk_ < chunks_.size()) {
+      Chunk& c = chunks_[next_chunk_];
+      const bool alone = next_chunk_ + 1 == chunks_.size() || c.end_time < chunks_[next_chunk_ + 1].start_time;
+      const std::int64_t k = alone && c.count ? c.count() : -1;
+      if (k >= 0 && done + static_cast<std::uint64_t>(k) <= n) {
+        c.load = nullptr;
+        ++next_chunk_;
+        done += static_cast<std::uint64_t>(k);
+        continue;
+      }
+    }
+    BagMessage m;
+    if (!next(m)) break;
+    ++done;
+  }
+  return done;
+}
+
 namespace {
 
 std::string lower_ext(const std::string& path) {
@@ -86,6 +116,18 @@ class FolderBag : public BagReader {
       if (++part_ < parts_.size()) parts_[part_]->select(topic_);
     }
     return false;
+  }
+  std::uint64_t skip(std::uint64_t n) override {
+    std::uint64_t done = 0;
+    while (part_ < parts_.size()) {
+      done += parts_[part_]->skip(n - done);
+      if (done == n) break;
+      if (++part_ < parts_.size()) parts_[part_]->select(topic_);
+    }
+    return done;
+  }
+  bool seekable() const override {
+    return std::all_of(parts_.begin(), parts_.end(), [](const auto& p) { return p->seekable(); });
   }
   std::string format() const override { return parts_.empty() ? "rosbag2" : "rosbag2 (" + parts_[0]->format() + ")"; }
 

@@ -33,6 +33,12 @@ class BagReader {
   /// Starts (again) from the beginning, yielding only `topic`'s messages.
   virtual void select(const std::string& topic) = 0;
   virtual bool next(BagMessage& m) = 0;
+  /// Moves past up to n of the selected topic's next messages; returns how many it passed (fewer
+  /// only at the end). Indexed bags pass whole chunks from their index without reading them.
+  virtual std::uint64_t skip(std::uint64_t n);
+  /// True where skip() reads little more than the bag's index (a rank starting at its block, a
+  /// neighbour taking frames): indexed ROS 1 and MCAP files, sqlite3 files.
+  virtual bool seekable() const { return false; }
   virtual std::string format() const = 0;
 };
 
@@ -57,9 +63,16 @@ class ChunkMerger {
   struct Chunk {
     std::uint64_t start_time;
     std::function<std::vector<BagMessage>()> load;  ///< that chunk's messages of the topic
+    std::uint64_t end_time = UINT64_MAX;
+    /// How many messages load() would return, from the bag's index without loading (-1: unknown).
+    std::function<std::int64_t()> count = nullptr;
   };
   void reset(std::vector<Chunk> chunks);
   bool next(BagMessage& m);
+  /// next() n times, except that a chunk whose messages all come before every later chunk's
+  /// (it ends before the next starts, nothing loaded is pending) and whose count is known is
+  /// passed without loading it. Returns the messages passed.
+  std::uint64_t skip(std::uint64_t n);
 
  private:
   struct Loaded {

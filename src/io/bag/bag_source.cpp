@@ -87,6 +87,20 @@ class BagSource : public FrameSource {
     return advance(m, ref);
   }
   std::size_t size_hint() const override { return hint_; }
+  bool seek(std::size_t i) override {
+    if (!reader_->seekable() || i > hint_) return false;
+    const std::uint64_t want = static_cast<std::uint64_t>(i) * static_cast<std::uint64_t>(stride_);
+    std::uint64_t got = 0;
+    try {
+      reader_->select(topic_.name);
+      got = reader_->skip(want);
+    } catch (const Error& e) {
+      throw Error(ErrorKind::Input, e.file(), "topic " + topic_.name + ", moving to message " + std::to_string(want) + ": " + e.problem());
+    }
+    msg_ = static_cast<std::size_t>(got);
+    index_ = (msg_ + static_cast<std::size_t>(stride_) - 1) / static_cast<std::size_t>(stride_);
+    return true;
+  }
 
  private:
   bool advance(BagMessage& m, FrameRef& ref) {

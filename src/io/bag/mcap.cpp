@@ -35,8 +35,8 @@ struct Schema {
   std::string name, encoding;
 };
 struct ChunkIdx {
-  std::uint64_t start = 0, offset = 0, length = 0;
-  std::set<std::uint16_t> channels;
+  std::uint64_t start = 0, end = UINT64_MAX, offset = 0, length = 0;
+  std::map<std::uint16_t, std::uint64_t> channels;  // channel -> its message index record's offset
 };
 
 // A chunk record's content -> its decompressed records, CRC checked.
@@ -120,7 +120,7 @@ class McapReader : public BagReader {
         bool has = ci.channels.empty();
         for (std::uint16_t id : ids) has = has || ci.channels.count(id);
         if (!has) continue;
-        use.push_back({ci.start, [this, ci, ids] { return load_chunk(ci, ids); }});
+        use.push_back({ci.start, [this, ci, ids] { return load_chunk(ci, ids); }, ci.end, [this, ci, ids] { return count_in(ci, ids); }});
       }
       merger_.reset(std::move(use));
       stream_.reset();
@@ -133,6 +133,8 @@ class McapReader : public BagReader {
     if (stream_) return stream_->next(m, nullptr);
     return merger_.next(m);
   }
+  std::uint64_t skip(std::uint64_t n) override { return stream_ ? BagReader::skip(n) : merger_.skip(n); }
+  bool seekable() const override { return !chunks_.empty(); }
 
  private:
   // Sequential reading from the first record: for files without a summary (a recorder that
@@ -308,14 +310,14 @@ class McapReader : public BagReader {
       } else if (op == kChunkIndex) {
         ChunkIdx ci;
         ci.start = r.u64();
-        r.u64();
+        ci.end = r.u64();
         ci.offset = r.u64();
         ci.length = r.u64();
         const std::uint32_t mlen = r.u32();
         Cursor mi(r.take(mlen), mlen, file_);
         while (mi.left() > 0) {
-          ci.channels.insert(mi.u16());
-          mi.u64();
+          const std::uint16_t ch = mi.u16();
+          ci.channels[ch] = mi.u64();
         }
         if (ci.offset < 8 || ci.offset > size || ci.length > size - ci.offset || ci.length < 9)
           c.fail("chunk index " + at(roff) + " points outside the file");
@@ -338,6 +340,29 @@ class McapReader : public BagReader {
         have_counts_ = true;
       }
     }
+  }
+
+  // The chunk's messages of `ids` from its message index records (16 bytes per message), read
+  // without the chunk; -1 where a record is missing or malformed (the chunk is then loaded).
+  std::int64_t count_in(const ChunkIdx& ci, const std::set<std::uint16_t>& ids) {
+    if (ci.channels.empty()) return -1;  // written without message indexes
+    const std::uint64_t size = src_->size();
+    std::int64_t n = 0;
+    for (std::uint16_t id : ids) {
+      auto it = ci.channels.find(id);
+      if (it == ci.channels.end()) continue;
+      const std::uint64_t off = it->second;
+      if (off < 8 || off > size || size - off < 1 + 8 + 2 + 4) return -1;
+      const Bytes h = src_->read(off, 1 + 8 + 2 + 4);
+      Cursor c(h.data(), h.size(), file_);
+      const std::uint8_t op = c.u8();
+      const std::uint64_t len = c.u64();
+      const std::uint16_t ch = c.u16();
+      const std::uint32_t bytes = c.u32();
+      if (op != kMessageIndex || ch != id || bytes % 16 != 0 || len < 2 + 4 + std::uint64_t(bytes)) return -1;
+      n += bytes / 16;
+    }
+    return n;
   }
 
   std::vector<BagMessage> load_chunk(const ChunkIdx& ci, const std::set<std::uint16_t>& ids) {

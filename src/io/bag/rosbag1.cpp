@@ -105,11 +105,17 @@ class Ros1Reader : public BagReader {
       for (const auto& ci : chunk_infos_) {
         bool has = false;
         for (std::uint32_t id : ids) has = has || ci.conns.count(id);
-        if (has) use.push_back({ci.start, [this, ci, ids] { return load_chunk(ci.pos, &ids); }});
+        if (!has) continue;
+        std::int64_t n = 0;
+        for (std::uint32_t id : ids) n += ci.conns.count(id) ? static_cast<std::int64_t>(ci.conns.at(id)) : 0;
+        use.push_back({ci.start, [this, ci, ids] { return load_chunk(ci.pos, &ids); }, ci.end, [n] { return n; }});
       }
       merger_.reset(std::move(use));
     }
   }
+
+  std::uint64_t skip(std::uint64_t n) override { return indexed_ ? merger_.skip(n) : BagReader::skip(n); }
+  bool seekable() const override { return indexed_; }
 
   bool next(BagMessage& m) override {
     if (indexed_) return merger_.next(m);
@@ -134,8 +140,8 @@ class Ros1Reader : public BagReader {
 
  private:
   struct ChunkInfo {
-    std::uint64_t pos = 0, start = 0;
-    std::set<std::uint32_t> conns;
+    std::uint64_t pos = 0, start = 0, end = UINT64_MAX;
+    std::map<std::uint32_t, std::uint32_t> conns;  // connection -> its messages in the chunk
   };
 
   std::uint8_t op_of(const Fields& f, std::uint64_t off) const {
@@ -191,11 +197,12 @@ class Ros1Reader : public BagReader {
         ChunkInfo ci;
         ci.pos = field<std::uint64_t>(h, "chunk_pos", file_, where);
         ci.start = ros_time(h, "start_time", file_, where);
+        if (h.count("end_time")) ci.end = ros_time(h, "end_time", file_, where);  // absent: never passed unread
         if (ci.pos < first_record_ || ci.pos >= size) throw Error(ErrorKind::Input, file_, "chunk info " + where + " points outside the bag");
         Cursor c(data.data(), data.size(), file_);
         while (c.left() >= 8) {
           const std::uint32_t conn = c.u32(), count = c.u32();
-          ci.conns.insert(conn);
+          ci.conns[conn] += count;
           counts_[conn] += count;
         }
         chunk_infos_.push_back(ci);

@@ -65,6 +65,7 @@ class Db3Reader : public BagReader {
   void select(const std::string& topic) override {
     if (stmt_) sqlite3_finalize(stmt_);
     stmt_ = nullptr;
+    at_end_ = false;
     std::int64_t id = -1;
     for (std::size_t i = 0; i < ids_.size(); ++i)
       if (topics_[i].name == topic) id = ids_[i];
@@ -72,10 +73,28 @@ class Db3Reader : public BagReader {
     prepare("SELECT timestamp, data FROM messages WHERE topic_id = ? ORDER BY timestamp, id", &stmt_);
     sqlite3_bind_int64(stmt_, 1, id);
   }
+  std::uint64_t skip(std::uint64_t n) override {
+    // Stepping the rows without copying their blobs (sqlite still walks the sorted result).
+    std::uint64_t done = 0;
+    while (stmt_ && !at_end_ && done < n) {
+      const int rc = sqlite3_step(stmt_);
+      if (rc == SQLITE_DONE) {
+        at_end_ = true;  // a further step would start the query again
+        break;
+      }
+      if (rc != SQLITE_ROW) fail("reading messages");
+      ++done;
+    }
+    return done;
+  }
+  bool seekable() const override { return true; }
   bool next(BagMessage& m) override {
-    if (!stmt_) return false;
+    if (!stmt_ || at_end_) return false;
     const int rc = sqlite3_step(stmt_);
-    if (rc == SQLITE_DONE) return false;
+    if (rc == SQLITE_DONE) {
+      at_end_ = true;
+      return false;
+    }
     if (rc != SQLITE_ROW) fail("reading messages");
     m.log_time = static_cast<std::uint64_t>(sqlite3_column_int64(stmt_, 0));
     const auto* p = static_cast<const std::uint8_t*>(sqlite3_column_blob(stmt_, 1));
@@ -112,6 +131,7 @@ class Db3Reader : public BagReader {
   };
   std::unique_ptr<sqlite3, Close> db_;
   sqlite3_stmt* stmt_ = nullptr;
+  bool at_end_ = false;
   std::vector<TopicInfo> topics_;
   std::vector<std::int64_t> ids_;
   bool counted_ = false;
