@@ -209,6 +209,23 @@ void bench_bags(const fs::path& tmp, const char* self) {
       fmt("target >= 300; %.0f MB file", fs::file_size(b1) / 1e6));
   row("  peak RSS reading 100 vs 1000 frames", fmt("%.0f MiB", r0[2]) + fmt(" vs %.0f MiB", r1[2]), fmt("%.2fx (lazy: ~1x)", r1[2] / r0[2]));
   row("  writing it (our MCAP writer, zstd level 3)", fmt("%.0f frames/s", big / ws), "");
+  // A rank starting at its block (frame 900 of 1000): by the bag's index vs reading up to it.
+  auto to_frame = [&](bool by_index) {
+    auto src = FrameSource::open(b1);
+    cv::Mat bgr;
+    FrameRef ref;
+    if (!by_index || !src->seek(900))
+      for (int i = 0; i < 900 && src->skip(ref); ++i) {
+      }
+    src->next(bgr, ref);
+    return ref.index;
+  };
+  std::size_t at_seek = 0, at_skip = 0;
+  const double s_seek = seconds_of([&] { at_seek = to_frame(true); }, 3), s_skip = seconds_of([&] { at_skip = to_frame(false); }, 3);
+  row("  to frame 900 of it: by the index vs reading past 900", fmt("%.1f ms", 1e3 * s_seek) + fmt(" vs %.0f ms", 1e3 * s_skip),
+      fmt("%.0fx", s_skip / s_seek) + (at_seek == 900 && at_skip == 900 ? "" : " (WRONG FRAME)"));
+  g_out["bag_seek_ms"] = 1e3 * s_seek;
+  g_out["bag_skip_ms"] = 1e3 * s_skip;
   g_out["bag"] = {{"read_fps", r1[1]}, {"frames", r1[0]}, {"rss_mib_100", r0[2]}, {"rss_mib_1000", r1[2]}, {"write_fps", big / ws}};
   fs::remove(b1);
   fs::remove(b0);
