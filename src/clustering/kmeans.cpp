@@ -5,6 +5,8 @@
 #include <limits>
 #include <random>
 
+#include <omp.h>
+
 #include "backbones/onednn.hpp"
 #include "clustering/kmeans_parts.hpp"
 #include "frontier_seg/error.hpp"
@@ -25,7 +27,8 @@ double uniform01(std::mt19937_64& rng) {
 }
 
 void row_norms(std::size_t n, std::size_t d, const float* x, float* out) {
-#pragma omp parallel for schedule(static)
+  // A few centres' norms (every assignment) are not worth a fork: see kmeans() on barriers.
+#pragma omp parallel for schedule(static) if (n * d >= (std::size_t{1} << 20))
   for (long long i = 0; i < static_cast<long long>(n); ++i) {
     const float* r = x + static_cast<std::size_t>(i) * d;
     float s = 0;
@@ -379,26 +382,44 @@ KMeansResult kmeans(std::size_t n, std::size_t d, const float* x, const KMeansPa
   // run time; seeding on a random sample of max(4096, 30K) points and then running Lloyd on all
   // points reaches the same inertia (bench/: within 0.2% of scikit-learn) several times faster.
   const std::size_t sample = km::seeding_sample(n, ku);
-  std::vector<float> xs, xsn, ws;
-  for (int run = 0; run < std::max(1, p.n_init); ++run) {
-    std::mt19937_64 rng(master());
+  const int runs = std::max(1, p.n_init);
+  std::vector<std::uint64_t> run_seed(static_cast<std::size_t>(runs));
+  for (std::uint64_t& r : run_seed) r = master();
+  // Every restart's k-means++ seeding first, the restarts side by side (each on one thread): a
+  // seeding forks per centre over its 4096-point sample, ~0.05 ms of work between two barriers,
+  // and on a CPU shared with another process each such barrier waited milliseconds for a
+  // descheduled thread (a 40-frame MobileNetV2 run beside another 2-thread job: 5.4-6.3 s of
+  // local and 2.8-15 s of global clustering with 2 threads, 1.2 and 1.0 s with 1). A seeding's
+  // result does not depend on the thread it runs on, so the labels stay those of any thread count.
+  std::vector<float> seeds(static_cast<std::size_t>(runs) * ku * d);
+  auto seed_run = [&](int run) {
+    std::mt19937_64 rng(run_seed[static_cast<std::size_t>(run)]);
+    float* out = seeds.data() + static_cast<std::size_t>(run) * ku * d;
     if (sample < n) {
       // Partial Fisher-Yates: `sample` distinct points, reproducible from the run's seed.
       std::vector<std::size_t> idx(n);
       for (std::size_t i = 0; i < n; ++i) idx[i] = i;
       for (std::size_t i = 0; i < sample; ++i) std::swap(idx[i], idx[i + static_cast<std::size_t>(uniform01(rng) * (n - i)) % (n - i)]);
-      xs.resize(sample * d);
-      xsn.resize(sample);
-      if (weights) ws.resize(sample);
+      std::vector<float> xs(sample * d), xsn(sample), ws(weights ? sample : 0);
       for (std::size_t i = 0; i < sample; ++i) {
         std::copy(x + idx[i] * d, x + idx[i] * d + d, xs.begin() + static_cast<std::ptrdiff_t>(i * d));
         xsn[i] = xn[idx[i]];
         if (weights) ws[i] = weights[idx[i]];
       }
-      seed_kmeanspp(sample, d, xs.data(), xsn.data(), weights ? ws.data() : nullptr, k, rng, c.data());
+      seed_kmeanspp(sample, d, xs.data(), xsn.data(), weights ? ws.data() : nullptr, k, rng, out);
     } else {
-      seed_kmeanspp(n, d, x, xn.data(), weights, k, rng, c.data());
+      seed_kmeanspp(n, d, x, xn.data(), weights, k, rng, out);
     }
+  };
+  if (runs > 1 && omp_get_max_threads() > 1 && !omp_in_parallel()) {
+#pragma omp parallel for schedule(dynamic, 1)
+    for (int run = 0; run < runs; ++run) seed_run(run);
+  } else {
+    for (int run = 0; run < runs; ++run) seed_run(run);
+  }
+  for (int run = 0; run < runs; ++run) {
+    std::copy(seeds.begin() + static_cast<std::ptrdiff_t>(static_cast<std::size_t>(run) * ku * d),
+              seeds.begin() + static_cast<std::ptrdiff_t>(static_cast<std::size_t>(run + 1) * ku * d), c.begin());
     double inertia = assign(n, d, x, xn.data(), weights, k, c.data(), labels.data(), mind.data());
     int it = 0;
     for (; it < p.max_iter; ++it) {

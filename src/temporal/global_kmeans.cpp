@@ -138,7 +138,8 @@ void add_fixed_point_sums(std::size_t n, std::size_t d, const float* x, const st
     }
   }
   for (const auto& a : part)
-    for (std::size_t q = 0; q < kd; ++q) sums[q] += a[q];
+    if (!a.empty())  // a team smaller than omp_get_max_threads() (OMP_DYNAMIC) leaves copies unused
+      for (std::size_t q = 0; q < kd; ++q) sums[q] += a[q];
 }
 
 GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const float* x, const std::uint32_t* w,
@@ -261,8 +262,10 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
   };
   const std::uint64_t sent0 = comm.sent_bytes;
   int iterations_total = 0;
-  for (int run = 0; run < std::max(1, p.n_init); ++run) {
-    std::mt19937_64 rng(master());
+  const int runs = std::max(1, p.n_init);
+  std::vector<std::uint64_t> run_seed(static_cast<std::size_t>(runs));
+  for (std::uint64_t& r : run_seed) r = master();
+  auto draw_sample = [&](std::mt19937_64& rng) {
     std::vector<std::size_t> idx(sample);
     if (sample < n) {
       // kmeans()'s partial Fisher-Yates, with the permuted prefix kept in a map (O(sample) memory).
@@ -281,10 +284,43 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
     } else {
       for (std::size_t i = 0; i < n; ++i) idx[i] = i;
     }
-    gather_sample(s, idx, xs, ws);
-    xsn.resize(sample);
-    km::row_norms(sample, d, xs.data(), xsn.data());
-    km::seed_kmeanspp(sample, d, xs.data(), xsn.data(), w ? ws.data() : nullptr, k, rng, c.data(), ranks > 1 ? &share : nullptr);
+    return idx;
+  };
+  // One rank: every restart's seeding first, side by side, as kmeans() does (there: why); no
+  // collective is involved, so any thread may run it. The sample rows are the rank's own.
+  std::vector<float> seeds;
+  if (ranks == 1) {
+    seeds.resize(static_cast<std::size_t>(runs) * ku * d);
+    auto seed_run = [&](int run) {
+      std::mt19937_64 rng(run_seed[static_cast<std::size_t>(run)]);
+      const std::vector<std::size_t> idx = draw_sample(rng);
+      std::vector<float> rows(sample * d), rw(sample), rn(sample);
+      for (std::size_t i = 0; i < sample; ++i) {
+        std::copy(x + idx[i] * d, x + idx[i] * d + d, rows.begin() + static_cast<std::ptrdiff_t>(i * d));
+        rw[i] = w ? static_cast<float>(w[idx[i]]) : 1.0f;
+      }
+      km::row_norms(sample, d, rows.data(), rn.data());
+      km::seed_kmeanspp(sample, d, rows.data(), rn.data(), w ? rw.data() : nullptr, k, rng,
+                        seeds.data() + static_cast<std::size_t>(run) * ku * d, nullptr);
+    };
+    if (runs > 1 && omp_get_max_threads() > 1 && !omp_in_parallel()) {
+#pragma omp parallel for schedule(dynamic, 1)
+      for (int run = 0; run < runs; ++run) seed_run(run);
+    } else {
+      for (int run = 0; run < runs; ++run) seed_run(run);
+    }
+  }
+  for (int run = 0; run < runs; ++run) {
+    if (ranks == 1) {
+      std::copy(seeds.begin() + static_cast<std::ptrdiff_t>(static_cast<std::size_t>(run) * ku * d),
+                seeds.begin() + static_cast<std::ptrdiff_t>(static_cast<std::size_t>(run + 1) * ku * d), c.begin());
+    } else {
+      std::mt19937_64 rng(run_seed[static_cast<std::size_t>(run)]);
+      gather_sample(s, draw_sample(rng), xs, ws);
+      xsn.resize(sample);
+      km::row_norms(sample, d, xs.data(), xsn.data());
+      km::seed_kmeanspp(sample, d, xs.data(), xsn.data(), w ? ws.data() : nullptr, k, rng, c.data(), &share);
+    }
     double inertia = assign();
     int it = 0;
     for (; it < p.max_iter; ++it) {
