@@ -1,4 +1,5 @@
 #include <gtest/gtest.h>
+#include <omp.h>
 
 #include <set>
 
@@ -168,6 +169,50 @@ TEST(GlobalKMeans, OneRankMatchesKMeans) {
       ref += a.centroids[i] * a.centroids[i];
     }
     EXPECT_LT(err / ref, 1e-12) << "centroids of exact sums vs double sums";
+  }
+}
+
+TEST(GlobalKMeans, RestartsSideBySideGiveTheResultOfAnyThreadCount) {
+  // The restarts' seedings (kmeans() and global_kmeans()) and, on one rank, whole restarts run
+  // on the threads side by side: centres, labels, inertia and iterations as with one thread.
+  std::mt19937 rng(7);
+  std::normal_distribution<float> nd(0.f, 1.f);
+  for (std::size_t n : {std::size_t(600), std::size_t(6000)}) {  // below and above the seeding sample
+    const std::size_t d = 20;
+    std::vector<float> x(n * d), wf(n);
+    std::vector<std::uint32_t> w(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      for (std::size_t j = 0; j < d; ++j) x[i * d + j] = static_cast<float>(i % 7) * (j % 2 ? 1.f : -1.f) + nd(rng);
+      w[i] = 1 + static_cast<std::uint32_t>(i % 23);
+      wf[i] = static_cast<float>(w[i]);
+    }
+    KMeansParams p;
+    p.k = 9;
+    p.n_init = 7;
+    p.max_iter = 40;
+    p.seed = 3;
+    const int before = omp_get_max_threads();
+    std::vector<KMeansResult> a;
+    std::vector<GlobalKMeans> g;
+    for (int t : {1, 2, 3}) {
+      omp_set_num_threads(t);
+      a.push_back(kmeans(n, d, x.data(), p, wf.data()));
+      Comm one;
+      g.push_back(global_kmeans(one, n, d, x.data(), w.data(), p));
+    }
+    omp_set_num_threads(before);
+    for (std::size_t t = 1; t < a.size(); ++t) {
+      SCOPED_TRACE("n " + std::to_string(n) + ", threads " + std::to_string(t + 1));
+      EXPECT_EQ(a[t].labels, a[0].labels);
+      EXPECT_EQ(a[t].centroids, a[0].centroids);
+      EXPECT_EQ(a[t].inertia, a[0].inertia);
+      EXPECT_EQ(a[t].iterations, a[0].iterations);
+      EXPECT_EQ(g[t].labels, g[0].labels);
+      EXPECT_EQ(g[t].centroids, g[0].centroids);
+      EXPECT_EQ(g[t].inertia, g[0].inertia);
+      EXPECT_EQ(g[t].iterations, g[0].iterations);
+    }
+    EXPECT_EQ(g[0].labels, a[0].labels);
   }
 }
 

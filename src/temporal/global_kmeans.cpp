@@ -182,20 +182,41 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
   if (w) wf.assign(w, w + n_local);
   std::mt19937_64 master(p.seed);
   best.inertia = std::numeric_limits<double>::infinity();
-  std::vector<float> c(ku * d), mind(n_local);
-  std::vector<std::int32_t> labels(n_local), prev(n_local);
+  // One restart's state: centres, each point's label and distance, the sums (sums, counts, masses).
+  struct State {
+    std::vector<float> c, mind;
+    std::vector<std::int32_t> labels, prev;
+    std::vector<i128> acc;
+  };
+  auto make_state = [&] {
+    State st;
+    st.c.resize(ku * d);
+    st.mind.resize(n_local);
+    st.labels.resize(n_local);
+    st.prev.resize(n_local);
+    st.acc.resize(ku * d + 2 * ku);
+    return st;
+  };
+  State main_state = make_state();
+  std::vector<float>& c = main_state.c;
   const std::size_t sample = km::seeding_sample(n, ku);
   std::vector<float> xs, xsn, ws;
-  std::vector<i128> acc(ku * d + 2 * ku);  // sums, counts, masses
 
-  auto assign = [&] {
-    km::assign(n_local, d, x, xn.data(), w ? wf.data() : nullptr, k, c.data(), labels.data(), mind.data());
+  auto assign = [&](Comm& cm, State& st) {
+    std::vector<float>& cen = st.c;
+    std::vector<float>& mind = st.mind;
+    std::vector<std::int32_t>& labels = st.labels;
+    km::assign(n_local, d, x, xn.data(), w ? wf.data() : nullptr, k, cen.data(), labels.data(), mind.data());
     i128 in = 0;
     for (std::size_t i = 0; i < n_local; ++i) in += fixed((w ? static_cast<double>(w[i]) : 1.0) * mind[i], kInertiaScale);
-    comm.sum(&in, 1);
+    cm.sum(&in, 1);
     return static_cast<double>(in) / kInertiaScale;
   };
-  auto update = [&] {
+  auto update = [&](Comm& cm, State& st) {
+    std::vector<float>& cen = st.c;
+    std::vector<float>& mind = st.mind;
+    std::vector<std::int32_t>& labels = st.labels;
+    std::vector<i128>& acc = st.acc;
     std::fill(acc.begin(), acc.end(), 0);
     i128* sum = acc.data();
     i128* count = sum + ku * d;
@@ -205,7 +226,7 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
       ++count[labels[i]];
       mass[labels[i]] += w ? w[i] : 1;
     }
-    comm.sum(acc.data(), acc.size());
+    cm.sum(acc.data(), acc.size());
     // An empty cluster takes the point farthest from its centre (lowest global index among
     // equals), as kmeans() does; its owner sends it to every rank.
     for (std::size_t l = 0; l < ku; ++l) {
@@ -214,13 +235,13 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
       for (std::size_t i = 1; i < n_local; ++i)
         if (mind[i] > mind[far]) far = i;
       double v[2] = {n_local ? static_cast<double>(mind[far]) : -1.0, 0};
-      comm.max(v, 1);
+      cm.max(v, 1);
       v[1] = n_local && static_cast<double>(mind[far]) == v[0] ? -static_cast<double>(s.offset + far) : -1e300;
-      comm.max(v + 1, 1);
+      cm.max(v + 1, 1);
       const std::size_t g = static_cast<std::size_t>(-v[1]);
       const int own = s.owner(g);
       std::vector<float> row(d + 2);
-      if (comm.rank() == own) {
+      if (cm.rank() == own) {
         const std::size_t li = g - s.offset;
         std::copy(x + li * d, x + li * d + d, row.begin());
         row[d] = static_cast<float>(labels[li]);
@@ -228,7 +249,7 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
         labels[li] = static_cast<std::int32_t>(l);
         mind[li] = 0;
       }
-      comm.bcast(row.data(), row.size() * 4, own);
+      cm.bcast(row.data(), row.size() * 4, own);
       const std::size_t old = static_cast<std::size_t>(row[d]);
       const i128 wg = static_cast<i128>(row[d + 1]);
       for (std::size_t j = 0; j < d; ++j) {
@@ -244,7 +265,7 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
     for (std::size_t l = 0; l < ku; ++l) {
       if (count[l] == 0 || !(mass[l] > 0)) continue;  // the donor emptied by re-seeding keeps its old centre
       const double m = static_cast<double>(mass[l]);
-      for (std::size_t j = 0; j < d; ++j) c[l * d + j] = static_cast<float>(static_cast<double>(sum[l * d + j]) / scale / m);
+      for (std::size_t j = 0; j < d; ++j) cen[l * d + j] = static_cast<float>(static_cast<double>(sum[l * d + j]) / scale / m);
     }
   };
 
@@ -310,25 +331,16 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
       for (int run = 0; run < runs; ++run) seed_run(run);
     }
   }
-  for (int run = 0; run < runs; ++run) {
-    if (ranks == 1) {
-      std::copy(seeds.begin() + static_cast<std::ptrdiff_t>(static_cast<std::size_t>(run) * ku * d),
-                seeds.begin() + static_cast<std::ptrdiff_t>(static_cast<std::size_t>(run + 1) * ku * d), c.begin());
-    } else {
-      std::mt19937_64 rng(run_seed[static_cast<std::size_t>(run)]);
-      gather_sample(s, draw_sample(rng), xs, ws);
-      xsn.resize(sample);
-      km::row_norms(sample, d, xs.data(), xsn.data());
-      km::seed_kmeanspp(sample, d, xs.data(), xsn.data(), w ? ws.data() : nullptr, k, rng, c.data(), &share);
-    }
-    double inertia = assign();
+  // Lloyd from a restart's seeds in st.c: its inertia and iterations.
+  auto lloyd = [&](Comm& cm, State& st) {
+    double inertia = assign(cm, st);
     int it = 0;
     for (; it < p.max_iter; ++it) {
-      prev = labels;
-      update();
-      const double next = assign();
-      i128 changed = prev != labels ? 1 : 0;
-      comm.sum(&changed, 1);
+      st.prev = st.labels;
+      update(cm, st);
+      const double next = assign(cm, st);
+      i128 changed = st.prev != st.labels ? 1 : 0;
+      cm.sum(&changed, 1);
       const double change = std::abs(inertia - next) / std::max(next, 1e-30);
       inertia = next;
       if (changed == 0 || change < p.tol) {
@@ -336,12 +348,69 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
         break;
       }
     }
-    iterations_total += it;
-    if (inertia < best.inertia) {
-      best.inertia = inertia;
-      best.iterations = it;
-      best.centroids = c;
-      best.labels = labels;
+    return std::make_pair(inertia, it);
+  };
+  auto seeds_of = [&](int run, std::vector<float>& out) {
+    std::copy(seeds.begin() + static_cast<std::ptrdiff_t>(static_cast<std::size_t>(run) * ku * d),
+              seeds.begin() + static_cast<std::ptrdiff_t>(static_cast<std::size_t>(run + 1) * ku * d), out.begin());
+  };
+  if (ranks == 1 && runs > 1 && omp_get_max_threads() > 1 && !omp_in_parallel()) {
+    // One rank: whole restarts side by side, one per thread, each thread keeping its best (lowest
+    // inertia, then lowest restart, the sequential loop's choice). A Lloyd iteration over a few
+    // thousand segments forked twice (~0.1 ms of work each); beside another process each fork
+    // waited milliseconds (see kmeans()). With one rank the collectives are identities, so the
+    // restarts run on a Comm of their own (no MPI call leaves a worker thread).
+    struct Best {
+      double inertia = std::numeric_limits<double>::infinity();
+      int run = -1, iterations = 0;
+      State st;
+    };
+    std::vector<Best> bests(static_cast<std::size_t>(omp_get_max_threads()));
+#pragma omp parallel
+    {
+      Comm solo;
+      Best& mine = bests[static_cast<std::size_t>(omp_get_thread_num())];
+      State st = make_state();
+#pragma omp for schedule(dynamic, 1) reduction(+ : iterations_total)
+      for (int run = 0; run < runs; ++run) {
+        seeds_of(run, st.c);
+        const auto [inertia, it] = lloyd(solo, st);
+        iterations_total += it;
+        if (inertia < mine.inertia || (inertia == mine.inertia && run < mine.run)) {
+          mine.inertia = inertia;
+          mine.run = run;
+          mine.iterations = it;
+          std::swap(mine.st, st);
+          if (st.c.empty()) st = make_state();
+        }
+      }
+    }
+    const Best* win = nullptr;
+    for (const Best& b : bests)
+      if (b.run >= 0 && (!win || b.inertia < win->inertia || (b.inertia == win->inertia && b.run < win->run))) win = &b;
+    best.inertia = win->inertia;
+    best.iterations = win->iterations;
+    best.centroids = win->st.c;
+    best.labels = win->st.labels;
+  } else {
+    for (int run = 0; run < runs; ++run) {
+      if (ranks == 1) {
+        seeds_of(run, c);
+      } else {
+        std::mt19937_64 rng(run_seed[static_cast<std::size_t>(run)]);
+        gather_sample(s, draw_sample(rng), xs, ws);
+        xsn.resize(sample);
+        km::row_norms(sample, d, xs.data(), xsn.data());
+        km::seed_kmeanspp(sample, d, xs.data(), xsn.data(), w ? ws.data() : nullptr, k, rng, c.data(), &share);
+      }
+      const auto [inertia, it] = lloyd(comm, main_state);
+      iterations_total += it;
+      if (inertia < best.inertia) {
+        best.inertia = inertia;
+        best.iterations = it;
+        best.centroids = c;
+        best.labels = main_state.labels;
+      }
     }
   }
   best.bytes_per_iteration = iterations_total ? (comm.sent_bytes - sent0) / static_cast<std::uint64_t>(iterations_total) : 0;
