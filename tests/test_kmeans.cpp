@@ -135,22 +135,31 @@ TEST(KMeans, AssignNearestAgreesWithBruteForce) {
   }
 }
 
+// n points in `groups` groups (point i in group i % groups) with integer weights 1 + i % wmod, also
+// as floats (kmeans() takes float weights, global_kmeans() pixel counts).
+static void weighted_groups(std::size_t n, std::size_t d, int groups, int wmod, std::mt19937& rng, std::vector<float>& x,
+                     std::vector<std::uint32_t>& w, std::vector<float>& wf) {
+  std::normal_distribution<float> nd(0.f, 1.f);
+  x.resize(n * d);
+  w.resize(n);
+  wf.resize(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const float c = static_cast<float>(i % static_cast<std::size_t>(groups));
+    for (std::size_t j = 0; j < d; ++j) x[i * d + j] = c * (j % 3 == 0 ? 1.f : -0.5f) + nd(rng);
+    w[i] = 1 + static_cast<std::uint32_t>(i % static_cast<std::size_t>(wmod));
+    wf[i] = static_cast<float>(w[i]);
+  }
+}
+
 // The global stage's k-means (exact fixed-point sums, built to give the same result on any number
 // of ranks) gives kmeans()'s labels on one rank: same seeding, same assignments.
 TEST(GlobalKMeans, OneRankMatchesKMeans) {
   std::mt19937 rng(11);
-  std::normal_distribution<float> nd(0.f, 1.f);
   for (std::size_t n : {std::size_t(900), std::size_t(7000)}) {  // below and above the seeding sample
     const std::size_t d = 24;
-    std::vector<float> x(n * d);
-    std::vector<std::uint32_t> w(n);
-    std::vector<float> wf(n);
-    for (std::size_t i = 0; i < n; ++i) {
-      const float c = static_cast<float>(i % 9);
-      for (std::size_t j = 0; j < d; ++j) x[i * d + j] = c * (j % 3 == 0 ? 1.f : -0.5f) + nd(rng);
-      w[i] = 1 + static_cast<std::uint32_t>(i % 17);
-      wf[i] = static_cast<float>(w[i]);
-    }
+    std::vector<float> x, wf;
+    std::vector<std::uint32_t> w;
+    weighted_groups(n, d, 9, 17, rng, x, w, wf);
     KMeansParams p;
     p.k = 12;
     p.n_init = 3;
@@ -176,16 +185,11 @@ TEST(GlobalKMeans, RestartsSideBySideGiveTheResultOfAnyThreadCount) {
   // The restarts' seedings (kmeans() and global_kmeans()) and, on one rank, whole restarts run
   // on the threads side by side: centres, labels, inertia and iterations as with one thread.
   std::mt19937 rng(7);
-  std::normal_distribution<float> nd(0.f, 1.f);
   for (std::size_t n : {std::size_t(600), std::size_t(6000)}) {  // below and above the seeding sample
     const std::size_t d = 20;
-    std::vector<float> x(n * d), wf(n);
-    std::vector<std::uint32_t> w(n);
-    for (std::size_t i = 0; i < n; ++i) {
-      for (std::size_t j = 0; j < d; ++j) x[i * d + j] = static_cast<float>(i % 7) * (j % 2 ? 1.f : -1.f) + nd(rng);
-      w[i] = 1 + static_cast<std::uint32_t>(i % 23);
-      wf[i] = static_cast<float>(w[i]);
-    }
+    std::vector<float> x, wf;
+    std::vector<std::uint32_t> w;
+    weighted_groups(n, d, 7, 23, rng, x, w, wf);
     KMeansParams p;
     p.k = 9;
     p.n_init = 7;
