@@ -26,6 +26,10 @@ target_compile_definitions(frontier_seg_tests PRIVATE
   FS_CLI="$<TARGET_FILE:frontier-seg>")
 target_link_libraries(frontier_seg_tests PRIVATE frontier_seg ${OpenCV_LIBS} PNG::PNG GTest::gtest nlohmann_json::nlohmann_json OpenMP::OpenMP_CXX)
 gtest_discover_tests(frontier_seg_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+# OMP_DYNAMIC=true lets OpenMP hand out smaller teams than oneDNN planned its products for (on a
+# loaded machine it does: the k-means distances came out wrong); the library turns it off.
+add_test(NAME unit.dynamic_teams COMMAND frontier_seg_tests --gtest_filter=KMeans.*:GlobalKMeans.*:Segmenter.ThreadCountDoesNotChangeTheLabels)
+set_tests_properties(unit.dynamic_teams PROPERTIES ENVIRONMENT "OMP_DYNAMIC=true" TIMEOUT 600)
 
 # End-to-end tests of the command-line tool.
 file(GLOB CLI_TESTS ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_*.sh)

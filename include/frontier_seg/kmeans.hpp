@@ -23,7 +23,8 @@ struct KMeansResult {
 
 /// Clusters n points of dimension d (`x`: n x d row-major floats).
 /// Deterministic for a given params.seed, whatever the thread count (every block of work runs on one
-/// thread with its sums in a fixed order). Throws Error(InvalidArgument) for
+/// thread with its sums in a fixed order). Turns OpenMP's dynamic teams off for the calling
+/// thread (omp_set_dynamic(0)): its oneDNN products need the team they were planned for. Throws Error(InvalidArgument) for
 /// n == 0, d == 0, k <= 0 or a negative / non-finite weight.
 /// `weights` (n entries, may be null): point i counts weights[i] times in the seeding, the centroid
 /// means and the inertia (the pipeline weights a merged segment by its pixel count).

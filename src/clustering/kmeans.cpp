@@ -9,6 +9,7 @@
 
 #include "backbones/onednn.hpp"
 #include "clustering/kmeans_parts.hpp"
+#include "common/threads.hpp"
 #include "frontier_seg/error.hpp"
 
 namespace frontier_seg {
@@ -350,12 +351,14 @@ void update(std::size_t n, std::size_t d, const float* x, const float* w, int k,
 
 void assign_nearest(std::size_t n, std::size_t d, const float* x, int k, const float* centroids,
                     std::int32_t* labels, float* dist) {
+  no_dynamic_teams();
   std::vector<float> xn(n), md(n);
   row_norms(n, d, x, xn.data());
   assign(n, d, x, xn.data(), nullptr, k, centroids, labels, dist ? dist : md.data());
 }
 
 KMeansResult kmeans(std::size_t n, std::size_t d, const float* x, const KMeansParams& p, const float* weights) {
+  no_dynamic_teams();  // the distance products are oneDNN matmuls planned for the full team
   if (n == 0) throw Error(ErrorKind::InvalidArgument, "", "k-means needs at least one point");
   if (d == 0) throw Error(ErrorKind::InvalidArgument, "", "k-means needs points of dimension >= 1");
   if (p.k <= 0) throw Error(ErrorKind::InvalidArgument, "", "k-means needs k >= 1");

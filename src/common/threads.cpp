@@ -19,6 +19,7 @@ int set_threads(int threads) {
   if (n <= 0) n = 1;
   openblas_set_num_threads(n);
   omp_set_num_threads(n);
+  no_dynamic_teams();
   // OpenCV runs its parallel_for on top of our OpenMP/BLAS work only in stages that use neither.
   cv::setNumThreads(n);
   g_threads = n;
@@ -30,11 +31,18 @@ ThreadShare::ThreadShare(int n) : omp_before_(omp_get_max_threads()), blas_befor
   // both, and put both back as they were.
   omp_set_num_threads(n);
   openblas_set_num_threads(n);
+  no_dynamic_teams();  // a helper thread starts with the environment's OpenMP settings
 }
 
 ThreadShare::~ThreadShare() {
   omp_set_num_threads(omp_before_);
   openblas_set_num_threads(blas_before_);
+}
+
+void no_dynamic_teams() {
+  // oneDNN plans a primitive's work for omp_get_max_threads() threads; a dynamic team
+  // (OMP_DYNAMIC=true) smaller than that leaves part of the work undone.
+  omp_set_dynamic(0);
 }
 
 int current_threads() {

@@ -5,6 +5,9 @@ namespace frontier_seg {
 int set_threads(int threads);
 /// The count last set (before any call: OpenMP's, i.e. OMP_NUM_THREADS or all cores).
 int current_threads();
+/// Turns OpenMP's dynamic team sizes off for the calling thread's regions (set_threads() and the
+/// Segmenter call it): oneDNN and our parallel loops need the teams they planned for.
+void no_dynamic_teams();
 
 /// While alive: BLAS and the calling thread's OpenMP regions use `n` threads; the destructor
 /// puts back the counts it found. For a stage that shares the cores with a StageWorker job.

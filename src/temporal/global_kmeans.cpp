@@ -9,6 +9,7 @@
 #include <omp.h>
 
 #include "clustering/kmeans_parts.hpp"
+#include "common/threads.hpp"
 #include "frontier_seg/error.hpp"
 
 namespace frontier_seg {
@@ -144,6 +145,7 @@ void add_fixed_point_sums(std::size_t n, std::size_t d, const float* x, const st
 
 GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const float* x, const std::uint32_t* w,
                            const KMeansParams& p) {
+  no_dynamic_teams();
   Shard s{comm, n_local, d, 0, 0, x, w, {}};
   const int ranks = comm.size();
   {

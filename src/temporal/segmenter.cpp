@@ -115,6 +115,7 @@ struct Segmenter::Impl {
   Impl(const PipelineParams& params, Backbone& backbone, const std::string& dir, Callbacks c)
       : p(params), bb(backbone), cache(dir), cb(std::move(c)) {
     normalize = p.descriptors.l2_normalize < 0 ? bb.name() != "color" : p.descriptors.l2_normalize != 0;
+    no_dynamic_teams();  // a library user's OMP_DYNAMIC=true would give wrong features and distances
   }
 
   void log(LogLevel l, const std::string& m) const {

@@ -22,5 +22,12 @@ env -u OMP_WAIT_POLICY OMP_DISPLAY_ENV=true "$FS" --help 2>&1 | grep -q "OMP_WAI
   || fail "OMP_WAIT_POLICY is not PASSIVE by default"
 OMP_WAIT_POLICY=active OMP_DISPLAY_ENV=true "$FS" --help 2>&1 | grep -q "OMP_WAIT_POLICY = 'ACTIVE'" \
   && pass "the user's OMP_WAIT_POLICY wins" || fail "the user's OMP_WAIT_POLICY was overridden"
+# OMP_DYNAMIC=true would let OpenMP hand out smaller teams than oneDNN planned for (wrong k-means
+# distances on a loaded machine): the tool turns it off, so the labels are the same with it set.
+frames="$out/demo-input/frames"
+"$FS" segment "$frames" -o "$TMP/dyn0" -q --size 128 --region-size 16 --threads 2 || fail "segment for the OMP_DYNAMIC reference"
+OMP_DYNAMIC=true "$FS" segment "$frames" -o "$TMP/dyn1" -q --size 128 --region-size 16 --threads 2 &&
+  cmp -s <(cd "$TMP/dyn0/labels" && cat *) <(cd "$TMP/dyn1/labels" && cat *) &&
+  pass "OMP_DYNAMIC=true: the same labels" || fail "OMP_DYNAMIC=true changed the labels"
 no_temp_files "$out"
 finish
