@@ -137,6 +137,15 @@ TEST(KMeans, AssignNearestAgreesWithBruteForce) {
 
 // n points in `groups` groups (point i in group i % groups) with integer weights 1 + i % wmod, also
 // as floats (kmeans() takes float weights, global_kmeans() pixel counts).
+static KMeansParams params(int k, int n_init, int max_iter, std::uint64_t seed) {
+  KMeansParams p;
+  p.k = k;
+  p.n_init = n_init;
+  p.max_iter = max_iter;
+  p.seed = seed;
+  return p;
+}
+
 static void weighted_groups(std::size_t n, std::size_t d, int groups, int wmod, std::mt19937& rng, std::vector<float>& x,
                      std::vector<std::uint32_t>& w, std::vector<float>& wf) {
   std::normal_distribution<float> nd(0.f, 1.f);
@@ -160,11 +169,7 @@ TEST(GlobalKMeans, OneRankMatchesKMeans) {
     std::vector<float> x, wf;
     std::vector<std::uint32_t> w;
     weighted_groups(n, d, 9, 17, rng, x, w, wf);
-    KMeansParams p;
-    p.k = 12;
-    p.n_init = 3;
-    p.max_iter = 30;
-    p.seed = 5;
+    const KMeansParams p = params(12, 3, 30, 5);
     const KMeansResult a = kmeans(n, d, x.data(), p, wf.data());
     Comm one;
     const GlobalKMeans b = global_kmeans(one, n, d, x.data(), w.data(), p);
@@ -190,11 +195,7 @@ TEST(GlobalKMeans, RestartsSideBySideGiveTheResultOfAnyThreadCount) {
     std::vector<float> x, wf;
     std::vector<std::uint32_t> w;
     weighted_groups(n, d, 7, 23, rng, x, w, wf);
-    KMeansParams p;
-    p.k = 9;
-    p.n_init = 7;
-    p.max_iter = 40;
-    p.seed = 3;
+    const KMeansParams p = params(9, 7, 40, 3);
     const int before = omp_get_max_threads();
     std::vector<KMeansResult> a;
     std::vector<GlobalKMeans> g;

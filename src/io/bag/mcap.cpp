@@ -352,15 +352,23 @@ class McapReader : public BagReader {
       auto it = ci.channels.find(id);
       if (it == ci.channels.end()) continue;
       const std::uint64_t off = it->second;
-      if (off < 8 || off > size || size - off < 1 + 8 + 2 + 4) return -1;
-      const Bytes h = src_->read(off, 1 + 8 + 2 + 4);
-      Cursor c(h.data(), h.size(), file_);
-      const std::uint8_t op = c.u8();
-      const std::uint64_t len = c.u64();
-      const std::uint16_t ch = c.u16();
-      const std::uint32_t bytes = c.u32();
-      if (op != kMessageIndex || ch != id || bytes % 16 != 0 || len < 2 + 4 + std::uint64_t(bytes)) return -1;
-      n += bytes / 16;
+      // Each seek (a neighbour taking frames one at a time) passes the same chunks again.
+      auto known = index_counts_.find(off);
+      if (known == index_counts_.end()) {
+        std::int64_t count = -1;
+        if (off >= 8 && off <= size && size - off >= 1 + 8 + 2 + 4) {
+          const Bytes h = src_->read(off, 1 + 8 + 2 + 4);
+          Cursor c(h.data(), h.size(), file_);
+          const std::uint8_t op = c.u8();
+          const std::uint64_t len = c.u64();
+          const std::uint16_t ch = c.u16();
+          const std::uint32_t bytes = c.u32();
+          if (op == kMessageIndex && ch == id && bytes % 16 == 0 && len >= 2 + 4 + std::uint64_t(bytes)) count = bytes / 16;
+        }
+        known = index_counts_.emplace(off, count).first;
+      }
+      if (known->second < 0) return -1;
+      n += known->second;
     }
     return n;
   }
@@ -402,6 +410,7 @@ class McapReader : public BagReader {
   std::map<std::uint16_t, std::uint64_t> counts_;
   bool have_counts_ = false;
   std::vector<ChunkIdx> chunks_;
+  std::map<std::uint64_t, std::int64_t> index_counts_;  // message index record offset -> its messages (-1: unusable)
   ChunkMerger merger_;
   std::unique_ptr<Stream> stream_;
 };
