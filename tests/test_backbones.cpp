@@ -5,6 +5,8 @@
 #include <omp.h>
 
 #include <cmath>
+#include <functional>
+#include <cstdio>
 #include <cstring>
 #include <iostream>
 #include <fstream>
@@ -350,26 +352,50 @@ TEST(VecMath, ExpMatchesLibm) {
   EXPECT_LT(worst, 3e-7) << "max relative error of exp";
 }
 
-TEST(VecMath, SoftmaxNumeratorsMatchNaive) {
-  const int rows = 7, n = 1374;
-  const std::size_t ld = 1400;
-  std::vector<float> x = fst::random_floats(rows * ld, 10, -30.0f, 30.0f), ref(x);
-  std::vector<float> inv(rows);
-  softmax_numerators(rows, n, ld, x.data(), inv.data());
-  for (int r = 0; r < rows; ++r) {
-    const float* in = ref.data() + static_cast<std::size_t>(r) * ld;
-    double mx = in[0], z = 0;
-    for (int j = 1; j < n; ++j) mx = std::max(mx, static_cast<double>(in[j]));
-    for (int j = 0; j < n; ++j) z += std::exp(in[j] - mx);
-    std::vector<float> p(n), want(n);
-    for (int j = 0; j < n; ++j) {
-      p[static_cast<std::size_t>(j)] = x[static_cast<std::size_t>(r) * ld + j] * inv[static_cast<std::size_t>(r)];
-      want[static_cast<std::size_t>(j)] = static_cast<float>(std::exp(in[j] - mx) / z);
+// Every row kernel softmax_numerators may dispatch to, against a double-precision softmax; row
+// lengths on and off the vector widths (the masked tails), padding past n untouched.
+using SoftmaxRows = std::function<void(int rows, int n, std::size_t ld, float* x, float* inv)>;
+void expect_softmax_rows_match_naive(const SoftmaxRows& kernel, const char* name) {
+  for (const int n : {1, 5, 8, 15, 16, 17, 33, 1374}) {
+    const int rows = 7;
+    const std::size_t ld = static_cast<std::size_t>(n) + 26;
+    std::vector<float> x = fst::random_floats(rows * ld, 10 + static_cast<unsigned>(n), -30.0f, 30.0f), ref(x);
+    std::vector<float> inv(rows);
+    kernel(rows, n, ld, x.data(), inv.data());
+    for (int r = 0; r < rows; ++r) {
+      const float* in = ref.data() + static_cast<std::size_t>(r) * ld;
+      double mx = in[0], z = 0;
+      for (int j = 1; j < n; ++j) mx = std::max(mx, static_cast<double>(in[j]));
+      for (int j = 0; j < n; ++j) z += std::exp(in[j] - mx);
+      std::vector<float> p(static_cast<std::size_t>(n)), want(static_cast<std::size_t>(n));
+      for (int j = 0; j < n; ++j) {
+        p[static_cast<std::size_t>(j)] = x[static_cast<std::size_t>(r) * ld + j] * inv[static_cast<std::size_t>(r)];
+        want[static_cast<std::size_t>(j)] = static_cast<float>(std::exp(in[j] - mx) / z);
+      }
+      EXPECT_LT(fst::nmse(p.data(), want.data(), static_cast<std::size_t>(n)), 1e-12) << name << " n " << n << " row " << r;
+      for (std::size_t j = static_cast<std::size_t>(n); j < ld; ++j)
+        EXPECT_EQ(x[static_cast<std::size_t>(r) * ld + j], ref[static_cast<std::size_t>(r) * ld + j]) << name << " padding";
     }
-    EXPECT_LT(fst::nmse(p.data(), want.data(), static_cast<std::size_t>(n)), 1e-12) << "row " << r;
-    for (std::size_t j = static_cast<std::size_t>(n); j < ld; ++j)  // the row's padding is untouched
-      EXPECT_EQ(x[static_cast<std::size_t>(r) * ld + j], ref[static_cast<std::size_t>(r) * ld + j]);
   }
+}
+
+TEST(VecMath, SoftmaxNumeratorsMatchNaive) {
+  expect_softmax_rows_match_naive(softmax_numerators, "dispatched");
+#if defined(__x86_64__)
+  auto rows_of = [](float (*row_max)(const float*, int), float (*exp_row)(float*, int, float)) {
+    return [=](int rows, int n, std::size_t ld, float* x, float* inv) {
+      for (int r = 0; r < rows; ++r) {
+        float* v = x + static_cast<std::size_t>(r) * ld;
+        inv[r] = exp_row(v, n, row_max(v, n));
+      }
+    };
+  };
+  if (__builtin_cpu_supports("avx512f")) expect_softmax_rows_match_naive(rows_of(row_max_avx512, exp_shifted_row_avx512), "avx512");
+  else std::printf("[ skipped  ] the AVX-512 softmax rows: this CPU has no AVX-512F\n");
+  if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma"))
+    expect_softmax_rows_match_naive(rows_of(row_max_avx2, exp_shifted_row_avx2), "avx2");
+  else std::printf("[ skipped  ] the AVX2 softmax rows: this CPU has no AVX2 + FMA\n");
+#endif
 }
 
 TEST(VecMath, LayerNormRowMatchesDoubleReference) {

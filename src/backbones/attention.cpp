@@ -154,28 +154,6 @@ __attribute__((target("avx512f"))) void pv_rows(int rows, const float* p, std::s
 #undef FS_PV
 }
 
-// x[j] <- exp(x[j] - m) over n values; returns 1 / sum. exp as Cephes expf (Cody-Waite
-// reduction, degree-6 polynomial) with the 2^n scaling by vscalefps, which also flushes
-// arguments far below the maximum to 0 without a clamp.
-__attribute__((target("avx512f"))) float exp_shifted_row(float* x, int n, float m) {
-  using namespace cephes_exp;
-  const __m512 vm = _mm512_set1_ps(m), one = _mm512_set1_ps(1.0f);
-  __m512 sum = _mm512_setzero_ps();
-  for (int j = 0; j < n; j += 16) {
-    const __mmask16 k = n - j >= 16 ? static_cast<__mmask16>(0xFFFF) : static_cast<__mmask16>((1u << (n - j)) - 1);
-    const __m512 d = _mm512_sub_ps(_mm512_maskz_loadu_ps(k, x + j), vm);
-    const __m512 t = _mm512_roundscale_ps(_mm512_mul_ps(d, _mm512_set1_ps(kLog2e)), _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
-    const __m512 r = _mm512_fnmadd_ps(t, _mm512_set1_ps(kLn2Lo), _mm512_fnmadd_ps(t, _mm512_set1_ps(kLn2Hi), d));
-    __m512 p = _mm512_set1_ps(kP[0]);
-    for (int i = 1; i < 6; ++i) p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(kP[i]));
-    p = _mm512_fmadd_ps(_mm512_mul_ps(p, r), r, _mm512_add_ps(r, one));
-    const __m512 e = _mm512_scalef_ps(p, t);
-    _mm512_mask_storeu_ps(x + j, k, e);
-    sum = _mm512_mask_add_ps(sum, k, sum, e);  // lanes past n hold exp(-m), not 0
-  }
-  return 1.0f / _mm512_reduce_add_ps(sum);
-}
-
 __attribute__((target("avx512f"))) float max16(const float* v) { return _mm512_reduce_max_ps(_mm512_loadu_ps(v)); }
 
 // One (head, query block) task with the AVX-512 tiles. s: rows x ldp scores (ldp = keys rounded
@@ -191,7 +169,7 @@ void task_avx512(int T, int rows, const float* q, const float* kt, const float* 
     score_rows(rows, q, kt + static_cast<std::size_t>(b) * kKeyTile * kHead, s + b * kKeyTile, ldp, vmax, last ? t0 : 0xFFFF,
                last ? t1 : 0xFFFF);
   }
-  for (int r = 0; r < rows; ++r) inv[r] = exp_shifted_row(s + static_cast<std::size_t>(r) * ldp, T, max16(vmax + 16 * r));
+  for (int r = 0; r < rows; ++r) inv[r] = exp_shifted_row_avx512(s + static_cast<std::size_t>(r) * ldp, T, max16(vmax + 16 * r));
   for (int j0 = 0; j0 < T; j0 += kKeyChunk)
     pv_rows(rows, s + j0, ldp, v + static_cast<std::size_t>(j0) * kHead, std::min(kKeyChunk, T - j0), o, j0 == 0);
 }
@@ -261,31 +239,6 @@ __attribute__((target("avx2,fma"))) void pv_rows8(int rows, const float* p, std:
 
 #undef FS_ROW_TAIL
 
-__attribute__((target("avx2,fma"))) float exp_shifted_row8(float* x, int n, float m) {
-  using namespace cephes_exp;
-  const __m256 vm = _mm256_set1_ps(m), lo = _mm256_set1_ps(-87.0f), one = _mm256_set1_ps(1.0f);
-  __m256 sum = _mm256_setzero_ps();
-  int j = 0;
-  for (; j + 8 <= n; j += 8) {
-    const __m256 d = _mm256_max_ps(_mm256_sub_ps(_mm256_loadu_ps(x + j), vm), lo);
-    const __m256 t = _mm256_round_ps(_mm256_mul_ps(d, _mm256_set1_ps(kLog2e)), _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
-    const __m256 r = _mm256_fnmadd_ps(t, _mm256_set1_ps(kLn2Lo), _mm256_fnmadd_ps(t, _mm256_set1_ps(kLn2Hi), d));
-    __m256 p = _mm256_set1_ps(kP[0]);
-    for (int i = 1; i < 6; ++i) p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(kP[i]));
-    p = _mm256_fmadd_ps(_mm256_mul_ps(p, r), r, _mm256_add_ps(r, one));
-    const __m256i bits = _mm256_slli_epi32(_mm256_add_epi32(_mm256_cvtps_epi32(t), _mm256_set1_epi32(127)), 23);
-    const __m256 e = _mm256_mul_ps(p, _mm256_castsi256_ps(bits));
-    _mm256_storeu_ps(x + j, e);
-    sum = _mm256_add_ps(sum, e);
-  }
-  float lanes[8];
-  _mm256_storeu_ps(lanes, sum);
-  double z = 0;
-  for (float l : lanes) z += l;
-  for (; j < n; ++j) z += (x[j] = std::exp(std::max(x[j] - m, -87.0f)));
-  return static_cast<float>(1.0 / z);
-}
-
 float max8(const float* v) {
   float l[8];
   std::memcpy(l, v, sizeof l);
@@ -307,7 +260,7 @@ __attribute__((target("avx2,fma"))) void task_avx2(int T, int rows, const float*
       score_rows8(rows, q, kt + static_cast<std::size_t>(b) * kKeyTile * kHead + 16 * half, s + b * kKeyTile + 16 * half, ldp, vmax,
                   is_last ? _mm256_loadu_ps(last + 16 * half) : all, is_last ? _mm256_loadu_ps(last + 16 * half + 8) : all);
     }
-  for (int r = 0; r < rows; ++r) inv[r] = exp_shifted_row8(s + static_cast<std::size_t>(r) * ldp, T, max8(vmax + 8 * r));
+  for (int r = 0; r < rows; ++r) inv[r] = exp_shifted_row_avx2(s + static_cast<std::size_t>(r) * ldp, T, max8(vmax + 8 * r));
   for (int quarter = 0; quarter < 4; ++quarter)
     for (int j0 = 0; j0 < T; j0 += kKeyChunk)
       pv_rows8(rows, s + j0, ldp, v + static_cast<std::size_t>(j0) * kHead + 16 * quarter, std::min(kKeyChunk, T - j0), o + 16 * quarter,

@@ -16,8 +16,19 @@ constexpr float kP[6] = {1.9875691500e-4f, 1.3981999507e-3f, 8.3334519073e-3f, 4
 
 /// Row-wise softmax numerators, in place: for each of `rows` rows of `n` floats (row stride ld),
 /// x[j] <- exp(x[j] - max_j x) and inv_sum[r] = 1 / sum_j of the new values. The caller applies
-/// inv_sum to the (narrower) product with V instead of to the score row.
+/// inv_sum to the (narrower) product with V instead of to the score row. AVX-512 / AVX2 rows at
+/// run time where the CPU has them (there, values far below the maximum become 0).
 void softmax_numerators(int rows, int n, std::size_t ld, float* x, float* inv_sum);
+
+#if defined(__x86_64__)
+/// One softmax row's numerators x[j] <- exp(x[j] - m) over n values; returns 1 / their sum. Only
+/// where the CPU has the instruction set (AVX-512F; AVX2 + FMA).
+float exp_shifted_row_avx512(float* x, int n, float m);
+float exp_shifted_row_avx2(float* x, int n, float m);
+/// max_j x[j] over n >= 1 values; same requirement.
+float row_max_avx512(const float* x, int n);
+float row_max_avx2(const float* x, int n);
+#endif
 
 /// LayerNorm of one row of n floats: y = (x - mean) / sqrt(var + eps) * g + b (y may alias x),
 /// mean and biased variance as two passes of lane-wise float sums combined in double: a single
