@@ -8,6 +8,7 @@
 #include <cstring>
 
 #include "backbones/vec_math.hpp"
+#include "backbones/simd_warnings.hpp"
 
 #if defined(__x86_64__)
 #include <immintrin.h>
@@ -64,13 +65,7 @@ void task_blas(int T, int rows, const float* q, const float* k, const float* v, 
 }
 
 #if defined(__x86_64__)
-// GCC 12's AVX-512 headers seed reductions, roundscale and scalef with _mm512_undefined_ps(),
-// which -Wuninitialized reports at every inlined use (a known false positive).
-#if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wuninitialized"
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
-#endif
+FS_SIMD_WARNINGS_OFF
 
 // S[r][0..31] = q_r . k_j for MR query rows and one 32-key tile; vmax[r] (16 lanes) tracks
 // each row's running maximum over the valid keys (masks m0/m1 drop the zero padding keys).
@@ -267,9 +262,7 @@ __attribute__((target("avx2,fma"))) void task_avx2(int T, int rows, const float*
                j0 == 0);
 }
 
-#if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic pop
-#endif
+FS_SIMD_WARNINGS_ON
 #endif
 
 }  // namespace

@@ -1,4 +1,5 @@
 #include "backbones/vec_math.hpp"
+#include "backbones/simd_warnings.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -38,13 +39,7 @@ __attribute__((target_clones("avx512f", "avx2", "default"))) void exp_array(cons
 }
 
 #if defined(__x86_64__)
-// GCC 12's AVX-512 headers seed reductions, roundscale and scalef with _mm512_undefined_ps(),
-// which -Wuninitialized reports at every inlined use (a known false positive).
-#if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wuninitialized"
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
-#endif
+FS_SIMD_WARNINGS_OFF
 // x[j] <- exp(x[j] - m) over n values; returns 1 / sum. exp as Cephes expf (Cody-Waite
 // reduction, degree-6 polynomial) with the 2^n scaling by vscalefps, which also flushes
 // arguments far below the maximum to 0 without a clamp.
@@ -113,9 +108,7 @@ __attribute__((target("avx2"))) float row_max_avx2(const float* x, int n) {
   for (; j < n; ++j) mx = std::max(mx, x[j]);
   return mx;
 }
-#if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic pop
-#endif
+FS_SIMD_WARNINGS_ON
 #endif
 
 namespace {
