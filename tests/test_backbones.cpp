@@ -130,8 +130,15 @@ TEST(MobileNetV2, ParityHypercolumnAndLayers) {
   EXPECT_EQ(fm.h, 9);
   EXPECT_EQ(fm.w, 11);
   expect_close(fm.data, "mnv2_w035_hyper.npy", 1e-5);
+  // The hypercolumn's parts, in order: features.6, .13, .17 (--layer-weights weighs them).
+  const std::vector<int> parts = hyper.feature_blocks();
+  ASSERT_EQ(parts.size(), 3u);
+  EXPECT_EQ(parts[0] + parts[1] + parts[2], fm.dim);
+  EXPECT_LT(parts[0], parts[1]);
+  EXPECT_LT(parts[1], parts[2]);
   for (int l : {3, 18}) {
     MobileNetV2 m(kFix + "mnv2_w035.safetensors", l);
+    EXPECT_EQ(m.feature_blocks(), std::vector<int>{m.dim()});
     expect_close(m.extract(view_of(img, PixelFormat::RGB8)).data, "mnv2_w035_layer" + std::to_string(l) + ".npy", 1e-5);
   }
 }

@@ -116,3 +116,28 @@ TEST(Descriptors, BlendWeightsAndNormalisation) {
   finalize_descriptors(1, D, p.data(), GlobalTokens{}, dp, true, out.data());
   EXPECT_NEAR(out[0], 1.0f, 1e-6);
 }
+
+// Per-part weights scale the pooled feature and the global token before either is normalised,
+// as if the backbone had weighted its concatenated layers; all-ones changes nothing.
+TEST(Descriptors, LayerWeightsScalePartsBeforeNormalisation) {
+  const int D = 5;  // parts of 2 and 3 channels
+  const std::size_t n = 4;
+  std::vector<float> pooled = fst::random_floats(n * D, 21), cls = fst::random_floats(D, 22);
+  DescriptorParams dp;
+  dp.register_weight = 0;
+  dp.cls_weight = 0.2f;
+  const std::vector<float> scale = {2, 2, 0.5f, 0.5f, 0.5f}, ones(D, 1.0f);
+  for (const bool normalize : {true, false}) {
+    std::vector<float> got(n * D), want(n * D), plain(n * D), unit(n * D);
+    finalize_descriptors(n, D, pooled.data(), GlobalTokens{cls.data(), nullptr, 0}, dp, normalize, got.data(), scale.data());
+    std::vector<float> sp(pooled), sc(cls);
+    for (std::size_t i = 0; i < n * D; ++i) sp[i] *= scale[i % D];
+    for (int c = 0; c < D; ++c) sc[static_cast<std::size_t>(c)] *= scale[static_cast<std::size_t>(c)];
+    finalize_descriptors(n, D, sp.data(), GlobalTokens{sc.data(), nullptr, 0}, dp, normalize, want.data());
+    EXPECT_LT(fst::nmse(got.data(), want.data(), got.size()), 1e-12) << "normalize " << normalize;
+    finalize_descriptors(n, D, pooled.data(), GlobalTokens{cls.data(), nullptr, 0}, dp, normalize, plain.data());
+    finalize_descriptors(n, D, pooled.data(), GlobalTokens{cls.data(), nullptr, 0}, dp, normalize, unit.data(), ones.data());
+    EXPECT_EQ(plain, unit);
+    EXPECT_GT(fst::nmse(got.data(), plain.data(), got.size()), 1e-4) << "the weights changed nothing";
+  }
+}

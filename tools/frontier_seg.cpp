@@ -89,6 +89,26 @@ void add_pipeline_options(CLI::App* c, SegmentJob& job) {
   c->add_option("--register-weight", p.descriptors.register_weight, "weight of the register read-out (by preset)");
   c->add_option("--cls-weight", p.descriptors.cls_weight, "weight of the CLS / global token (by preset)");
   c->add_option("--l2-normalize", p.descriptors.l2_normalize, "-1 by backbone, 0 off, 1 on (by preset)");
+  // One comma-separated value (a vector option would take the INPUT after it as more numbers).
+  c->add_option_function<std::string>(
+      "--layer-weights",
+      [&p](const std::string& v) {
+        p.descriptors.layer_weights.clear();
+        std::stringstream ss(v);
+        std::string tok;
+        while (std::getline(ss, tok, ',')) {
+          std::size_t used = 0;
+          float w = 0;
+          try {
+            w = std::stof(tok, &used);
+          } catch (const std::exception&) {
+            used = 0;
+          }
+          if (used == 0 || used != tok.size()) throw CLI::ValidationError("--layer-weights", "'" + v + "' is not a comma-separated list of numbers");
+          p.descriptors.layer_weights.push_back(w);
+        }
+      },
+      "weight of each part of the backbone's features, comma-separated (mobilenetv2: features.6,13,17, e.g. 2,1,1; default equal)");
   c->add_flag("--per-frame", p.per_frame, "cluster each frame alone (non-temporal baseline)");
   c->add_option("--stride", job.stride, "keep every N-th input frame")->capture_default_str();
   c->add_option("--topic", job.topic, "bags: the image topic (default: the bag's only image topic)");

@@ -42,6 +42,9 @@ class Backbone {
   virtual bool overlaps_superpixels() const { return true; }
   /// The arithmetic the forward runs in: "fp32" or "bf16" (BackboneOptions::precision, resolved).
   virtual std::string precision() const { return "fp32"; }
+  /// Channel counts of the parts FeatureMap::data concatenates, in order (they sum to dim()): one
+  /// part by default; the MobileNetV2 hypercolumn has three (features.6, .13, .17).
+  virtual std::vector<int> feature_blocks() const { return {dim()}; }
 };
 
 struct BackboneOptions {

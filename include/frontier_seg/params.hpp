@@ -5,6 +5,7 @@
 /// preset_params), so a library user gets what the command line runs.
 #include <cstdint>
 #include <string>
+#include <vector>
 
 namespace frontier_seg {
 
@@ -42,6 +43,11 @@ struct DescriptorParams {
   /// -1 = by backbone: on for learned backbones (dinov2, mobilenetv2), off for colour features whose
   /// magnitude (brightness, texture energy) carries meaning.
   int l2_normalize = -1;
+  /// Weight of each part the backbone's features concatenate (Backbone::feature_blocks(); the
+  /// MobileNetV2 hypercolumn: features.6, .13, .17), applied to the pooled features and the global
+  /// token before the normalisation, so it sets each part's share of the distances. Empty: 1 each.
+  /// Measured alternatives are in the README (Quality); the default keeps the parts equal.
+  std::vector<float> layer_weights;
 };
 
 /// The temporal pipeline (paper steps 4-5) and run-wide settings.

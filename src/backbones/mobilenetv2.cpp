@@ -172,6 +172,13 @@ MobileNetV2::MobileNetV2(const std::string& weights_path, int layer, Precision p
   }
 }
 
+std::vector<int> MobileNetV2::feature_blocks() const {
+  if (layer_ >= 0) return {dim_};
+  std::vector<int> b;
+  for (int l : kHyperLayers) b.push_back(blocks_[static_cast<std::size_t>(l)].convs.back().cout);
+  return b;
+}
+
 std::string MobileNetV2::describe() const {
   std::string s = "mobilenetv2 (" + path_ + "): " + (bf16_ ? "bf16, " : "fp32, ");
   s += layer_ < 0 ? "hypercolumn of features.6/13/17, each L2-normalised, stride 8" : "features." + std::to_string(layer_);

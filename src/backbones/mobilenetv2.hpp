@@ -23,6 +23,7 @@ class MobileNetV2 : public Backbone {
   int min_input_size() const override { return 32; }
   FeatureMap extract(const ImageView& rgb) override;
   std::string precision() const override { return bf16_ ? "bf16" : "fp32"; }
+  std::vector<int> feature_blocks() const override;
 
   struct Conv {
     int cout = 0, cin = 0, k = 1;

@@ -18,7 +18,7 @@ void l2_normalize_rows(std::size_t n, int D, float* x) {
 }
 
 void finalize_descriptors(std::size_t n, int D, const float* pooled, const GlobalTokens& tokens,
-                          const DescriptorParams& params, bool normalize, float* out) {
+                          const DescriptorParams& params, bool normalize, float* out, const float* channel_scale) {
   const std::size_t d = static_cast<std::size_t>(D);
   const bool has_reg = tokens.registers && tokens.n_registers > 0 && params.register_weight != 0.0f;
   const bool has_cls = tokens.cls && params.cls_weight != 0.0f;
@@ -27,19 +27,25 @@ void finalize_descriptors(std::size_t n, int D, const float* pooled, const Globa
   const float wp = 1.0f - wr - wc;
   std::vector<float> cls_n(d);
   if (has_cls) {
-    if (normalize) normalize_into(tokens.cls, D, cls_n.data());
-    else std::copy(tokens.cls, tokens.cls + d, cls_n.begin());
+    std::copy(tokens.cls, tokens.cls + d, cls_n.begin());
+    if (channel_scale)
+      for (std::size_t c = 0; c < d; ++c) cls_n[c] *= channel_scale[c];
+    if (normalize) normalize_into(cls_n.data(), D, cls_n.data());
   }
   const int R = tokens.n_registers;
   const double scale = 1.0 / (std::max(params.attention_temperature, 1e-6f) * std::sqrt(static_cast<double>(D)));
 #pragma omp parallel
   {
-    std::vector<float> p(d), r(d);
+    std::vector<float> p(d), r(d), s(channel_scale ? d : 0);
     std::vector<double> logits(static_cast<std::size_t>(std::max(R, 1)));
 #pragma omp for schedule(static)
     for (long long ii = 0; ii < static_cast<long long>(n); ++ii) {
       const std::size_t i = static_cast<std::size_t>(ii);
       const float* q = pooled + i * d;
+      if (channel_scale) {
+        for (std::size_t c = 0; c < d; ++c) s[c] = q[c] * channel_scale[c];
+        q = s.data();
+      }
       std::fill(r.begin(), r.end(), 0.0f);
       if (has_reg) {
         double mx = -1e300;

@@ -22,6 +22,7 @@ nlohmann::json params_to_json(const PipelineParams& p) {
   j["cls_weight"] = p.descriptors.cls_weight;
   j["attention_temperature"] = p.descriptors.attention_temperature;
   j["l2_normalize"] = p.descriptors.l2_normalize;
+  j["layer_weights"] = p.descriptors.layer_weights.empty() ? nlohmann::json("equal") : nlohmann::json(p.descriptors.layer_weights);
   j["window"] = p.window;
   j["k_local"] = p.k_local;
   j["k_global"] = p.k_global;

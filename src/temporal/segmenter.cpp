@@ -1,6 +1,7 @@
 #include "frontier_seg/segmenter.hpp"
 
 #include <chrono>
+#include <cmath>
 #include <deque>
 #include <map>
 #include <mutex>
@@ -73,6 +74,12 @@ void validate(const PipelineParams& p) {
   const auto& d = p.descriptors;
   if (d.register_weight < 0 || d.cls_weight < 0 || d.register_weight + d.cls_weight > 1)
     bad("descriptor weights must be >= 0 and sum to at most 1");
+  bool any_weight = d.layer_weights.empty();
+  for (float w : d.layer_weights) {
+    if (!(w >= 0 && std::isfinite(w))) bad("--layer-weights must be finite and >= 0");
+    any_weight = any_weight || w > 0;
+  }
+  if (!any_weight) bad("--layer-weights must not all be 0");
 }
 
 struct Segmenter::Impl {
@@ -81,6 +88,7 @@ struct Segmenter::Impl {
   std::string cache;
   Callbacks cb;
   bool normalize;
+  std::vector<float> channel_scale;  // DescriptorParams::layer_weights per channel (empty: 1 each)
   StageTimes t;
   // Current window.
   std::vector<FrameRecord> cur;
@@ -115,6 +123,15 @@ struct Segmenter::Impl {
   Impl(const PipelineParams& params, Backbone& backbone, const std::string& dir, Callbacks c)
       : p(params), bb(backbone), cache(dir), cb(std::move(c)) {
     normalize = p.descriptors.l2_normalize < 0 ? bb.name() != "color" : p.descriptors.l2_normalize != 0;
+    const std::vector<float>& lw = p.descriptors.layer_weights;
+    if (!lw.empty()) {
+      const std::vector<int> blocks = bb.feature_blocks();
+      if (lw.size() != blocks.size())
+        throw Error(ErrorKind::InvalidArgument, "",
+                    "--layer-weights has " + std::to_string(lw.size()) + " value" + (lw.size() == 1 ? "" : "s") + "; the " + bb.name() +
+                        " backbone's features have " + std::to_string(blocks.size()) + " part" + (blocks.size() == 1 ? "" : "s"));
+      for (std::size_t b = 0; b < blocks.size(); ++b) channel_scale.insert(channel_scale.end(), static_cast<std::size_t>(blocks[b]), lw[b]);
+    }
     no_dynamic_teams();  // a library user's OMP_DYNAMIC=true would give wrong features and distances
   }
 
@@ -173,7 +190,7 @@ struct Segmenter::Impl {
       tok.registers = cur_reg[f].data();
       tok.n_registers = static_cast<int>(cur_reg[f].size() / static_cast<std::size_t>(dim));
     }
-    finalize_descriptors(n, dim, pooled, tok, p.descriptors, normalize, out);
+    finalize_descriptors(n, dim, pooled, tok, p.descriptors, normalize, out, channel_scale.empty() ? nullptr : channel_scale.data());
   }
 
   // The per-frame stage of frame `index`: superpixels (spilled to the cache by index), features

@@ -31,6 +31,17 @@ check "$TMP/def" cls_weight 0.1
 check "$TMP/paper_l2" l2_normalize 1
 check "$TMP/paper_l2" cls_weight 0.0
 expect_fail 2 "unknown --preset 'fast'" -- "$FS" segment "$in" -o "$TMP/x" --preset fast
+# --layer-weights: recorded, applied (other labels than equal parts), checked against the backbone.
+python3 -c "import json,sys; v=json.load(open(sys.argv[1]))['params']['layer_weights']; sys.exit(v != 'equal')" "$TMP/def/run.json" \
+  && pass "default: layer_weights equal" || fail "default layer_weights not recorded as equal"
+"$FS" segment "$in" -o "$TMP/lw" --layer-weights 4,1,0.25 "${common[@]}" || fail "segment --layer-weights 4,1,0.25"
+python3 -c "import json,sys; v=json.load(open(sys.argv[1]))['params']['layer_weights']; sys.exit(v != [4.0, 1.0, 0.25])" "$TMP/lw/run.json" \
+  && pass "layer_weights recorded" || fail "layer_weights not recorded"
+if cmp -s <(cat "$TMP/def"/labels/*.png) <(cat "$TMP/lw"/labels/*.png); then fail "--layer-weights changed no label"; else pass "--layer-weights moves labels"; fi
+expect_fail 2 "features have 3 parts" -- "$FS" segment "$in" -o "$TMP/x" --layer-weights 1,1 "${common[@]}"
+expect_fail 2 "finite and >= 0" -- "$FS" segment "$in" -o "$TMP/x" --layer-weights 1,-1,1 "${common[@]}"
+expect_fail 2 "must not all be 0" -- "$FS" segment "$in" -o "$TMP/x" --layer-weights 0,0,0 "${common[@]}"
+expect_fail 105 "not a comma-separated list of numbers" -- "$FS" segment "$in" -o "$TMP/x" --layer-weights 1,x,1 "${common[@]}"
 # Precision: recorded as resolved; bad values refused; bf16 forced where oneDNN has no native bf16
 # still runs, with a warning.
 "$FS" segment "$in" -o "$TMP/fp32" --precision fp32 "${common[@]}" || fail "segment --precision fp32"
