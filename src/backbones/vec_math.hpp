@@ -17,7 +17,8 @@ constexpr float kP[6] = {1.9875691500e-4f, 1.3981999507e-3f, 8.3334519073e-3f, 4
 /// Row-wise softmax numerators, in place: for each of `rows` rows of `n` floats (row stride ld),
 /// x[j] <- exp(x[j] - max_j x) and inv_sum[r] = 1 / sum_j of the new values. The caller applies
 /// inv_sum to the (narrower) product with V instead of to the score row. AVX-512 / AVX2 rows at
-/// run time where the CPU has them (there, values far below the maximum become 0).
+/// run time where the CPU has them; far below the maximum the AVX-512 row gives 0, the others
+/// exp(-87).
 void softmax_numerators(int rows, int n, std::size_t ld, float* x, float* inv_sum);
 
 #if defined(__x86_64__)
