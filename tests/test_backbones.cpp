@@ -397,9 +397,9 @@ TEST(VecMath, SoftmaxNumeratorsMatchNaive) {
       }
     };
   };
-  if (__builtin_cpu_supports("avx512f")) expect_softmax_rows_match_naive(rows_of(row_max_avx512, exp_shifted_row_avx512), "avx512");
+  if (simd_avx512_available()) expect_softmax_rows_match_naive(rows_of(row_max_avx512, exp_shifted_row_avx512), "avx512");
   else std::printf("[ skipped  ] the AVX-512 softmax rows: this CPU has no AVX-512F\n");
-  if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma"))
+  if (simd_avx2_available())
     expect_softmax_rows_match_naive(rows_of(row_max_avx2, exp_shifted_row_avx2), "avx2");
   else std::printf("[ skipped  ] the AVX2 softmax rows: this CPU has no AVX2 + FMA\n");
 #endif
@@ -449,9 +449,9 @@ std::vector<float> naive_attention(int T, int D, const std::vector<float>& qkv) 
 
 TEST(Attention, EveryKernelMatchesNaive) {
   std::vector<AttentionKernel> kernels = {AttentionKernel::Blas};
-  if (attention_avx2_available()) kernels.push_back(AttentionKernel::Avx2);
+  if (simd_avx2_available()) kernels.push_back(AttentionKernel::Avx2);
   else std::cout << "(this CPU has no AVX2+FMA: that kernel set is not checked)\n";
-  if (attention_avx512_available()) kernels.push_back(AttentionKernel::Avx512);
+  if (simd_avx512_available()) kernels.push_back(AttentionKernel::Avx512);
   else std::cout << "(this CPU has no AVX-512: that kernel set is not checked)\n";
   AttentionWorkspace ws;  // reused across sizes, as the forward reuses it across layers
   // Token counts around the 32-key tiles, the 12/6-row tiles and the 128-query blocks; a large

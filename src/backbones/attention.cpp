@@ -267,25 +267,10 @@ FS_SIMD_WARNINGS_ON
 
 }  // namespace
 
-bool attention_avx512_available() {
-#if defined(__x86_64__)
-  return __builtin_cpu_supports("avx512f");
-#else
-  return false;
-#endif
-}
-
-bool attention_avx2_available() {
-#if defined(__x86_64__)
-  return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
-#else
-  return false;
-#endif
-}
 
 void attention(int T, int D, const float* qkv, float* out, AttentionWorkspace& ws, AttentionKernel kernel) {
-  const bool avx512 = (kernel == AttentionKernel::Auto || kernel == AttentionKernel::Avx512) && attention_avx512_available();
-  const bool avx2 = !avx512 && (kernel == AttentionKernel::Auto || kernel == AttentionKernel::Avx2) && attention_avx2_available();
+  const bool avx512 = (kernel == AttentionKernel::Auto || kernel == AttentionKernel::Avx512) && simd_avx512_available();
+  const bool avx2 = !avx512 && (kernel == AttentionKernel::Auto || kernel == AttentionKernel::Avx2) && simd_avx2_available();
   const bool simd = avx512 || avx2;
   const int heads = D / kHead;
   const int keys = simd ? (T + kKeyTile - 1) / kKeyTile * kKeyTile : T;  // padded to whole tiles

@@ -16,9 +16,8 @@ struct AttentionWorkspace {
 /// kernel set (the OpenBLAS path where the CPU lacks it); Blas forces the portable path.
 enum class AttentionKernel { Auto, Blas, Avx2, Avx512 };
 
-/// True when the AVX-512 (AVX-512F) / AVX2 (AVX2 + FMA) kernels can run on this CPU.
-bool attention_avx512_available();
-bool attention_avx2_available();
+/// Whether the AVX-512 / AVX2 kernels can run: simd_avx512_available() / simd_avx2_available()
+/// (vec_math.hpp).
 
 /// out (T x D) = softmax(Q K^T / 8) V per head, heads = D / 64 in 64-wide column blocks.
 /// qkv: T x 3D projections (q | k | v, row-major). Each head's K and V are copied out once per

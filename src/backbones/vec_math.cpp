@@ -144,11 +144,27 @@ __attribute__((target_clones("avx512f", "avx2", "default"))) void softmax_numera
 
 }  // namespace
 
+bool simd_avx512_available() {
+#if defined(__x86_64__)
+  return __builtin_cpu_supports("avx512f");
+#else
+  return false;
+#endif
+}
+
+bool simd_avx2_available() {
+#if defined(__x86_64__)
+  return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+#else
+  return false;
+#endif
+}
+
 // Per row with the intrinsic kernels: the loop version's scalar max pass was 2/3 of the bf16
 // attention's softmax time (ViT-B 518^2, one thread: 13.7 ms of a 40 ms layer).
 void softmax_numerators(int rows, int n, std::size_t ld, float* x, float* inv_sum) {
 #if defined(__x86_64__)
-  static const int level = __builtin_cpu_supports("avx512f") ? 2 : __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") ? 1 : 0;
+  static const int level = simd_avx512_available() ? 2 : simd_avx2_available() ? 1 : 0;
   if (level > 0) {
     for (int r = 0; r < rows; ++r) {
       float* v = x + static_cast<std::size_t>(r) * ld;

@@ -36,6 +36,11 @@ float row_max_avx2(const float* x, int n);
 /// double accumulator is a serial dependency chain, 10x slower than the rest of the row.
 void layer_norm_row(const float* x, int n, const float* g, const float* b, float eps, float* y);
 
+/// Whether this CPU runs the AVX-512 (AVX-512F) / AVX2 (AVX2 + FMA) kernels here and in
+/// attention.cpp (false off x86-64).
+bool simd_avx512_available();
+bool simd_avx2_available();
+
 /// exp(x) elementwise (y may alias x), ~1 ulp for x in [-87, 88]; below -87 the result is exp(-87).
 void exp_array(const float* x, float* y, std::size_t n);
 

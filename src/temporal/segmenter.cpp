@@ -1,5 +1,6 @@
 #include "frontier_seg/segmenter.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <deque>
@@ -74,12 +75,10 @@ void validate(const PipelineParams& p) {
   const auto& d = p.descriptors;
   if (d.register_weight < 0 || d.cls_weight < 0 || d.register_weight + d.cls_weight > 1)
     bad("descriptor weights must be >= 0 and sum to at most 1");
-  bool any_weight = d.layer_weights.empty();
-  for (float w : d.layer_weights) {
+  for (float w : d.layer_weights)
     if (!(w >= 0 && std::isfinite(w))) bad("--layer-weights must be finite and >= 0");
-    any_weight = any_weight || w > 0;
-  }
-  if (!any_weight) bad("--layer-weights must not all be 0");
+  if (!d.layer_weights.empty() && std::all_of(d.layer_weights.begin(), d.layer_weights.end(), [](float w) { return w == 0; }))
+    bad("--layer-weights must not all be 0");
 }
 
 struct Segmenter::Impl {
