@@ -112,8 +112,8 @@ FS_SIMD_WARNINGS_ON
 #endif
 
 namespace {
-// Lane-wise max and sum in fixed-width chunks so the exp pass vectorises without -ffast-math;
-// GCC 12 leaves the max pass scalar, hence the intrinsic rows above where the CPU has them.
+// The portable rows. GCC 12 vectorises their exp pass but leaves the max pass scalar, hence the
+// intrinsic rows above where the CPU has them.
 __attribute__((target_clones("avx512f", "avx2", "default"))) void softmax_numerators_loops(int rows, int n, std::size_t ld, float* x,
                                                                                            float* inv_sum) {
   for (int r = 0; r < rows; ++r) {
