@@ -47,6 +47,11 @@ if(NOT FS_BAGLIBS_FOUND)
   message(FATAL_ERROR "libzstd, liblz4, sqlite3 or zlib (pkg-config) not found: ${FS_SETUP_HINT}")
 endif()
 fs_require(BZip2)
+# Video files: FFmpeg's libraries directly, for a frame-exact seek (src/io/video_source.hpp).
+pkg_check_modules(FS_AVLIBS QUIET IMPORTED_TARGET libavformat libavcodec libswscale libavutil)
+if(NOT FS_AVLIBS_FOUND)
+  message(FATAL_ERROR "libavformat, libavcodec, libswscale or libavutil (pkg-config) not found: ${FS_SETUP_HINT}")
+endif()
 # MPI (OpenMPI from libopenmpi-dev): `mpirun -np N frontier-seg segment ...` shards the windows.
 # Without it the build runs one process, as before.
 option(FRONTIER_SEG_MPI "Build with MPI when it is found" ON)
@@ -84,6 +89,7 @@ add_library(frontier_seg
   src/common/memory.cpp
   src/io/atomic_file.cpp
   src/io/frame_source.cpp
+  src/io/video_source.cpp
   src/io/npy.cpp
   src/io/label_io.cpp
   src/io/indexed_png.cpp
@@ -141,7 +147,7 @@ if(FRONTIER_SEG_NATIVE)
 endif()
 # The public headers (include/frontier_seg) use no third-party types, so every dependency is
 # private; targets inside this tree that use the private src/ headers link OpenCV themselves.
-target_link_libraries(frontier_seg PRIVATE ${OpenCV_LIBS} PNG::PNG PkgConfig::FS_BAGLIBS BZip2::BZip2 DNNL::dnnl OpenMP::OpenMP_CXX $<BUILD_INTERFACE:fs_blas> nlohmann_json::nlohmann_json)
+target_link_libraries(frontier_seg PRIVATE ${OpenCV_LIBS} PNG::PNG PkgConfig::FS_BAGLIBS PkgConfig::FS_AVLIBS BZip2::BZip2 DNNL::dnnl OpenMP::OpenMP_CXX $<BUILD_INTERFACE:fs_blas> nlohmann_json::nlohmann_json)
 target_include_directories(frontier_seg SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 if(MPI_C_FOUND)
   target_link_libraries(frontier_seg PRIVATE MPI::MPI_C)

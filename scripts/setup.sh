@@ -11,6 +11,7 @@ pkgs=(build-essential cmake pkg-config
       libgtest-dev libgmock-dev libbenchmark-dev
       clang libclang-rt-14-dev libomp-dev   # the libFuzzer build: clang, its fuzzer runtime, its OpenMP
       libzstd-dev liblz4-dev libbz2-dev zlib1g-dev libsqlite3-dev   # bags: MCAP/ROS 1 chunks, rosbag2 sqlite3
+      libavformat-dev libavcodec-dev libswscale-dev libavutil-dev ffmpeg   # video files (frame-exact seek); ffmpeg writes the test videos
       libopenmpi-dev openmpi-bin   # mpirun -np N frontier-seg segment ... (sharded windows)
       python3-rosbag python3-rospy python3-sensor-msgs python3-std-msgs python3-roslz4 python3-numpy python3-pil   # ROS 1 bag fixtures (Debian's rosbag)
       procps   # pgrep/pkill in the MPI test (not in a minimal Debian)

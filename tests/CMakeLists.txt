@@ -6,6 +6,7 @@ add_executable(frontier_seg_tests
   test_pooling.cpp
   test_kmeans.cpp
   test_frame_source.cpp
+  test_video_source.cpp
   test_metrics.cpp
   test_ground_truth.cpp
   test_window.cpp

@@ -153,5 +153,9 @@ TEST(FrameSource, VideoFileWithStride) {
   ASSERT_EQ(refs.size(), 3u);
   EXPECT_EQ(refs[1].input, path + "#3");
   EXPECT_EQ(refs[2].name, "clip_000006");
-  EXPECT_FALSE(src->seek(0));  // a video is read in order
+  ASSERT_TRUE(src->seek(1));  // frame-exact (tests/test_video_source.cpp)
+  cv::Mat bgr;
+  FrameRef ref;
+  ASSERT_TRUE(src->next(bgr, ref));
+  EXPECT_EQ(ref.input, path + "#3");
 }

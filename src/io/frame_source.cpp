@@ -14,6 +14,7 @@
 #include "io/atomic_file.hpp"
 #include "io/bag/bag_reader.hpp"
 #include "io/bag/bag_source.hpp"
+#include "io/video_source.hpp"
 
 namespace fs = std::filesystem;
 
@@ -146,14 +147,12 @@ class FileListSource : public FrameSource {
   std::size_t pos_ = 0;
 };
 
-class VideoSource : public FrameSource {
+// A camera device (V4L2), read live through OpenCV; video files are VideoFileSource.
+class CameraSource : public FrameSource {
  public:
-  VideoSource(const std::string& path, int stride) : path_(path), stride_(stride) {
-    // A camera device goes through V4L2, everything else through FFmpeg.
-    if (path.rfind("/dev/video", 0) == 0) cap_.open(path, cv::CAP_V4L2);
-    else cap_.open(path, cv::CAP_FFMPEG);
-    if (!cap_.isOpened())
-      throw Error(ErrorKind::Input, path, "cannot open as a video (not a folder, list file, image or video OpenCV/FFmpeg can decode)");
+  CameraSource(const std::string& path, int stride) : path_(path), stride_(stride) {
+    cap_.open(path, cv::CAP_V4L2);
+    if (!cap_.isOpened()) throw Error(ErrorKind::Input, path, "cannot open the camera device (V4L2)");
     fps_ = cap_.get(cv::CAP_PROP_FPS) / stride;
     double n = cap_.get(cv::CAP_PROP_FRAME_COUNT);
     if (n > 0) hint_ = static_cast<std::size_t>((n + stride - 1) / stride);
@@ -272,7 +271,8 @@ std::unique_ptr<FrameSource> FrameSource::open(const std::string& input, int str
     return std::make_unique<FileListSource>(parse_list_file(read_file(input), input), stride);
   if (is_image_path(input)) return std::make_unique<FileListSource>(std::vector<std::string>{input}, 1);
   if (::access(input.c_str(), R_OK) != 0) throw Error(ErrorKind::Input, input, "input is not readable");
-  return std::make_unique<VideoSource>(input, stride);
+  if (input.rfind("/dev/video", 0) == 0) return std::make_unique<CameraSource>(input, stride);
+  return std::make_unique<VideoFileSource>(input, stride);
 }
 
 }  // namespace frontier_seg

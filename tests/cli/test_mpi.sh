@@ -95,6 +95,25 @@ assert [key(f) for f in a['frames']]==[key(f) for f in b['frames']]"; then
   else fail "np 2 on $bag with a slow rank"; fi
 done
 
+# A video with B-frames, short GOPs and gaps in its timestamps (ffmpeg drops every 5th frame):
+# ranks seek to their blocks by the packet index, a neighbour takes frames of the slow rank by
+# seeking; labels and overlays as one process.
+ffmpeg -nostdin -hide_banner -loglevel error -y -f lavfi -i testsrc2=size=160x120:rate=25 -frames:v 24 \
+  -vf "select='not(eq(mod(n\,5)\,3))'" -fps_mode vfr -c:v libx264 -g 5 -bf 2 -pix_fmt yuv420p "$TMP/clip.mp4" ||
+  fail "ffmpeg (scripts/setup.sh installs it) could not write the video fixture"
+"$FS" segment "$TMP/clip.mp4" -o "$TMP/vid1" "${P[@]}" || fail "video reference"
+for n in 2 3; do
+  if FRONTIER_SEG_TEST_SLOW_RANK=1:150 "${MPIRUN[@]}" -x FRONTIER_SEG_TEST_SLOW_RANK -np $n "$FS" segment "$TMP/clip.mp4" \
+       -o "$TMP/vid$n" "${P[@]}" --overlay &&
+     same_labels "$TMP/vid$n" "$TMP/vid1" && [[ $(ls "$TMP/vid$n/overlay" | wc -l) == 24 ]] &&
+     $PY -c "
+import json; a=json.load(open('$TMP/vid$n/run.json'))
+m=a['mpi']['per_rank']; taken=[p['frames_taken'] for p in m]; given=[p['frames_given'] for p in m]
+assert sum(taken)==sum(given)>0 and given[1]>0, (taken, given)"; then
+    pass "np $n on a video (B-frames, irregular timestamps), rank 1 slow: frames taken by seeking, labels as one process"
+  else fail "np $n on a video with a slow rank"; fi
+done
+
 # Resume with another rank count: the windows cached by 3 ranks, finished by 2.
 "${MPIRUN[@]}" -np 3 "$FS" segment "$frames" -o "$TMP/rs" "${P[@]}" --keep-cache || fail "np 3 --keep-cache"
 rm -rf "$TMP/rs/labels" "$TMP/rs/run.json"
