@@ -1,9 +1,10 @@
 // fs_bench: one table of speed ratios measured in one run on this machine.
-//   fs_bench [--quick] [--threads N] [--json OUT] [--frontier-seg PATH] [--mnv2 WEIGHTS] | --only-bags | --only-mpi [FRONTIER_SEG]
+//   fs_bench [--quick] [--threads N] [--json OUT] [--frontier-seg PATH] [--mnv2 WEIGHTS] | --only-bags | --only-videos | --only-mpi [FRONTIER_SEG]
 // Rows: sgemm rate, DINOv2 ViT-S/B/L forwards (random weights, fp32 and bf16) vs oneDNN's matmul
 // rate at their layer shapes, MobileNetV2 (fp32, bf16),
 // SLICO, k-means vs FAISS (and scikit-learn via bench/sklearn_kmeans.py when run by bench/run.sh),
-// the segment pipeline per stage, peak RSS of a long vs a short run, and bag reading (--only-bags).
+// the segment pipeline per stage, peak RSS of a long vs a short run, bag reading (--only-bags) and
+// video seeking (--only-videos).
 #include <cblas.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -20,6 +21,7 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <opencv2/videoio.hpp>
 #include <random>
 #include <string>
 #include <vector>
@@ -37,6 +39,7 @@
 #include "io/frame_source.hpp"
 #include "io/image_convert.hpp"
 #include "io/npy.hpp"
+#include "io/video_source.hpp"
 #include "superpixels/slic.hpp"
 #include "temporal/comm.hpp"
 #include "temporal/global_kmeans.hpp"
@@ -231,6 +234,62 @@ void bench_bags(const fs::path& tmp, const char* self) {
   fs::remove(b0);
 }
 
+// Videos: a rank starting at its block of a 1000-frame 640x480 H.264 video (written by the ffmpeg
+// tool, B-frames, libx264's default GOP of 250 and a 2 s one of 50): seeking by the packet index
+// vs decoding every frame before it (cv::VideoCapture::grab, what ranks did before), and decoding
+// throughput against cv::VideoCapture's (the same libavcodec underneath).
+void bench_videos(const fs::path& tmp) {
+  for (int gop : {250, 50}) {
+    const std::string v = (tmp / ("cam1000_g" + std::to_string(gop) + ".mp4")).string();
+    const std::string cmd = "ffmpeg -nostdin -hide_banner -loglevel error -y -f lavfi -i testsrc2=size=640x480:rate=25 -frames:v 1000 "
+                            "-c:v libx264 -preset veryfast -g " + std::to_string(gop) + " -pix_fmt yuv420p '" + v + "'";
+    if (std::system(cmd.c_str()) != 0) {
+      row("video seek", "skipped", "ffmpeg not found (scripts/setup.sh installs it)");
+      return;
+    }
+    std::size_t at_seek = 0, at_grab = 0, decoded = 0;
+    const double s_seek = seconds_of([&] {
+      VideoFileSource src(v, 1);
+      cv::Mat bgr;
+      FrameRef ref;
+      if (src.seek(900) && src.next(bgr, ref)) at_seek = ref.index;
+      decoded = src.frames_decoded();
+    }, 3);
+    const double s_grab = seconds_of([&] {
+      cv::VideoCapture cap(v, cv::CAP_FFMPEG);
+      std::size_t i = 0;
+      while (i < 900 && cap.grab()) ++i;
+      cv::Mat f;
+      if (cap.read(f)) at_grab = i;
+    }, 3);
+    row("video, to frame 900 of 1000 (640x480 H.264, GOP " + std::to_string(gop) + ")", fmt("%.0f ms", 1e3 * s_seek) + fmt(" vs %.0f ms", 1e3 * s_grab),
+        fmt("%.1fx; index vs grab; ", s_grab / s_seek) + std::to_string(decoded) + " frames decoded" +
+            (at_seek == 900 && at_grab == 900 ? "" : " (WRONG FRAME)"));
+    g_out["video_seek_ms_g" + std::to_string(gop)] = 1e3 * s_seek;
+    g_out["video_grab_ms_g" + std::to_string(gop)] = 1e3 * s_grab;
+    if (gop == 250) {
+      const int n = 300;
+      const double ours = seconds_of([&] {
+        VideoFileSource src(v, 1);
+        cv::Mat bgr;
+        FrameRef ref;
+        for (int i = 0; i < n && src.next(bgr, ref); ++i) {
+        }
+      }, 3);
+      const double cvs = seconds_of([&] {
+        cv::VideoCapture cap(v, cv::CAP_FFMPEG);
+        cv::Mat f;
+        for (int i = 0; i < n && cap.read(f); ++i) {
+        }
+      }, 3);
+      row("  decoding it to BGR: ours vs cv::VideoCapture", fmt("%.0f", n / ours) + fmt(" vs %.0f frames/s", n / cvs), fmt("%.2fx", cvs / ours));
+      g_out["video_decode_fps"] = n / ours;
+      g_out["video_decode_fps_opencv"] = n / cvs;
+    }
+    fs::remove(v);
+  }
+}
+
 // Child mode under mpirun: the global stage alone on `n` synthetic descriptors (d, k) split over
 // the ranks; rank 0 prints seconds per Lloyd iteration, bytes sent per iteration and peak RSS.
 int mpi_global_child(int argc, char** argv, std::size_t n, std::size_t d, int k) {
@@ -401,10 +460,11 @@ int main(int argc, char** argv) {
     bench_mpi(tmp, argc > 2 ? argv[2] : "", std::string(FS_SOURCE_DIR_BENCH) + "/../shared/weights/mobilenet_v2_imagenet.safetensors", argv[0], false);
     return 0;
   }
-  if (argc == 2 && std::string(argv[1]) == "--only-bags") {
+  if (argc == 2 && (std::string(argv[1]) == "--only-bags" || std::string(argv[1]) == "--only-videos")) {
     const fs::path tmp = fs::temp_directory_path() / "fs_bench";
     fs::create_directories(tmp);
-    bench_bags(tmp, argv[0]);
+    if (std::string(argv[1]) == "--only-bags") bench_bags(tmp, argv[0]);
+    else bench_videos(tmp);
     return 0;
   }
   const int nt = set_threads(threads);
@@ -621,6 +681,7 @@ int main(int argc, char** argv) {
     }
   }
   bench_bags(tmp, argv[0]);
+  bench_videos(tmp);
   bench_mpi(tmp, cli, mnv2, argv[0], quick);
   // Peak RSS of `features` with ViT-B at 518^2 (it reports its own VmHWM).
   if (!cli.empty() && fs::exists(vitb_path)) {

@@ -32,6 +32,15 @@ struct FormatClose {
   void operator()(AVFormatContext* f) const { avformat_close_input(&f); }
 };
 using FormatPtr = std::unique_ptr<AVFormatContext, FormatClose>;
+struct CodecFree {
+  void operator()(AVCodecContext* c) const { avcodec_free_context(&c); }
+};
+struct PacketFree {
+  void operator()(AVPacket* p) const { av_packet_free(&p); }
+};
+struct FrameFree {
+  void operator()(AVFrame* f) const { av_frame_free(&f); }
+};
 
 // The library never prints; FFmpeg would, to stderr, for every damaged packet. Set at every open:
 // OpenCV's video writer raises the level again when it first starts (--video).
@@ -61,6 +70,9 @@ FormatPtr open_format(const std::string& path, int& stream, const AVCodec** code
 struct VideoFileSource::Decoder {
   FormatPtr fmt;
   int stream = -1;
+  std::unique_ptr<AVCodecContext, CodecFree> ctx_owner;
+  std::unique_ptr<AVPacket, PacketFree> pkt_owner;
+  std::unique_ptr<AVFrame, FrameFree> frame_owner;
   AVCodecContext* ctx = nullptr;
   AVPacket* pkt = nullptr;
   AVFrame* frame = nullptr;
@@ -72,9 +84,9 @@ struct VideoFileSource::Decoder {
   explicit Decoder(const std::string& path) {
     const AVCodec* codec = nullptr;
     fmt = open_format(path, stream, &codec);
-    ctx = avcodec_alloc_context3(codec);
-    pkt = av_packet_alloc();
-    frame = av_frame_alloc();
+    ctx_owner.reset(ctx = avcodec_alloc_context3(codec));
+    pkt_owner.reset(pkt = av_packet_alloc());
+    frame_owner.reset(frame = av_frame_alloc());
     if (!ctx || !pkt || !frame) throw Error(ErrorKind::Input, path, "out of memory opening the video decoder");
     const AVStream* st = fmt->streams[stream];
     int e = avcodec_parameters_to_context(ctx, st->codecpar);
@@ -89,12 +101,7 @@ struct VideoFileSource::Decoder {
       if (std::isfinite(a)) rotation = ((static_cast<int>(std::lround(a / 90.0)) % 4 + 4) % 4) * 90;
     }
   }
-  ~Decoder() {
-    sws_freeContext(sws);
-    av_frame_free(&frame);
-    av_packet_free(&pkt);
-    avcodec_free_context(&ctx);
-  }
+  ~Decoder() { sws_freeContext(sws); }
   Decoder(const Decoder&) = delete;
   Decoder& operator=(const Decoder&) = delete;
 
@@ -154,7 +161,8 @@ struct VideoFileSource::Index {
   explicit Index(const std::string& path) {
     int stream = -1;
     FormatPtr fmt = open_format(path, stream, nullptr);
-    AVPacket* pkt = av_packet_alloc();
+    std::unique_ptr<AVPacket, PacketFree> owner(av_packet_alloc());
+    AVPacket* pkt = owner.get();
     if (!pkt) return;
     bool ok = true, first = true;
     int e = 0;
@@ -171,7 +179,6 @@ struct VideoFileSource::Index {
       }
       av_packet_unref(pkt);
     }
-    av_packet_free(&pkt);
     if (e != AVERROR_EOF || pts.empty() || keys.empty()) ok = false;
     if (ok && keys.front().pts != *std::min_element(pts.begin(), pts.end())) ok = false;
     std::sort(pts.begin(), pts.end());
