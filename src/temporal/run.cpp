@@ -439,14 +439,17 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
     }
   }
   if (!refs.empty()) {
-    // Move the source past the frames the cached windows hold, without decoding them.
+    // Move the source past the frames the cached windows hold: by index where the source has one
+    // (a long video's frames are not decoded again), else by reading past them.
     FrameRef r;
     bool found = false;
-    while (src->skip(r))
-      if (r.input == refs.back().input) {
-        found = true;
-        break;
-      }
+    if (index_seek && src->seek(refs.back().index) && src->skip(r)) found = r.input == refs.back().input;
+    else
+      while (src->skip(r))
+        if (r.input == refs.back().input) {
+          found = true;
+          break;
+        }
     if (!found) throw Error(ErrorKind::Input, job.input, "the input no longer holds the frames of the cached windows");
     if (cb.log) cb.log(LogLevel::Info, "resumed " + std::to_string(sum.resumed_windows) + " cached windows (" +
                                           std::to_string(refs.size()) + " frames)");

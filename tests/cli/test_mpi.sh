@@ -113,6 +113,12 @@ assert sum(taken)==sum(given)>0 and given[1]>0, (taken, given)"; then
     pass "np $n on a video (B-frames, irregular timestamps), rank 1 slow: frames taken by seeking, labels as one process"
   else fail "np $n on a video with a slow rank"; fi
 done
+# Its windows cached by 3 ranks, resumed by one process (which seeks past the cached frames).
+"${MPIRUN[@]}" -np 3 "$FS" segment "$TMP/clip.mp4" -o "$TMP/vrs" "${P[@]}" --keep-cache || fail "np 3 video --keep-cache"
+rm -rf "$TMP/vrs/labels" "$TMP/vrs/run.json"
+"$FS" segment "$TMP/clip.mp4" -o "$TMP/vrs" "${P[@]:1}" --resume --overlay 2> "$TMP/vrs.err" && same_labels "$TMP/vrs" "$TMP/vid1" &&
+  [[ $(ls "$TMP/vrs/overlay" | wc -l) == 24 ]] && grep -q "resumed 6 cached windows (24 frames)" "$TMP/vrs.err" &&
+  pass "video cached by 3 ranks, resumed by one process: all 6 windows reused, labels identical" || fail "video resume"
 
 # Resume with another rank count: the windows cached by 3 ranks, finished by 2.
 "${MPIRUN[@]}" -np 3 "$FS" segment "$frames" -o "$TMP/rs" "${P[@]}" --keep-cache || fail "np 3 --keep-cache"
