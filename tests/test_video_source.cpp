@@ -27,13 +27,15 @@ struct Clip {
 };
 
 // 40 frames of ffmpeg's moving test pattern, so every frame differs from its neighbours.
-// vfr.mp4 drops every 5th frame and keeps the gaps in its timestamps: a seek that turns a frame
-// number into a time from the frame rate lands on the wrong frame there.
+// vfr.* drop every 5th frame and keep the gaps in their timestamps: a seek that turns a frame
+// number into a time from the frame rate lands on the wrong frame there, and the Matroska one
+// states no frame count (its duration x rate says 50, exact_size() must say 40).
 const std::vector<Clip>& clips() {
   static const std::vector<Clip> c = {
       {"h264_bframes.mp4", "-c:v libx264 -g 7 -bf 3 -pix_fmt yuv420p", 7, true},
       {"h264_open_gop.mp4", "-c:v libx264 -g 8 -bf 2 -x264-params open-gop=1 -pix_fmt yuv420p", 0, true},
       {"h264_closed.mkv", "-c:v libx264 -g 6 -bf 2 -pix_fmt yuv420p", 6, true},
+      {"vfr.mkv", "-vf select='not(eq(mod(n\\,5)\\,3))' -fps_mode vfr -c:v libx264 -g 5 -bf 1 -pix_fmt yuv420p", 5, true},
       {"vfr.mp4", "-vf select='not(eq(mod(n\\,5)\\,3))' -fps_mode vfr -c:v libx264 -g 5 -bf 1 -pix_fmt yuv420p", 5, true},
       {"mpeg2.ts", "-c:v mpeg2video -g 6 -bf 2 -q:v 4", 0, true},
       {"mjpeg.avi", "-c:v mjpeg -q:v 3 -pix_fmt yuvj420p", 1, true},
@@ -104,6 +106,7 @@ TEST(VideoSource, SeekLandsOnTheFrameReadingInOrderReaches) {
         }
       }
       EXPECT_EQ(v.indexed(), c.indexed) << c.file;
+      EXPECT_EQ(VideoFileSource(path, stride).exact_size(), n) << c.file;
       EXPECT_TRUE(v.seek(n)) << c.file;  // the end: nothing more to read
       EXPECT_FALSE(v.next(bgr, ref)) << c.file;
       EXPECT_FALSE(v.seek(n + 1)) << c.file;

@@ -31,8 +31,11 @@ class FrameSource {
   virtual bool skip(FrameRef& ref) = 0;
   /// Frame rate of a video source (after the stride), else 0.
   virtual double fps() const { return 0; }
-  /// Number of frames if known up front, else 0.
+  /// Number of frames if known up front, else 0 (a video's may be estimated from its duration).
   virtual std::size_t size_hint() const = 0;
+  /// The exact number of frames, 0 where the source cannot know it. A video counts its packets
+  /// (one pass over the file without decoding); elsewhere size_hint() is exact. Before reading.
+  virtual std::size_t exact_size() { return size_hint(); }
   /// Moves to frame i at no decoding cost (the next next() returns it) where the source allows
   /// (folders, lists, and bags with an index: whole chunks are passed by their message counts);
   /// false, and nothing moved, elsewhere (videos, bags without an index).

@@ -206,6 +206,13 @@ double VideoFileSource::fps() const {
   return f > 0 && f < 1000 ? f : 0;
 }
 
+std::size_t VideoFileSource::exact_size() {
+  const Index& ix = index();
+  if (!ix.usable) return 0;
+  const std::size_t stride = static_cast<std::size_t>(stride_);
+  return (ix.pts.size() + stride - 1) / stride;
+}
+
 bool VideoFileSource::indexed() const { return index_ && index_->usable; }
 
 bool VideoFileSource::receive() {

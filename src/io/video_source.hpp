@@ -26,6 +26,7 @@ class VideoFileSource : public FrameSource {
   bool skip(FrameRef& ref) override;
   double fps() const override;
   std::size_t size_hint() const override { return hint_; }
+  std::size_t exact_size() override;
   /// Frame i (after the stride) is what the next next() returns; false only past the last frame.
   bool seek(std::size_t i) override;
   /// Frames the decoder has produced since the file was opened (seeking included): what a seek

@@ -179,12 +179,11 @@ class OutputWriter {
 // ("foreign": computed first and handed over through the shared cache, so its owner never waits
 // long) and its own last window ends in the next rank's block (read from there). Splitting by
 // windows instead capped 160 frames at the default window of 100 on 2 ranks at 1.6x (100 + 60).
-// The last rank reads to the end (a video's frame count is only an estimate).
+// The last rank reads to the end (a frame count can be an estimate: exact_size()).
 std::size_t shard_window(const SegmentJob& job) { return job.params.per_frame ? 1 : static_cast<std::size_t>(job.params.window); }
 double shard_share(const SegmentJob& job) { return job.params.per_frame ? 0.0 : local_clustering_share(job.backbone.name); }
-Shard shard_of(const FrameSource& src, const SegmentJob& job, int rank, int ranks) {
+Shard shard_of(std::size_t total, const SegmentJob& job, int rank, int ranks) {
   if (ranks == 1) return Shard{};
-  const std::size_t total = src.size_hint();
   if (total == 0)
     throw Error(ErrorKind::InvalidArgument, job.input,
                 "the input's length is not known up front (a camera or a stream), so it cannot be split over ranks; run one rank");
@@ -345,7 +344,11 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   comm.barrier();  // the cache is ready before any rank writes into it
 
   // Sharded: each rank decodes only its own block.
-  const Shard shard = shard_of(*src, job, rank, ranks);
+  // Every rank must split alike: by the exact frame count where the source can know it (a video
+  // without a frame count in its container would otherwise be split by duration x rate).
+  const std::size_t exact_n = ranks > 1 ? src->exact_size() : 0;
+  const std::size_t n_input = exact_n > 0 ? exact_n : src->size_hint();
+  const Shard shard = shard_of(n_input, job, rank, ranks);
 
   Segmenter seg(job.params, *backbone, cache_dir, cb);
   std::size_t handed_over = 0, received = 0;  // frames computed here for another rank's window, and the reverse
@@ -354,7 +357,6 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   cv::Mat bgr;
   FrameRef ref;
   // This rank's run of frames is [shard.begin, run_end); its windows' frames [first_frame, own_end).
-  const std::size_t n_input = src->size_hint();
   const std::size_t run_end = std::min(shard.end, n_input), own_end = std::min(shard.end_frame, n_input);
   const std::size_t window = shard_window(job);
   const double share = shard_share(job);
@@ -376,12 +378,13 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   const bool index_seek = !(job.skip_bad && bag::is_bag_path(job.input));
   const bool seekable = ranks > 1 && index_seek && src->seek(shard.begin);
   WorkStealing::Run prev_run, next_run;
-  if (rank > 0) prev_run = {shard_of(*src, job, rank - 1, ranks).first_frame, shard.begin};
+  if (rank > 0) prev_run = {shard_of(n_input, job, rank - 1, ranks).first_frame, shard.begin};
   if (rank + 1 < ranks) {
-    const Shard next = shard_of(*src, job, rank + 1, ranks);
+    const Shard next = shard_of(n_input, job, rank + 1, ranks);
     next_run = {next.first_frame, std::min(next.end, n_input)};
   }
-  WorkStealing steal(cache_dir + "/frames", rank, seekable && !job.skip_bad, prev_run, next_run, test_delay_s(rank));
+  // Stealing needs the frames' count exactly: a neighbour takes frames from the far end of a run.
+  WorkStealing steal(cache_dir + "/frames", rank, seekable && exact_n > 0 && !job.skip_bad, prev_run, next_run, test_delay_s(rank));
   std::unique_ptr<FrameSource> steal_src;  // the thief's own reader, opened at the first frame taken
   auto compute_taken = [&](std::size_t i) {
     if (!steal_src) steal_src = FrameSource::open(job.input, job.stride, job.topic);
@@ -425,7 +428,7 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   double wait_s = 0;  // waiting for frames of the next block
   std::vector<FrameRef> refs;
   const std::size_t first = shard.first_frame;
-  const std::size_t hint = shard.end_frame != SIZE_MAX ? shard.end_frame - first : src->size_hint() > first ? src->size_hint() - first : 0;
+  const std::size_t hint = shard.end_frame != SIZE_MAX ? shard.end_frame - first : n_input > first ? n_input - first : 0;
   for (int w = shard.first_window; w < shard.end_window; ++w) {
     const auto frames = seg.resume_window(w);
     if (frames.empty()) break;

@@ -97,26 +97,30 @@ done
 
 # A video with B-frames, short GOPs and gaps in its timestamps (ffmpeg drops every 5th frame):
 # ranks seek to their blocks by the packet index, a neighbour takes frames of the slow rank by
-# seeking; labels and overlays as one process.
-ffmpeg -nostdin -hide_banner -loglevel error -y -f lavfi -i testsrc2=size=160x120:rate=25 -frames:v 24 \
-  -vf "select='not(eq(mod(n\,5)\,3))'" -fps_mode vfr -c:v libx264 -g 5 -bf 2 -pix_fmt yuv420p "$TMP/clip.mp4" ||
-  fail "ffmpeg (scripts/setup.sh installs it) could not write the video fixture"
-"$FS" segment "$TMP/clip.mp4" -o "$TMP/vid1" "${P[@]}" || fail "video reference"
-for n in 2 3; do
-  if FRONTIER_SEG_TEST_SLOW_RANK=1:150 "${MPIRUN[@]}" -x FRONTIER_SEG_TEST_SLOW_RANK -np $n "$FS" segment "$TMP/clip.mp4" \
-       -o "$TMP/vid$n" "${P[@]}" --overlay &&
-     same_labels "$TMP/vid$n" "$TMP/vid1" && [[ $(ls "$TMP/vid$n/overlay" | wc -l) == 24 ]] &&
+# seeking; labels and overlays as one process. The Matroska copy states no frame count, and its
+# duration x rate (30) is not its 24 frames: ranks split by the packets' count.
+for ext in mp4 mkv; do
+  ffmpeg -nostdin -hide_banner -loglevel error -y -f lavfi -i testsrc2=size=160x120:rate=25 -frames:v 24 \
+    -vf "select='not(eq(mod(n\,5)\,3))'" -fps_mode vfr -c:v libx264 -g 5 -bf 2 -pix_fmt yuv420p "$TMP/clip.$ext" ||
+    fail "ffmpeg (scripts/setup.sh installs it) could not write the video fixture"
+  "$FS" segment "$TMP/clip.$ext" -o "$TMP/vid1$ext" "${P[@]}" || fail "video reference"
+done
+for run in mp4:2 mp4:3 mkv:2; do
+  ext=${run%:*} n=${run#*:}
+  if FRONTIER_SEG_TEST_SLOW_RANK=1:150 "${MPIRUN[@]}" -x FRONTIER_SEG_TEST_SLOW_RANK -np $n "$FS" segment "$TMP/clip.$ext" \
+       -o "$TMP/vid$n$ext" "${P[@]}" --overlay &&
+     same_labels "$TMP/vid$n$ext" "$TMP/vid1$ext" && [[ $(ls "$TMP/vid$n$ext/overlay" | wc -l) == 24 ]] &&
      $PY -c "
-import json; a=json.load(open('$TMP/vid$n/run.json'))
+import json; a=json.load(open('$TMP/vid$n$ext/run.json'))
 m=a['mpi']['per_rank']; taken=[p['frames_taken'] for p in m]; given=[p['frames_given'] for p in m]
 assert sum(taken)==sum(given)>0 and given[1]>0, (taken, given)"; then
-    pass "np $n on a video (B-frames, irregular timestamps), rank 1 slow: frames taken by seeking, labels as one process"
-  else fail "np $n on a video with a slow rank"; fi
+    pass "np $n on a .$ext video (B-frames, irregular timestamps), rank 1 slow: frames taken by seeking, labels as one process"
+  else fail "np $n on a .$ext video with a slow rank"; fi
 done
 # Its windows cached by 3 ranks, resumed by one process (which seeks past the cached frames).
 "${MPIRUN[@]}" -np 3 "$FS" segment "$TMP/clip.mp4" -o "$TMP/vrs" "${P[@]}" --keep-cache || fail "np 3 video --keep-cache"
 rm -rf "$TMP/vrs/labels" "$TMP/vrs/run.json"
-"$FS" segment "$TMP/clip.mp4" -o "$TMP/vrs" "${P[@]:1}" --resume --overlay 2> "$TMP/vrs.err" && same_labels "$TMP/vrs" "$TMP/vid1" &&
+"$FS" segment "$TMP/clip.mp4" -o "$TMP/vrs" "${P[@]:1}" --resume --overlay 2> "$TMP/vrs.err" && same_labels "$TMP/vrs" "$TMP/vid1mp4" &&
   [[ $(ls "$TMP/vrs/overlay" | wc -l) == 24 ]] && grep -q "resumed 6 cached windows (24 frames)" "$TMP/vrs.err" &&
   pass "video cached by 3 ranks, resumed by one process: all 6 windows reused, labels identical" || fail "video resume"
 
