@@ -36,9 +36,10 @@ class FrameSource {
   /// The exact number of frames, 0 where the source cannot know it. A video counts its packets
   /// (one pass over the file without decoding); elsewhere size_hint() is exact. Before reading.
   virtual std::size_t exact_size() { return size_hint(); }
-  /// Moves to frame i at no decoding cost (the next next() returns it) where the source allows
-  /// (folders, lists, and bags with an index: whole chunks are passed by their message counts);
-  /// false, and nothing moved, elsewhere (videos, bags without an index).
+  /// Moves to frame i (the next next() returns it) where the source allows: folders and lists at
+  /// no cost, bags with an index by passing whole chunks by their message counts, videos by their
+  /// packet index (decoding from the keyframe before i; VideoFileSource); false, and nothing
+  /// moved, elsewhere (bags without an index, cameras).
   virtual bool seek(std::size_t) { return false; }
   /// Opens a folder, list file (.txt/.lst/.list), single image, video, or bag (ROS 1 .bag,
   /// .mcap, .db3, rosbag2 folder; `topic` picks the image topic). Throws Error(Input).

@@ -8,7 +8,10 @@
 // last keyframe at or before frame i's timestamp, decodes forward to exactly that timestamp and
 // checks it got there; where a file's timestamps do not allow that (missing, repeated, a stream
 // that does not start on a keyframe) it decodes from the start instead. Either way frame i is the
-// frame reading in order reaches, pixel for pixel.
+// frame reading in order reaches, pixel for pixel — given that every packet decodes to one frame:
+// in a damaged file whose packet fails to decode, reading in order numbers the frames after it
+// one lower than the index does (the MPI ranks' frame numbers then differ from one process's).
+// The decoder runs FFmpeg's automatic thread count (all cores, frame and slice threads).
 #include <cstddef>
 #include <memory>
 #include <string>
