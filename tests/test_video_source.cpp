@@ -164,3 +164,61 @@ TEST(VideoSource, NotAVideoNamesTheFile) {
     EXPECT_NE(std::string(e.problem()).find("video"), std::string::npos) << e.problem();
   }
 }
+
+// A packet that decodes to no frame: an MJPEG AVI (ffmpeg) with one JPEG's bytes zeroed. Frames
+// keep their numbers by the packet index, the missing one is reported as a frame that does not
+// decode, and reading goes on with the next; seeking around it lands where reading does.
+TEST(VideoSource, ADamagedPacketIsAGapNamedAsABadFrame) {
+  fst::TempDir t;
+  const std::string path = write_clip(t, {"damaged.avi", "-c:v mjpeg -q:v 3 -pix_fmt yuvj420p", 1, true});
+  {
+    std::FILE* f = std::fopen(path.c_str(), "r+b");
+    ASSERT_NE(f, nullptr);
+    std::vector<unsigned char> d;
+    for (int c; (c = std::fgetc(f)) != EOF;) d.push_back(static_cast<unsigned char>(c));
+    std::vector<std::size_t> soi;
+    for (std::size_t i = 0; i + 2 < d.size(); ++i)
+      if (d[i] == 0xFF && d[i + 1] == 0xD8 && d[i + 2] == 0xFF) soi.push_back(i);
+    ASSERT_EQ(soi.size(), 40u);
+    std::fill(d.begin() + static_cast<long>(soi[14]), d.begin() + static_cast<long>(soi[15] - 8), 0);  // the AVI chunk header stays
+    std::rewind(f);
+    std::fwrite(d.data(), 1, d.size(), f);
+    std::fclose(f);
+  }
+  VideoFileSource v(path, 1);
+  EXPECT_TRUE(v.indexed());
+  EXPECT_EQ(v.exact_size(), 40u);
+  std::vector<Frame> all(40);
+  cv::Mat bgr;
+  FrameRef ref;
+  for (std::size_t i = 0; i < 40; ++i) {
+    if (i == 14) {
+      try {
+        v.next(bgr, ref);
+        FAIL() << "frame 14 decoded";
+      } catch (const Error& e) {
+        EXPECT_EQ(e.file(), path + "#14");
+        EXPECT_NE(e.problem().find("does not decode"), std::string::npos) << e.problem();
+      }
+      continue;
+    }
+    ASSERT_TRUE(v.next(bgr, ref)) << i;
+    EXPECT_EQ(ref.index, i);
+    all[i] = {bgr.clone(), ref};
+  }
+  EXPECT_FALSE(v.next(bgr, ref));
+  for (std::size_t i : {std::size_t{20}, std::size_t{15}, std::size_t{13}, std::size_t{3}, std::size_t{39}}) {
+    ASSERT_TRUE(v.seek(i));
+    ASSERT_TRUE(v.next(bgr, ref));
+    expect_same(all[i], bgr, ref, "damaged.avi frame " + std::to_string(i));
+  }
+  ASSERT_TRUE(v.seek(14));
+  EXPECT_THROW(v.next(bgr, ref), Error);
+  ASSERT_TRUE(v.next(bgr, ref));
+  expect_same(all[15], bgr, ref, "damaged.avi: after the gap");
+  // Stride 3 does not keep frame 14: no gap to report, 14 frames.
+  VideoFileSource s3(path, 3);
+  std::size_t n3 = 0;
+  while (s3.next(bgr, ref)) ++n3;
+  EXPECT_EQ(n3, 14u);
+}

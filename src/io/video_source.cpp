@@ -78,7 +78,6 @@ struct VideoFileSource::Decoder {
   AVFrame* frame = nullptr;
   SwsContext* sws = nullptr;
   bool flushed = false;  // the end-of-stream packet was sent: only buffered frames remain
-  bool held = false;     // `frame` holds a decoded frame not yet handed out (a seek landed on it)
   int rotation = 0;      // clockwise degrees the display matrix asks for (0, 90, 180, 270)
 
   explicit Decoder(const std::string& path) {
@@ -108,10 +107,6 @@ struct VideoFileSource::Decoder {
   // Damaged packets are passed over, as cv::VideoCapture does: their frame is missing, the
   // stream goes on.
   bool receive() {
-    if (held) {
-      held = false;
-      return true;
-    }
     for (;;) {
       const int e = avcodec_receive_frame(ctx, frame);
       if (e == 0) return true;
@@ -188,7 +183,11 @@ struct VideoFileSource::Index {
 };
 
 VideoFileSource::VideoFileSource(const std::string& path, int stride)
-    : path_(path), stem_(std::filesystem::path(path).stem().string()), stride_(stride), dec_(std::make_unique<Decoder>(path)) {
+    : path_(path),
+      stem_(std::filesystem::path(path).stem().string()),
+      stride_(stride),
+      dec_(std::make_unique<Decoder>(path)),
+      index_(std::make_unique<Index>(path)) {
   const AVStream* st = dec_->fmt->streams[dec_->stream];
   AVRational r = st->avg_frame_rate.num > 0 && st->avg_frame_rate.den > 0 ? st->avg_frame_rate : st->r_frame_rate;
   if (r.num > 0 && r.den > 0) fps_ = av_q2d(r);
@@ -207,19 +206,45 @@ double VideoFileSource::fps() const {
 }
 
 std::size_t VideoFileSource::exact_size() {
-  const Index& ix = index();
+  const Index& ix = *index_;
   if (!ix.usable) return 0;
   const std::size_t stride = static_cast<std::size_t>(stride_);
   return (ix.pts.size() + stride - 1) / stride;
 }
 
-bool VideoFileSource::indexed() const { return index_ && index_->usable; }
+bool VideoFileSource::indexed() const { return index_->usable; }
 
 bool VideoFileSource::receive() {
-  const bool held = dec_->held;
   if (!dec_->receive()) return false;
-  if (!held) ++frames_decoded_;
+  ++frames_decoded_;
   return true;
+}
+
+bool VideoFileSource::take(std::size_t& raw) {
+  if (held_) {
+    held_ = false;
+    raw = held_raw_;
+    return true;
+  }
+  if (!receive()) return false;
+  raw = raw_;
+  if (index_->usable) {
+    const std::vector<std::int64_t>& pts = index_->pts;
+    const std::int64_t p = dec_->frame->pts;
+    if (raw >= pts.size() || pts[raw] != p) {
+      const auto it = std::lower_bound(pts.begin(), pts.end(), p);
+      if (p == AV_NOPTS_VALUE || it == pts.end() || *it != p || static_cast<std::size_t>(it - pts.begin()) < raw)
+        throw Error(ErrorKind::Input, path_,
+                    "video frame " + std::to_string(raw) + " decodes with a timestamp its packets do not list; re-encode the video");
+      raw = static_cast<std::size_t>(it - pts.begin());
+    }
+  }
+  return true;
+}
+
+void VideoFileSource::hold(std::size_t raw) {
+  held_ = true;
+  held_raw_ = raw;
 }
 
 void VideoFileSource::fill(FrameRef& ref, std::size_t raw) {
@@ -231,10 +256,20 @@ void VideoFileSource::fill(FrameRef& ref, std::size_t raw) {
 }
 
 bool VideoFileSource::skip(FrameRef& ref) {
+  const std::size_t stride = static_cast<std::size_t>(stride_);
   for (;;) {
-    if (!receive()) return false;
-    const std::size_t raw = raw_++;
-    if (raw % static_cast<std::size_t>(stride_) != 0) continue;
+    std::size_t raw = 0;
+    if (!take(raw)) return false;
+    if (raw > raw_) {  // frames raw_ .. raw - 1 did not decode: report the first one the stride keeps
+      const std::size_t bad = (raw_ + stride - 1) / stride * stride;
+      if (bad < raw) {
+        hold(raw);
+        raw_ = bad + 1;
+        throw Error(ErrorKind::Input, path_ + "#" + std::to_string(bad), "video frame does not decode (a damaged packet)");
+      }
+    }
+    raw_ = raw + 1;
+    if (raw % stride != 0) continue;
     fill(ref, raw);
     return true;
   }
@@ -250,20 +285,22 @@ bool VideoFileSource::next(cv::Mat& bgr, FrameRef& ref) {
 void VideoFileSource::reopen() {
   dec_ = std::make_unique<Decoder>(path_);
   raw_ = 0;
+  held_ = false;
 }
 
 bool VideoFileSource::advance(std::size_t raw) {
   if (raw < raw_) reopen();
   while (raw_ < raw) {
-    if (!receive()) return false;
-    ++raw_;
+    std::size_t got = 0;
+    if (!take(got)) return false;
+    if (got >= raw) {  // the target, or the frame after it where it did not decode (skip() says so)
+      hold(got);
+      raw_ = raw;
+      return true;
+    }
+    raw_ = got + 1;
   }
   return true;
-}
-
-const VideoFileSource::Index& VideoFileSource::index() {
-  if (!index_) index_ = std::make_unique<Index>(path_);
-  return *index_;
 }
 
 bool VideoFileSource::seek(std::size_t i) {
@@ -276,7 +313,7 @@ bool VideoFileSource::seek(std::size_t i) {
 
 bool VideoFileSource::jump(std::size_t raw) {
   if (raw == raw_) return true;
-  const Index& ix = index();
+  const Index& ix = *index_;
   if (!ix.usable) return advance(raw);
   const std::size_t n = ix.pts.size();
   if (raw > n) {
@@ -284,7 +321,8 @@ bool VideoFileSource::jump(std::size_t raw) {
     return false;
   }
   if (raw == n) {  // the end: land on the last frame and pass it
-    if (!jump(n - 1) || !receive()) return false;
+    std::size_t got = 0;
+    if (!jump(n - 1) || !take(got)) return false;
     raw_ = n;
     return true;
   }
@@ -293,14 +331,14 @@ bool VideoFileSource::jump(std::size_t raw) {
   for (std::size_t k = 0; k < ix.keys.size(); ++k)
     if (ix.keys[k].pts <= target) key = k;
   // No keyframe between here and the target: decoding on is what a jump would do, minus the jump.
-  if (raw > raw_ && raw_ < n && (key == ix.keys.size() || ix.keys[key].pts <= ix.pts[raw_])) return advance(raw);
+  if (raw > raw_ && (key == ix.keys.size() || ix.keys[key].pts <= ix.pts[raw_])) return advance(raw);
   Decoder& d = *dec_;
   // Demuxers index keyframes by presentation time (Matroska) or by decode time plus a shift (MP4),
   // so a seek to the keyframe's timestamp may land one keyframe late: then the one before it.
   for (int tries = 0; key < ix.keys.size() && tries < 3; ++tries, key = key > 0 ? key - 1 : ix.keys.size()) {
     if (av_seek_frame(d.fmt.get(), d.stream, ix.keys[key].pts, AVSEEK_FLAG_BACKWARD) < 0) break;
     avcodec_flush_buffers(d.ctx);
-    d.flushed = d.held = false;
+    d.flushed = held_ = false;
     // Landed on that keyframe or one before it: from there every frame shown at or after it
     // decodes as it does when read from the start (the frames before it are dropped, also an open
     // GOP's leading frames, whose references lie before the keyframe).
@@ -309,7 +347,7 @@ bool VideoFileSource::jump(std::size_t raw) {
       const std::int64_t p = d.frame->pts;
       if (p == AV_NOPTS_VALUE) break;
       if (p == target) {
-        d.held = true;
+        hold(raw);
         raw_ = raw;
         return true;
       }

@@ -3,15 +3,16 @@
 // cv::VideoCapture, for one reason: a frame-exact seek. OpenCV's CAP_PROP_POS_FRAMES turns the frame
 // number into a time from the nominal frame rate, so it lands on the wrong frame where timestamps
 // are irregular (variable rate, dropped frames), and a rank that lands one frame off would label
-// other frames than one process does. Here seek(i) reads the container's packets once without
-// decoding them (a demux-only index of every frame's timestamp and the keyframes), jumps to the
+// other frames than one process does. Here opening reads the container's packets once without
+// decoding them (a demux-only index: every frame's timestamp, the keyframes); seek(i) jumps to the
 // last keyframe at or before frame i's timestamp, decodes forward to exactly that timestamp and
-// checks it got there; where a file's timestamps do not allow that (missing, repeated, a stream
-// that does not start on a keyframe) it decodes from the start instead. Either way frame i is the
-// frame reading in order reaches, pixel for pixel — given that every packet decodes to one frame:
-// in a damaged file whose packet fails to decode, reading in order numbers the frames after it
-// one lower than the index does (the MPI ranks' frame numbers then differ from one process's).
-// The decoder runs FFmpeg's automatic thread count (all cores, frame and slice threads).
+// checks it got there. Frames are numbered by the index in every reader, so a packet that decodes
+// to no frame (a damaged file) leaves a gap, reported as a frame that does not decode (Error
+// naming "video#N"; --skip-bad passes it), instead of shifting the numbers after it in one reader
+// and not in another. Where a file's timestamps do not allow an index (missing, repeated, a stream
+// that does not open on a keyframe) frames are counted as they decode and seek decodes from the
+// start. Either way frame i is the frame reading in order reaches, pixel for pixel. The decoder
+// runs FFmpeg's automatic thread count (all cores, frame and slice threads).
 #include <cstddef>
 #include <memory>
 #include <string>
@@ -35,18 +36,19 @@ class VideoFileSource : public FrameSource {
   /// Frames the decoder has produced since the file was opened (seeking included): what a seek
   /// cost, for tests and the bench.
   std::size_t frames_decoded() const { return frames_decoded_; }
-  /// Whether seek() can jump by the packet index (known after the first seek that needed it).
+  /// Whether the packet index numbers the frames and seek() jumps by it.
   bool indexed() const;
 
  private:
   struct Decoder;
   struct Index;
-  bool receive();               // the next decoded frame into the decoder's frame; false at the end
-  bool advance(std::size_t raw);  // decodes forward until the next frame is frame `raw` (unstrided)
-  bool jump(std::size_t raw);     // seek() in unstrided frame numbers
+  bool receive();                  // the decoder's next frame (into its AVFrame); false at the end
+  bool take(std::size_t& raw);     // the next frame to hand out and its number (unstrided)
+  void hold(std::size_t raw);      // the decoded frame is handed out by the next take()
+  bool advance(std::size_t raw);   // decodes forward until the next frame is frame `raw`
+  bool jump(std::size_t raw);      // seek() in unstrided frame numbers
   void fill(FrameRef& ref, std::size_t raw);
   void reopen();
-  const Index& index();
 
   std::string path_, stem_;
   int stride_;
@@ -54,7 +56,9 @@ class VideoFileSource : public FrameSource {
   std::size_t hint_ = 0;
   std::unique_ptr<Decoder> dec_;
   std::unique_ptr<Index> index_;
-  std::size_t raw_ = 0;         // unstrided number of the frame the decoder gives next
+  std::size_t raw_ = 0;            // unstrided number of the next frame to hand out
+  bool held_ = false;              // the decoder's current frame is still to be handed out ...
+  std::size_t held_raw_ = 0;       // ... as this number (> raw_ where frames in between did not decode)
   std::size_t frames_decoded_ = 0;
 };
 

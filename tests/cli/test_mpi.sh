@@ -117,6 +117,34 @@ assert sum(taken)==sum(given)>0 and given[1]>0, (taken, given)"; then
     pass "np $n on a .$ext video (B-frames, irregular timestamps), rank 1 slow: frames taken by seeking, labels as one process"
   else fail "np $n on a .$ext video with a slow rank"; fi
 done
+# A damaged packet (one JPEG of an MJPEG AVI zeroed): every reader numbers the frames by the
+# packet index, so one process and 2 ranks report the same frame and, with --skip-bad, label the
+# same frames; without it the job stops naming the frame.
+ffmpeg -nostdin -hide_banner -loglevel error -y -f lavfi -i testsrc2=size=160x120:rate=25 -frames:v 24 -c:v mjpeg \
+  -q:v 3 -pix_fmt yuvj420p "$TMP/damaged.avi" || fail "ffmpeg could not write the MJPEG fixture"
+$PY - "$TMP/damaged.avi" <<'PYEOF2'
+import sys
+p = sys.argv[1]; d = bytearray(open(p, "rb").read())
+soi = [i for i in range(len(d) - 2) if d[i] == 0xFF and d[i + 1] == 0xD8 and d[i + 2] == 0xFF]
+d[soi[14]:soi[15] - 8] = bytes(soi[15] - 8 - soi[14])
+open(p, "wb").write(d)
+PYEOF2
+expect_fail 3 "damaged.avi#14: video frame does not decode" -- "$FS" segment "$TMP/damaged.avi" -o "$TMP/dm0" "${P[@]}"
+"$FS" segment "$TMP/damaged.avi" -o "$TMP/dm1" "${P[@]}" --skip-bad 2>/dev/null || fail "damaged video, --skip-bad, one process"
+if "${MPIRUN[@]}" -np 2 "$FS" segment "$TMP/damaged.avi" -o "$TMP/dm2" "${P[@]}" --skip-bad 2>/dev/null &&
+   same_labels "$TMP/dm2" "$TMP/dm1" &&
+   $PY -c "
+import json; a=json.load(open('$TMP/dm1/run.json')); b=json.load(open('$TMP/dm2/run.json'))
+assert a['skipped']==b['skipped']==['$TMP/damaged.avi#14'] and len(b['frames'])==23, (a['skipped'], b['skipped'])"; then
+  pass "damaged video: frame 14 reported alike by one process and 2 ranks, the other 23 labelled alike"
+else fail "damaged video on 2 ranks"; fi
+if "${MPIRUN[@]}" -np 2 "$FS" segment "$TMP/damaged.avi" -o "$TMP/dm3" "${P[@]}" 2> "$TMP/dm3.err"; then
+  fail "damaged video on 2 ranks without --skip-bad succeeded"
+else
+  grep -q "damaged.avi#14: video frame does not decode" "$TMP/dm3.err" && pass "damaged video on 2 ranks: the job stops naming the frame" ||
+    fail "damaged video on 2 ranks: $(head -c 300 "$TMP/dm3.err")"
+fi
+
 # Its windows cached by 3 ranks, resumed by one process (which seeks past the cached frames).
 "${MPIRUN[@]}" -np 3 "$FS" segment "$TMP/clip.mp4" -o "$TMP/vrs" "${P[@]}" --keep-cache || fail "np 3 video --keep-cache"
 rm -rf "$TMP/vrs/labels" "$TMP/vrs/run.json"
