@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cstdlib>
+#include <filesystem>
 #include <numeric>
 #include <random>
 #include <utility>
@@ -24,6 +25,7 @@ struct Clip {
   std::string file, args;
   int gop;        // frames between keyframes (0: not checked)
   bool indexed;   // the packet index must be usable
+  std::string more_inputs = "";  // e.g. an audio track muxed beside the video
 };
 
 // 40 frames of ffmpeg's moving test pattern, so every frame differs from its neighbours.
@@ -39,16 +41,28 @@ const std::vector<Clip>& clips() {
       {"vfr.mp4", "-vf select='not(eq(mod(n\\,5)\\,3))' -fps_mode vfr -c:v libx264 -g 5 -bf 1 -pix_fmt yuv420p", 5, true},
       {"mpeg2.ts", "-c:v mpeg2video -g 6 -bf 2 -q:v 4", 0, true},
       {"mjpeg.avi", "-c:v mjpeg -q:v 3 -pix_fmt yuvj420p", 1, true},
+      {"vp9.webm", "-c:v libvpx-vp9 -g 6 -deadline realtime -cpu-used 8 -b:v 200k", 6, true},
+      {"hevc.mp4", "-c:v libx265 -g 6 -bf 2 -x265-params log-level=none -pix_fmt yuv420p", 6, true},
+      {"h264_10bit.mkv", "-c:v libx264 -g 6 -bf 2 -pix_fmt yuv420p10le", 6, true},
+      {"with_audio.mp4", "-c:v libx264 -g 6 -bf 2 -pix_fmt yuv420p -c:a aac -shortest", 6, true,
+       "-f lavfi -i sine=frequency=440:sample_rate=48000"},
   };
   return c;
 }
 
 std::string write_clip(const fst::TempDir& t, const Clip& c) {
   const std::string out = t / c.file;
-  const std::string cmd = "ffmpeg -nostdin -hide_banner -loglevel error -y -f lavfi -i testsrc2=size=96x64:rate=25 -frames:v 40 " +
-                          c.args + " '" + out + "'";
+  if (std::filesystem::exists(out)) return out;
+  const std::string cmd = "ffmpeg -nostdin -hide_banner -loglevel error -y -f lavfi -i testsrc2=size=96x64:rate=25 " + c.more_inputs +
+                          " -frames:v 40 " + c.args + " '" + out + "'";
   if (std::system(cmd.c_str()) != 0) ADD_FAILURE() << "writing the video fixture failed (scripts/setup.sh installs ffmpeg): " << cmd;
   return out;
+}
+
+// The clips are written once per test process and shared by the tests that only read them.
+const fst::TempDir& clip_dir() {
+  static const fst::TempDir t;
+  return t;
 }
 
 struct Frame {
@@ -76,7 +90,7 @@ void expect_same(const Frame& want, const cv::Mat& bgr, const FrameRef& ref, con
 }  // namespace
 
 TEST(VideoSource, SeekLandsOnTheFrameReadingInOrderReaches) {
-  fst::TempDir t;
+  const fst::TempDir& t = clip_dir();
   for (const Clip& c : clips()) {
     const std::string path = write_clip(t, c);
     for (int stride : {1, 3}) {
@@ -118,7 +132,7 @@ TEST(VideoSource, SeekLandsOnTheFrameReadingInOrderReaches) {
 }
 
 TEST(VideoSource, SeekDecodesOnlyFromTheKeyframeBeforeTheTarget) {
-  fst::TempDir t;
+  const fst::TempDir& t = clip_dir();
   for (const Clip& c : clips()) {
     if (c.gop == 0) continue;
     const std::string path = write_clip(t, c);
@@ -136,7 +150,7 @@ TEST(VideoSource, SeekDecodesOnlyFromTheKeyframeBeforeTheTarget) {
 }
 
 TEST(VideoSource, PixelsMatchOpenCvsDecoding) {
-  fst::TempDir t;
+  const fst::TempDir& t = clip_dir();
   for (const Clip& c : clips()) {
     const std::string path = write_clip(t, c);
     const auto ours = read_in_order(path, 1);
