@@ -126,6 +126,9 @@ struct VideoFileSource::Decoder {
     }
   }
 
+  // The decoded frame's timestamp: its packet's, else FFmpeg's guess.
+  std::int64_t pts() const { return frame->pts != AV_NOPTS_VALUE ? frame->pts : frame->best_effort_timestamp; }
+
   void to_bgr(cv::Mat& bgr) {
     const int w = frame->width, h = frame->height;
     sws = sws_getCachedContext(sws, w, h, static_cast<AVPixelFormat>(frame->format), w, h, AV_PIX_FMT_BGR24, SWS_BICUBIC,
@@ -230,13 +233,13 @@ bool VideoFileSource::take(std::size_t& raw) {
   raw = raw_;
   if (index_->usable) {
     const std::vector<std::int64_t>& pts = index_->pts;
-    const std::int64_t p = dec_->frame->pts;
+    const std::int64_t p = dec_->pts();
     if (raw >= pts.size() || pts[raw] != p) {
       const auto it = std::lower_bound(pts.begin(), pts.end(), p);
-      if (p == AV_NOPTS_VALUE || it == pts.end() || *it != p || static_cast<std::size_t>(it - pts.begin()) < raw)
-        throw Error(ErrorKind::Input, path_,
-                    "video frame " + std::to_string(raw) + " decodes with a timestamp its packets do not list; re-encode the video");
-      raw = static_cast<std::size_t>(it - pts.begin());
+      if (p != AV_NOPTS_VALUE && it != pts.end() && *it == p && static_cast<std::size_t>(it - pts.begin()) >= raw)
+        raw = static_cast<std::size_t>(it - pts.begin());
+      else  // a decoder that makes up its own timestamps (packed B-frames): count frames from here
+        index_->usable = false;
     }
   }
   return true;
@@ -344,7 +347,7 @@ bool VideoFileSource::jump(std::size_t raw) {
     // GOP's leading frames, whose references lie before the keyframe).
     bool first = true, late = false;
     while (receive()) {
-      const std::int64_t p = d.frame->pts;
+      const std::int64_t p = d.pts();
       if (p == AV_NOPTS_VALUE) break;
       if (p == target) {
         hold(raw);

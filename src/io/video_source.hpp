@@ -10,8 +10,8 @@
 // to no frame (a damaged file) leaves a gap, reported as a frame that does not decode (Error
 // naming "video#N"; --skip-bad passes it), instead of shifting the numbers after it in one reader
 // and not in another. Where a file's timestamps do not allow an index (missing, repeated, a stream
-// that does not open on a keyframe) frames are counted as they decode and seek decodes from the
-// start. Either way frame i is the frame reading in order reaches, pixel for pixel. The decoder
+// that does not open on a keyframe, frames decoded with other timestamps than their packets')
+// frames are counted as they decode and seek decodes from the start. Either way frame i is the frame reading in order reaches, pixel for pixel. The decoder
 // runs FFmpeg's automatic thread count (all cores, frame and slice threads).
 #include <cstddef>
 #include <memory>
