@@ -63,9 +63,8 @@ struct PipelineParams {
   int n_init = 3;            ///< k-means restarts (local and global)
   /// Restarts of the global k-means (0 = n_init). The global stage clusters a few thousand merged
   /// descriptors, so extra restarts are cheap and make its result depend less on the seed
-  /// (quality benchmark, 3 seeds: 20 against 10 the largest std 1.41 -> 1.01; 40 against 20 every
-  /// set's std <= 0.97, the 7-set mean 35.70 -> 35.75, no set lower by more than its std).
-  int global_restarts = 40;
+  /// (20 against 10: the largest 3-seed std of the quality benchmark 1.41 -> 1.01, YCOR's <= 0.6).
+  int global_restarts = 20;
   /// Global k-means weights each merged segment by its pixel count, so the clusters follow the
   /// terrain's area rather than the number of fragments it was cut into.
   bool weight_by_pixels = true;

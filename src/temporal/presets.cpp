@@ -19,8 +19,7 @@ PipelineParams preset_params(const std::string& preset, const std::string& backb
   } else if (preset == "default") {
     // The struct defaults, measured with bench/quality.sh (README, "Quality"): pixel-weighted
     // global k-means with 10 restarts raised the 7-set mean by ~2.6 points (RUGD +14, YCOR
-    // +1..3, CamVid within the seed spread), 20 restarts by 0.15 more with a smaller seed spread,
-    // 40 by 0.04 more with every set's seed spread <= 0.97;
+    // +1..3, CamVid within the seed spread), 20 restarts by 0.15 more with a smaller seed spread;
     // L2 normalisation of learned features and the 0.1 global-token blend each won with it. Only
     // the resolved values are spelled out here.
     d.l2_normalize = backbone == "color" ? 0 : 1;

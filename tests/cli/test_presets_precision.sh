@@ -25,7 +25,7 @@ check "$TMP/paper" global_restarts 3
 check "$TMP/def" preset default
 check "$TMP/def" l2_normalize 1
 check "$TMP/def" weight_by_pixels True
-check "$TMP/def" global_restarts 40
+check "$TMP/def" global_restarts 20
 check "$TMP/def" cls_weight 0.1
 "$FS" segment "$in" -o "$TMP/paper_l2" --preset paper --l2-normalize 1 "${common[@]}" || fail "segment --preset paper --l2-normalize 1"
 check "$TMP/paper_l2" l2_normalize 1
