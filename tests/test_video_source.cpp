@@ -31,7 +31,7 @@ struct Clip {
 // 40 frames of ffmpeg's moving test pattern, so every frame differs from its neighbours.
 // vfr.* drop every 5th frame and keep the gaps in their timestamps: a seek that turns a frame
 // number into a time from the frame rate lands on the wrong frame there, and the Matroska one
-// states no frame count (its duration x rate says 50, exact_size() must say 40).
+// states no frame count (its duration x rate says 50; the packets say 40).
 const std::vector<Clip>& clips() {
   static const std::vector<Clip> c = {
       {"h264_bframes.mp4", "-c:v libx264 -g 7 -bf 3 -pix_fmt yuv420p", 7, true},
@@ -121,6 +121,7 @@ TEST(VideoSource, SeekLandsOnTheFrameReadingInOrderReaches) {
       }
       EXPECT_EQ(v.indexed(), c.indexed) << c.file;
       EXPECT_EQ(VideoFileSource(path, stride).exact_size(), n) << c.file;
+      EXPECT_EQ(VideoFileSource(path, stride).size_hint(), n) << c.file;
       EXPECT_TRUE(v.seek(n)) << c.file;  // the end: nothing more to read
       EXPECT_FALSE(v.next(bgr, ref)) << c.file;
       EXPECT_FALSE(v.seek(n + 1)) << c.file;

@@ -194,8 +194,9 @@ VideoFileSource::VideoFileSource(const std::string& path, int stride)
   const AVStream* st = dec_->fmt->streams[dec_->stream];
   AVRational r = st->avg_frame_rate.num > 0 && st->avg_frame_rate.den > 0 ? st->avg_frame_rate : st->r_frame_rate;
   if (r.num > 0 && r.den > 0) fps_ = av_q2d(r);
-  // As cv::VideoCapture's frame count: the container's, else duration x rate.
-  double n = static_cast<double>(st->nb_frames);
+  // The packets' count; without a usable index as cv::VideoCapture's: the container's, else
+  // duration x rate.
+  double n = index_->usable ? static_cast<double>(index_->pts.size()) : static_cast<double>(st->nb_frames);
   if (n <= 0 && dec_->fmt->duration > 0 && fps_ > 0)
     n = std::floor(static_cast<double>(dec_->fmt->duration) / AV_TIME_BASE * fps_ + 0.5);
   if (n > 0) hint_ = static_cast<std::size_t>((n + stride - 1) / stride);
