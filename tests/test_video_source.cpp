@@ -46,6 +46,9 @@ const std::vector<Clip>& clips() {
       {"h264_10bit.mkv", "-c:v libx264 -g 6 -bf 2 -pix_fmt yuv420p10le", 6, true},
       {"with_audio.mp4", "-c:v libx264 -g 6 -bf 2 -pix_fmt yuv420p -c:a aac -shortest", 6, true,
        "-f lavfi -i sine=frequency=440:sample_rate=48000"},
+      // An elementary stream: no timestamps, no count, no duration — frames are counted as they
+      // decode, a seek decodes from the start, the size is the packets' count.
+      {"raw.h264", "-c:v libx264 -g 6 -bf 2 -pix_fmt yuv420p", 0, false},
   };
   return c;
 }
@@ -120,7 +123,7 @@ TEST(VideoSource, SeekLandsOnTheFrameReadingInOrderReaches) {
         }
       }
       EXPECT_EQ(v.indexed(), c.indexed) << c.file;
-      EXPECT_EQ(VideoFileSource(path, stride).exact_size(), n) << c.file;
+      EXPECT_EQ(VideoFileSource(path, stride).exact_size(), c.indexed ? n : 0) << c.file;
       EXPECT_EQ(VideoFileSource(path, stride).size_hint(), n) << c.file;
       EXPECT_TRUE(v.seek(n)) << c.file;  // the end: nothing more to read
       EXPECT_FALSE(v.next(bgr, ref)) << c.file;

@@ -155,6 +155,7 @@ struct VideoFileSource::Index {
   };
   std::vector<Key> keys;  // decode order
   bool usable = false;
+  bool complete = false;  // every packet was read (pts.size() counts them, usable or not)
 
   explicit Index(const std::string& path) {
     int stream = -1;
@@ -177,7 +178,8 @@ struct VideoFileSource::Index {
       }
       av_packet_unref(pkt);
     }
-    if (e != AVERROR_EOF || pts.empty() || keys.empty()) ok = false;
+    complete = e == AVERROR_EOF;
+    if (!complete || pts.empty() || keys.empty()) ok = false;
     if (ok && keys.front().pts != *std::min_element(pts.begin(), pts.end())) ok = false;
     std::sort(pts.begin(), pts.end());
     if (std::adjacent_find(pts.begin(), pts.end()) != pts.end()) ok = false;
@@ -194,11 +196,13 @@ VideoFileSource::VideoFileSource(const std::string& path, int stride)
   const AVStream* st = dec_->fmt->streams[dec_->stream];
   AVRational r = st->avg_frame_rate.num > 0 && st->avg_frame_rate.den > 0 ? st->avg_frame_rate : st->r_frame_rate;
   if (r.num > 0 && r.den > 0) fps_ = av_q2d(r);
-  // The packets' count; without a usable index as cv::VideoCapture's: the container's, else
-  // duration x rate.
+  // The packets' count; without a usable index as cv::VideoCapture's (the container's, else
+  // duration x rate), else the packets' count all the same (a raw H.264 stream has no timestamps,
+  // no count and no duration, but one frame per packet).
   double n = index_->usable ? static_cast<double>(index_->pts.size()) : static_cast<double>(st->nb_frames);
   if (n <= 0 && dec_->fmt->duration > 0 && fps_ > 0)
     n = std::floor(static_cast<double>(dec_->fmt->duration) / AV_TIME_BASE * fps_ + 0.5);
+  if (n <= 0 && index_->complete) n = static_cast<double>(index_->pts.size());
   if (n > 0) hint_ = static_cast<std::size_t>((n + stride - 1) / stride);
 }
 

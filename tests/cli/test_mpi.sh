@@ -145,6 +145,14 @@ else
     fail "damaged video on 2 ranks: $(head -c 300 "$TMP/dm3.err")"
 fi
 
+# A raw H.264 elementary stream has no timestamps, frame count or duration: ranks split it by its
+# packets' count and reach their blocks by decoding from the start (no stealing).
+ffmpeg -nostdin -hide_banner -loglevel error -y -f lavfi -i testsrc2=size=160x120:rate=25 -frames:v 24 -c:v libx264 -g 6 \
+  -bf 2 -pix_fmt yuv420p "$TMP/raw.h264" || fail "ffmpeg could not write the raw H.264 fixture"
+"$FS" segment "$TMP/raw.h264" -o "$TMP/raw1" "${P[@]}" || fail "raw H.264 reference"
+"${MPIRUN[@]}" -np 3 "$FS" segment "$TMP/raw.h264" -o "$TMP/raw3" "${P[@]}" && same_labels "$TMP/raw3" "$TMP/raw1" &&
+  pass "np 3 on a raw H.264 stream (no timestamps): split by its packets, labels as one process" || fail "np 3 on a raw H.264 stream"
+
 # Its windows cached by 3 ranks, resumed by one process (which seeks past the cached frames).
 "${MPIRUN[@]}" -np 3 "$FS" segment "$TMP/clip.mp4" -o "$TMP/vrs" "${P[@]}" --keep-cache || fail "np 3 video --keep-cache"
 rm -rf "$TMP/vrs/labels" "$TMP/vrs/run.json"
