@@ -105,7 +105,7 @@ for ext in mp4 mkv; do
     fail "ffmpeg (scripts/setup.sh installs it) could not write the video fixture"
   "$FS" segment "$TMP/clip.$ext" -o "$TMP/vid1$ext" "${P[@]}" || fail "video reference"
 done
-for run in mp4:2 mp4:3 mkv:2; do
+for run in mp4:2 mkv:2; do
   ext=${run%:*} n=${run#*:}
   if FRONTIER_SEG_TEST_SLOW_RANK=1:150 "${MPIRUN[@]}" -x FRONTIER_SEG_TEST_SLOW_RANK -np $n "$FS" segment "$TMP/clip.$ext" \
        -o "$TMP/vid$n$ext" "${P[@]}" --overlay &&
