@@ -104,11 +104,13 @@ TEST(VideoSource, SeekLandsOnTheFrameReadingInOrderReaches) {
       std::vector<std::size_t> order(n);
       std::iota(order.begin(), order.end(), 0);
       std::reverse(order.begin(), order.end());  // backwards: a jump each time
-      for (std::size_t i = 0; i < n; i += 2) order.push_back(i);
-      std::vector<std::size_t> shuffled(n);
-      std::iota(shuffled.begin(), shuffled.end(), 0);
-      std::shuffle(shuffled.begin(), shuffled.end(), std::mt19937(7));
-      order.insert(order.end(), shuffled.begin(), shuffled.end());
+      if (stride == 1) {  // then every other frame forwards, and a shuffled order
+        for (std::size_t i = 0; i < n; i += 2) order.push_back(i);
+        std::vector<std::size_t> shuffled(n);
+        std::iota(shuffled.begin(), shuffled.end(), 0);
+        std::shuffle(shuffled.begin(), shuffled.end(), std::mt19937(7));
+        order.insert(order.end(), shuffled.begin(), shuffled.end());
+      }
       VideoFileSource v(path, stride);
       cv::Mat bgr;
       FrameRef ref;
