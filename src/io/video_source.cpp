@@ -70,12 +70,9 @@ FormatPtr open_format(const std::string& path, int& stream, const AVCodec** code
 struct VideoFileSource::Decoder {
   FormatPtr fmt;
   int stream = -1;
-  std::unique_ptr<AVCodecContext, CodecFree> ctx_owner;
-  std::unique_ptr<AVPacket, PacketFree> pkt_owner;
-  std::unique_ptr<AVFrame, FrameFree> frame_owner;
-  AVCodecContext* ctx = nullptr;
-  AVPacket* pkt = nullptr;
-  AVFrame* frame = nullptr;
+  std::unique_ptr<AVCodecContext, CodecFree> ctx;
+  std::unique_ptr<AVPacket, PacketFree> pkt;
+  std::unique_ptr<AVFrame, FrameFree> frame;
   SwsContext* sws = nullptr;
   bool flushed = false;  // the end-of-stream packet was sent: only buffered frames remain
   int rotation = 0;      // clockwise degrees the display matrix asks for (0, 90, 180, 270)
@@ -83,15 +80,15 @@ struct VideoFileSource::Decoder {
   explicit Decoder(const std::string& path) {
     const AVCodec* codec = nullptr;
     fmt = open_format(path, stream, &codec);
-    ctx_owner.reset(ctx = avcodec_alloc_context3(codec));
-    pkt_owner.reset(pkt = av_packet_alloc());
-    frame_owner.reset(frame = av_frame_alloc());
+    ctx.reset(avcodec_alloc_context3(codec));
+    pkt.reset(av_packet_alloc());
+    frame.reset(av_frame_alloc());
     if (!ctx || !pkt || !frame) throw Error(ErrorKind::Input, path, "out of memory opening the video decoder");
     const AVStream* st = fmt->streams[stream];
-    int e = avcodec_parameters_to_context(ctx, st->codecpar);
+    int e = avcodec_parameters_to_context(ctx.get(), st->codecpar);
     ctx->thread_count = 0;  // as many as FFmpeg finds useful; the output does not depend on it
     ctx->thread_type = FF_THREAD_FRAME | FF_THREAD_SLICE;
-    if (e < 0 || (e = avcodec_open2(ctx, codec, nullptr)) < 0)
+    if (e < 0 || (e = avcodec_open2(ctx.get(), codec, nullptr)) < 0)
       throw Error(ErrorKind::Input, path, "cannot open the video decoder: " + av_error(e));
     // Phone and action cameras store portrait video as landscape plus a rotation; show it upright,
     // as cv::VideoCapture does.
@@ -108,19 +105,19 @@ struct VideoFileSource::Decoder {
   // stream goes on.
   bool receive() {
     for (;;) {
-      const int e = avcodec_receive_frame(ctx, frame);
+      const int e = avcodec_receive_frame(ctx.get(), frame.get());
       if (e == 0) return true;
       if (e == AVERROR_EOF || (flushed && e == AVERROR(EAGAIN))) return false;
       if (flushed) continue;  // a decode error while draining: the next buffered frame
       for (;;) {
-        if (av_read_frame(fmt.get(), pkt) < 0) {
-          avcodec_send_packet(ctx, nullptr);
+        if (av_read_frame(fmt.get(), pkt.get()) < 0) {
+          avcodec_send_packet(ctx.get(), nullptr);
           flushed = true;
           break;
         }
         const bool ours = pkt->stream_index == stream;
-        if (ours) avcodec_send_packet(ctx, pkt);
-        av_packet_unref(pkt);
+        if (ours) avcodec_send_packet(ctx.get(), pkt.get());
+        av_packet_unref(pkt.get());
         if (ours) break;
       }
     }
@@ -345,7 +342,7 @@ bool VideoFileSource::jump(std::size_t raw) {
   // so a seek to the keyframe's timestamp may land one keyframe late: then the one before it.
   for (int tries = 0; key < ix.keys.size() && tries < 3; ++tries, key = key > 0 ? key - 1 : ix.keys.size()) {
     if (av_seek_frame(d.fmt.get(), d.stream, ix.keys[key].pts, AVSEEK_FLAG_BACKWARD) < 0) break;
-    avcodec_flush_buffers(d.ctx);
+    avcodec_flush_buffers(d.ctx.get());
     d.flushed = held_ = false;
     // Landed on that keyframe or one before it: from there every frame shown at or after it
     // decodes as it does when read from the start (the frames before it are dropped, also an open
