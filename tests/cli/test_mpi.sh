@@ -27,6 +27,14 @@ assert sum(p['frames_handed_over'] for p in m['per_rank'])==sum(p['frames_receiv
     fi
   else fail "mpirun -np $n"; fi
 done
+# More ranks than windows (3 windows of 12, 12 and 6 frames on 4 ranks): a rank with no window
+# of its own still takes part in the pixel-weighted global stage (it once seeded unweighted there,
+# and 5 ranks on 4 windows gave other labels than one process).
+W12=(-q --size 128 --region-size 16 --window 12 --k-local 10 --k-global 6 --threads 1)
+"$FS" segment "$frames" -o "$TMP/w12ref" "${W12[@]}" || fail "single-process reference, --window 12"
+"${MPIRUN[@]}" -np 4 "$FS" segment "$frames" -o "$TMP/w12" "${W12[@]}" && same_labels "$TMP/w12" "$TMP/w12ref" &&
+  $PY -c "import json; m=json.load(open('$TMP/w12/run.json'))['mpi']; assert any(p['frame_count']==0 for p in m['per_rank']), m" &&
+  pass "np 4 on 3 windows (a rank owns none): labels identical" || fail "np 4 on 3 windows"
 # Work stealing: whichever neighbour is slow (a test hook adds 150 ms to each frame of one rank),
 # the other computes frames from the far end of its run; each frame is computed once and the
 # labels stay those of one process.
@@ -91,8 +99,9 @@ cp "$TMP/good29.png" "$TMP/bad/0029.png"
   $PY -c "import json; m=json.load(open('$TMP/fault/run.json'))['mpi']; assert sum(p['resumed_windows'] for p in m['per_rank'])>0, m" &&
   pass "fixed frame, --resume with 3 ranks reuses the cached windows: labels identical" || fail "resume after the failure"
 
-# A killed rank: mpirun ends the job (no hang).
-"${MPIRUN[@]}" -np 2 "$FS" segment "$frames" -o "$TMP/kill" -q --size 256 --region-size 12 --window 4 --threads 1 --k-local 40 >/dev/null 2>&1 &
+# A killed rank: mpirun ends the job (no hang). The frames are large so that the job is still
+# running when the kill comes (at 256 x 256 it took ~1.05 s, and sometimes ended first).
+"${MPIRUN[@]}" -np 2 "$FS" segment "$frames" -o "$TMP/kill" -q --size 1024 --region-size 48 --window 4 --threads 1 --k-local 40 >/dev/null 2>&1 &
 mp=$!
 for _ in $(seq 100); do [[ $(pgrep -f -c "frontier-seg segment $frames -o $TMP/kill") -ge 2 ]] && break; sleep 0.1; done
 sleep 1
