@@ -71,36 +71,6 @@ class MpiComm : public Comm {
       off += bytes[r];
     }
   }
-  // Point-to-point in pieces of at most 1 GiB, each its own tag (MPI counts are ints); the self
-  // part is a copy.
-  void alltoallv(const void* send, const std::vector<std::size_t>& send_bytes, void* recv,
-                 const std::vector<std::size_t>& recv_bytes) override {
-    const std::size_t piece = std::size_t(1) << 30;
-    std::vector<MPI_Request> req;
-    std::size_t so = 0, ro = 0;
-    for (int r = 0; r < size_; ++r) {
-      const std::size_t sb = send_bytes[static_cast<std::size_t>(r)], rb = recv_bytes[static_cast<std::size_t>(r)];
-      if (r == rank_) {
-        if (sb) std::memcpy(static_cast<char*>(recv) + ro, static_cast<const char*>(send) + so, sb);
-      } else {
-        int tag = 0;
-        for (std::size_t o = 0; o < rb; o += piece, ++tag) {
-          req.emplace_back();
-          MPI_Irecv(static_cast<char*>(recv) + ro + o, static_cast<int>(std::min(piece, rb - o)), MPI_BYTE, r, tag, MPI_COMM_WORLD, &req.back());
-        }
-        tag = 0;
-        for (std::size_t o = 0; o < sb; o += piece, ++tag) {
-          req.emplace_back();
-          MPI_Isend(static_cast<const char*>(send) + so + o, static_cast<int>(std::min(piece, sb - o)), MPI_BYTE, r, tag, MPI_COMM_WORLD,
-                    &req.back());
-        }
-        sent_bytes += sb;
-      }
-      so += sb;
-      ro += rb;
-    }
-    MPI_Waitall(static_cast<int>(req.size()), req.data(), MPI_STATUSES_IGNORE);
-  }
   void max(double* v, std::size_t n) override {
     MPI_Allreduce(MPI_IN_PLACE, v, static_cast<int>(n), MPI_DOUBLE, MPI_MAX, MPI_COMM_WORLD);
     sent_bytes += n * 8;

@@ -2,7 +2,6 @@
 // What the distributed segment job needs from MPI, behind an interface so that one process is
 // simply the 1-rank case (the same code path, hence the same labels for every rank count).
 #include <cstdint>
-#include <cstring>
 #include <memory>
 #include <string>
 #include <vector>
@@ -22,14 +21,6 @@ class Comm {
   /// In place: rank r's `bytes[r]` bytes, at offset bytes[0] + ... + bytes[r-1] of `buf`, are
   /// filled in by rank r; afterwards every rank holds all of them.
   virtual void allgather_in_place(void* buf, const std::vector<std::size_t>& bytes) { (void)buf, (void)bytes; }
-  /// Personalised exchange: `send_bytes[r]` bytes of `send` (in rank order) go to rank r, and
-  /// `recv_bytes[r]` bytes from rank r land in `recv` (in rank order); each pair's counts must
-  /// agree. One rank: its own part is copied.
-  virtual void alltoallv(const void* send, const std::vector<std::size_t>& send_bytes, void* recv,
-                         const std::vector<std::size_t>& recv_bytes) {
-    (void)recv_bytes;
-    if (send_bytes[0]) std::memcpy(recv, send, send_bytes[0]);
-  }
   virtual void max(double* v, std::size_t n) { (void)v, (void)n; }
   /// Every rank's string, in rank order.
   virtual std::vector<std::string> allgather(const std::string& s) { return {s}; }

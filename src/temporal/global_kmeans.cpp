@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstring>
 #include <limits>
 #include <random>
 #include <unordered_map>
@@ -46,6 +45,37 @@ struct Shard {
     return static_cast<int>(counts.size()) - 1;
   }
 };
+
+// The rows kmeans() seeds on (a partial Fisher-Yates sample of the global indices, or all),
+// gathered onto every rank: each owner packs its rows (and weights) in sample order, the packs
+// are gathered in rank order and every rank puts each row back in its sample position.
+void gather_sample(Shard& s, const std::vector<std::size_t>& idx, std::vector<float>& xs, std::vector<float>& ws) {
+  const std::size_t m = idx.size(), row = s.d + 1, ranks = s.counts.size();
+  std::vector<std::vector<std::size_t>> pos(ranks);  // sample positions held by each rank
+  for (std::size_t i = 0; i < m; ++i) pos[static_cast<std::size_t>(s.owner(idx[i]))].push_back(i);
+  std::vector<std::size_t> bytes(ranks), first(ranks + 1, 0);
+  for (std::size_t r = 0; r < ranks; ++r) {
+    bytes[r] = pos[r].size() * row * 4;
+    first[r + 1] = first[r] + pos[r].size();
+  }
+  std::vector<float> packed(m * row);
+  const std::size_t me = static_cast<std::size_t>(s.comm.rank());
+  for (std::size_t t = 0; t < pos[me].size(); ++t) {
+    const std::size_t li = idx[pos[me][t]] - s.offset;
+    float* dst = packed.data() + (first[me] + t) * row;
+    std::copy(s.x + li * s.d, s.x + (li + 1) * s.d, dst);
+    dst[s.d] = s.w ? static_cast<float>(s.w[li]) : 1.0f;
+  }
+  s.comm.allgather_in_place(packed.data(), bytes);
+  xs.resize(m * s.d);
+  ws.resize(m);
+  for (std::size_t r = 0; r < ranks; ++r)
+    for (std::size_t t = 0; t < pos[r].size(); ++t) {
+      const float* src = packed.data() + (first[r] + t) * row;
+      std::copy(src, src + s.d, xs.data() + pos[r][t] * s.d);
+      ws[pos[r][t]] = src[s.d];
+    }
+}
 
 // w * round(x * scale) split as w * hi * 2^s + w * lo (0 <= lo < 2^s) into two 64-bit sums per
 // entry, which AVX-512 multiplies and adds 8 lanes at a time (vpmullq); the 128-bit sums take them
@@ -113,10 +143,9 @@ void add_fixed_point_sums(std::size_t n, std::size_t d, const float* x, const st
       for (std::size_t q = 0; q < kd; ++q) sums[q] += a[q];
 }
 
-namespace {
-
-GlobalKMeans kmeans_on_rows(Comm& comm, std::size_t n_local, std::size_t d, const float* x, const std::uint32_t* w,
-                            const KMeansParams& p) {
+GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const float* x, const std::uint32_t* w,
+                           const KMeansParams& p) {
+  no_dynamic_teams();
   Shard s{comm, n_local, d, 0, 0, x, w, {}};
   const int ranks = comm.size();
   {
@@ -173,6 +202,7 @@ GlobalKMeans kmeans_on_rows(Comm& comm, std::size_t n_local, std::size_t d, cons
   State main_state = make_state();
   std::vector<float>& c = main_state.c;
   const std::size_t sample = km::seeding_sample(n, ku);
+  std::vector<float> xs, xsn, ws;
 
   auto assign = [&](Comm& cm, State& st) {
     std::vector<float>& cen = st.c;
@@ -241,6 +271,18 @@ GlobalKMeans kmeans_on_rows(Comm& comm, std::size_t n_local, std::size_t d, cons
     }
   };
 
+  // k-means++ on the gathered sample: each rank computes the candidates' distances of a contiguous
+  // share of its rows and the shares are gathered, exactly (a row's distances do not depend
+  // on the other rows), so every rank draws the same centres for 1/N of the distance work.
+  auto share_lo = [&](int r) { return sample * static_cast<std::size_t>(r) / static_cast<std::size_t>(ranks); };
+  const std::size_t lo = share_lo(comm.rank()), hi = share_lo(comm.rank() + 1);
+  std::vector<std::size_t> share_rows(static_cast<std::size_t>(ranks)), share_bytes(share_rows.size());
+  for (int r = 0; r < ranks; ++r) share_rows[static_cast<std::size_t>(r)] = share_lo(r + 1) - share_lo(r);
+  const km::DistanceFn share = [&](std::size_t m, const float* cc, const float* ccn, float* out) {
+    km::few_distances(hi - lo, d, xs.data() + lo * d, xsn.data() + lo, m, cc, ccn, out + lo * m);
+    for (std::size_t r = 0; r < share_rows.size(); ++r) share_bytes[r] = share_rows[r] * m * sizeof(float);
+    comm.allgather_in_place(out, share_bytes);
+  };
   const std::uint64_t sent0 = comm.sent_bytes;
   int iterations_total = 0;
   const int runs = std::max(1, p.n_init);
@@ -267,24 +309,22 @@ GlobalKMeans kmeans_on_rows(Comm& comm, std::size_t n_local, std::size_t d, cons
     }
     return idx;
   };
-  // Every restart's seeding first. One rank: side by side, as kmeans() does (there: why); no
+  // One rank: every restart's seeding first, side by side, as kmeans() does (there: why); no
   // collective is involved, so any thread may run it. The sample rows are the rank's own.
-  std::vector<float> seeds(static_cast<std::size_t>(runs) * ku * d);
-  auto seed_on = [&](int run, std::mt19937_64& rng, const float* rows, const float* rw) {
-    std::vector<float> rn(sample);
-    km::row_norms(sample, d, rows, rn.data());
-    km::seed_kmeanspp(sample, d, rows, rn.data(), w ? rw : nullptr, k, rng, seeds.data() + static_cast<std::size_t>(run) * ku * d, nullptr);
-  };
+  std::vector<float> seeds;
   if (ranks == 1) {
+    seeds.resize(static_cast<std::size_t>(runs) * ku * d);
     auto seed_run = [&](int run) {
       std::mt19937_64 rng(run_seed[static_cast<std::size_t>(run)]);
       const std::vector<std::size_t> idx = draw_sample(rng);
-      std::vector<float> rows(sample * d), rw(sample);
+      std::vector<float> rows(sample * d), rw(sample), rn(sample);
       for (std::size_t i = 0; i < sample; ++i) {
         std::copy(x + idx[i] * d, x + idx[i] * d + d, rows.begin() + static_cast<std::ptrdiff_t>(i * d));
         rw[i] = w ? static_cast<float>(w[idx[i]]) : 1.0f;
       }
-      seed_on(run, rng, rows.data(), rw.data());
+      km::row_norms(sample, d, rows.data(), rn.data());
+      km::seed_kmeanspp(sample, d, rows.data(), rn.data(), w ? rw.data() : nullptr, k, rng,
+                        seeds.data() + static_cast<std::size_t>(run) * ku * d, nullptr);
     };
     if (runs > 1 && omp_get_max_threads() > 1 && !omp_in_parallel()) {
 #pragma omp parallel for schedule(dynamic, 1)
@@ -292,68 +332,6 @@ GlobalKMeans kmeans_on_rows(Comm& comm, std::size_t n_local, std::size_t d, cons
     } else {
       for (int run = 0; run < runs; ++run) seed_run(run);
     }
-  } else {
-    // Several ranks: rank q seeds the restarts [block(q), block(q + 1)) alone, on its sample
-    // gathered from the rows' owners, and the seeds are then gathered everywhere. A restart's
-    // seeding does exactly what one rank does (a row's distances do not depend on the other rows),
-    // so the seeds do not depend on N. Before, every rank took part in every restart's seeding
-    // (1/N of the distances, gathered after each candidate draw): 50 synchronisations and every
-    // sample row to every rank per restart, and 0.40 s of seeding on each of 2 ranks at 160 CamVid
-    // frames against ~0.22 s on one.
-    auto block = [&](std::size_t q) { return static_cast<int>(static_cast<std::size_t>(runs) * q / static_cast<std::size_t>(ranks)); };
-    int rounds = 0;
-    for (std::size_t q = 0; q < static_cast<std::size_t>(ranks); ++q) rounds = std::max(rounds, block(q + 1) - block(q));
-    const std::size_t me = static_cast<std::size_t>(comm.rank()), row = d + 1;
-    for (int t = 0; t < rounds; ++t) {
-      // One exchange per round: every rank sends each seeding rank that rank's sample rows it owns.
-      std::vector<std::size_t> send_bytes(static_cast<std::size_t>(ranks), 0), recv_bytes(send_bytes.size(), 0);
-      std::vector<float> send;
-      std::vector<std::size_t> my_idx;
-      std::mt19937_64 my_rng;
-      int my_run = -1;
-      for (std::size_t q = 0; q < static_cast<std::size_t>(ranks); ++q) {
-        const int run = block(q) + t;
-        if (run >= block(q + 1)) continue;
-        std::mt19937_64 rng(run_seed[static_cast<std::size_t>(run)]);
-        std::vector<std::size_t> idx = draw_sample(rng);
-        std::size_t rows = 0;
-        for (std::size_t g : idx) {
-          if (g < s.offset || g >= s.offset + n_local) continue;
-          const std::size_t li = g - s.offset;
-          send.insert(send.end(), x + li * d, x + (li + 1) * d);
-          send.push_back(w ? static_cast<float>(w[li]) : 1.0f);
-          ++rows;
-        }
-        send_bytes[q] = rows * row * sizeof(float);
-        if (q == me) {
-          my_idx = std::move(idx);
-          my_rng = rng;
-          my_run = run;
-        }
-      }
-      std::vector<std::vector<std::size_t>> pos(static_cast<std::size_t>(ranks));  // my sample's positions by owner
-      for (std::size_t i = 0; i < my_idx.size(); ++i) pos[static_cast<std::size_t>(s.owner(my_idx[i]))].push_back(i);
-      std::size_t recv_rows = 0;
-      for (std::size_t r = 0; r < pos.size(); ++r) {
-        recv_bytes[r] = pos[r].size() * row * sizeof(float);
-        recv_rows += pos[r].size();
-      }
-      std::vector<float> recv(recv_rows * row);
-      comm.alltoallv(send.data(), send_bytes, recv.data(), recv_bytes);
-      if (my_run < 0) continue;
-      std::vector<float> rows(sample * d), rw(sample);
-      const float* src = recv.data();
-      for (const auto& ps : pos)
-        for (std::size_t i : ps) {
-          std::copy(src, src + d, rows.begin() + static_cast<std::ptrdiff_t>(i * d));
-          rw[i] = src[d];
-          src += row;
-        }
-      seed_on(my_run, my_rng, rows.data(), rw.data());
-    }
-    std::vector<std::size_t> bytes(static_cast<std::size_t>(ranks));
-    for (std::size_t q = 0; q < bytes.size(); ++q) bytes[q] = static_cast<std::size_t>(block(q + 1) - block(q)) * ku * d * sizeof(float);
-    comm.allgather_in_place(seeds.data(), bytes);
   }
   // Lloyd from a restart's seeds in st.c: its inertia and iterations.
   auto lloyd = [&](Comm& cm, State& st) {
@@ -418,7 +396,15 @@ GlobalKMeans kmeans_on_rows(Comm& comm, std::size_t n_local, std::size_t d, cons
     best.labels = win->st.labels;
   } else {
     for (int run = 0; run < runs; ++run) {
-      seeds_of(run, c);
+      if (ranks == 1) {
+        seeds_of(run, c);
+      } else {
+        std::mt19937_64 rng(run_seed[static_cast<std::size_t>(run)]);
+        gather_sample(s, draw_sample(rng), xs, ws);
+        xsn.resize(sample);
+        km::row_norms(sample, d, xs.data(), xsn.data());
+        km::seed_kmeanspp(sample, d, xs.data(), xsn.data(), w ? ws.data() : nullptr, k, rng, c.data(), &share);
+      }
       const auto [inertia, it] = lloyd(comm, main_state);
       iterations_total += it;
       if (inertia < best.inertia) {
@@ -431,74 +417,6 @@ GlobalKMeans kmeans_on_rows(Comm& comm, std::size_t n_local, std::size_t d, cons
   }
   best.bytes_per_iteration = iterations_total ? (comm.sent_bytes - sent0) / static_cast<std::uint64_t>(iterations_total) : 0;
   return best;
-}
-
-}  // namespace
-
-GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const float* x, const std::uint32_t* w,
-                           const KMeansParams& p) {
-  no_dynamic_teams();
-  const std::size_t ranks = static_cast<std::size_t>(comm.size()), me = static_cast<std::size_t>(comm.rank());
-  if (ranks == 1) return kmeans_on_rows(comm, n_local, d, x, w, p);
-  // Every Lloyd iteration waits for the rank with the most rows, and the rows follow the windows:
-  // 160 frames at window 100 put 100 frames' segments on rank 0 and 60 on rank 1, so the global
-  // stage took 1.14 s on each of 2 ranks against 1.69 s on one. So the rows are first moved to
-  // equal contiguous shares of the global order (the sums are exact integers and the sample is
-  // drawn by global index, so the labels do not depend on who holds a row, as they do not depend
-  // on N), and the labels travel back to the rows' owners afterwards.
-  std::vector<std::uint64_t> counts(ranks, 0);
-  counts[me] = n_local;
-  comm.allgather_in_place(counts.data(), std::vector<std::size_t>(ranks, sizeof(std::uint64_t)));
-  std::vector<std::size_t> first(ranks + 1, 0);  // the current owners' global ranges
-  for (std::size_t r = 0; r < ranks; ++r) first[r + 1] = first[r] + counts[r];
-  const std::size_t n = first[ranks];
-  auto share = [&](std::size_t r) { return n * r / ranks; };  // the balanced ranges
-  bool balanced = true;
-  for (std::size_t r = 0; r < ranks; ++r) balanced = balanced && first[r] == share(r);
-  if (balanced) return kmeans_on_rows(comm, n_local, d, x, w, p);
-  auto overlap = [](std::size_t a0, std::size_t a1, std::size_t b0, std::size_t b1) {
-    return std::max(a0, b0) < std::min(a1, b1) ? std::min(a1, b1) - std::max(a0, b0) : std::size_t{0};
-  };
-  // A row travels as its d floats and its weight's bits.
-  const std::size_t row = (d + 1) * sizeof(float);
-  std::vector<std::size_t> out_rows(ranks), in_rows(ranks), out_bytes(ranks), in_bytes(ranks);
-  for (std::size_t r = 0; r < ranks; ++r) {
-    out_rows[r] = overlap(first[me], first[me + 1], share(r), share(r + 1));
-    in_rows[r] = overlap(first[r], first[r + 1], share(me), share(me + 1));
-    out_bytes[r] = out_rows[r] * row;
-    in_bytes[r] = in_rows[r] * row;
-  }
-  const std::size_t m = share(me + 1) - share(me);
-  std::vector<float> mine(m * (d + 1));
-  {
-    std::vector<float> packed(n_local * (d + 1));
-    for (std::size_t i = 0; i < n_local; ++i) {
-      std::copy(x + i * d, x + (i + 1) * d, packed.begin() + static_cast<std::ptrdiff_t>(i * (d + 1)));
-      const std::uint32_t wi = w ? w[i] : 1u;
-      std::memcpy(&packed[i * (d + 1) + d], &wi, sizeof wi);
-    }
-    comm.alltoallv(packed.data(), out_bytes, mine.data(), in_bytes);
-  }
-  // Unpacked in place: row i's d floats move down to i * d, ahead of what is still to be read.
-  std::vector<std::uint32_t> mine_w(m);
-  for (std::size_t i = 0; i < m; ++i) {
-    std::memcpy(&mine_w[i], &mine[i * (d + 1) + d], sizeof(std::uint32_t));
-    std::memmove(mine.data() + i * d, mine.data() + i * (d + 1), d * sizeof(float));
-  }
-  mine.resize(m * d);
-  mine.shrink_to_fit();
-  static const std::uint32_t no_rows = 0;  // weighted with no rows: still not null (see the header)
-  GlobalKMeans g = kmeans_on_rows(comm, m, d, mine.data(), !w ? nullptr : m ? mine_w.data() : &no_rows, p);
-  mine = {};
-  std::vector<std::int32_t> labels(n_local);
-  std::vector<std::size_t> back_out(ranks), back_in(ranks);
-  for (std::size_t r = 0; r < ranks; ++r) {
-    back_out[r] = in_rows[r] * sizeof(std::int32_t);
-    back_in[r] = out_rows[r] * sizeof(std::int32_t);
-  }
-  comm.alltoallv(g.labels.data(), back_out, labels.data(), back_in);
-  g.labels = std::move(labels);
-  return g;
 }
 
 }  // namespace frontier_seg

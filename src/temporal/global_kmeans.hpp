@@ -31,8 +31,7 @@ void add_fixed_point_sums(std::size_t n, std::size_t d, const float* x, const st
 
 /// `x`: this rank's n_local segments (rank order = global order), `w`: their pixel counts (null:
 /// unweighted; every rank must pass null or every rank non-null, a rank without segments too).
-/// Collective: every rank calls it. The rows are balanced over the ranks inside; the labels
-/// returned are those of this rank's own n_local segments.
+/// Collective: every rank calls it.
 GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const float* x, const std::uint32_t* w,
                            const KMeansParams& p);
 
