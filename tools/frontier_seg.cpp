@@ -253,6 +253,7 @@ std::string rank_prefix() { return world().size() > 1 ? "rank " + std::to_string
 
 int run_main(int argc, char** argv) {
   CLI::App app{"Frontier-Seg: temporally consistent unsupervised terrain segmentation of robot video"};
+  app.set_version_flag("--version", std::string("frontier-seg ") + FS_VERSION);
   app.require_subcommand(1);
   Cli cli;
 

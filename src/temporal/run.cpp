@@ -587,7 +587,7 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   const StageTimes& t = online ? online->times() : seg.times();
   nlohmann::json run;
   run["tool"] = "frontier-seg";
-  run["version"] = "0.1.0";
+  run["version"] = FS_VERSION;
   run["command_line"] = job.command_line;
   run["input"] = job.input;
   if (!job.topic.empty() || bag::is_bag_path(job.input)) run["topic"] = refs.empty() ? job.topic : refs[0].topic;

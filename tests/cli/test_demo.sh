@@ -16,6 +16,7 @@ rm -f "$out/report.html"
 if "$FS" report "$out" > /dev/null; then pass "report ran"; else fail "report exit code $?"; fi
 grep -q '<img id=confusion' "$out/report.html" && [[ $(grep -o '<img src="report/' "$out/report.html" | wc -l) -ge 8 ]] \
   && pass "report.html has the frame strip and the confusion image" || fail "report.html incomplete"
+[[ "$("$FS" --version)" =~ ^frontier-seg\ [0-9]+\.[0-9]+\.[0-9]+$ ]] && pass "--version prints the version" || fail "--version"
 # libgomp reads OMP_WAIT_POLICY when it loads: the tool's default (passive) must be in place by
 # then, and a policy the user set must win.
 env -u OMP_WAIT_POLICY OMP_DISPLAY_ENV=true "$FS" --help 2>&1 | grep -q "OMP_WAIT_POLICY = 'PASSIVE'" && pass "OpenMP waits passively by default" \

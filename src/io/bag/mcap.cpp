@@ -452,7 +452,7 @@ McapWriter::McapWriter(const std::string& path, std::size_t chunk_bytes) : path_
   out(Bytes(kMagic, kMagic + 8));
   Rec h;
   h.str("ros2");
-  h.str("frontier-seg 0.1.0");
+  h.str(std::string("frontier-seg ") + FS_VERSION);
   out(Rec::wrap(kHeader, h.b));
 }
 
