@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # Builds the libFuzzer targets with clang (ASan + UBSan) and runs each for FUZZ_SECONDS (default
-# 10) from a scratch copy of its seed corpus in fuzz/corpus/. Any crash, leak or sanitizer report
+# 6: a smoke run inside CI's 20 minutes — clean-clone runs took 1094-1319 s with 10; fuzz longer
+# by hand, e.g. FUZZ_SECONDS=600) from a scratch copy of its seed corpus in fuzz/corpus/. Any crash, leak or sanitizer report
 # fails the script; the reproducer is kept in build-fuzz/crashes/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-secs=${FUZZ_SECONDS:-10}
+secs=${FUZZ_SECONDS:-6}
 CC=clang CXX=clang++ cmake -S . -B build-fuzz -DCMAKE_BUILD_TYPE=RelWithDebInfo -DFRONTIER_SEG_FUZZ=ON \
   -DFRONTIER_SEG_BUILD_TESTS=OFF -DFRONTIER_SEG_BUILD_BENCH=OFF >/dev/null
 cmake --build build-fuzz -j"$(nproc)" --target fuzz_safetensors fuzz_colormap fuzz_list_file fuzz_run_json fuzz_npy fuzz_window fuzz_indexed_png \

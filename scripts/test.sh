@@ -4,7 +4,7 @@
 #   2. install into a temporary prefix and build + run examples/ against the installed package,
 #      and render a demo report.html in headless Chromium (scripts/check_report.sh);
 #   3. the same suite under AddressSanitizer + UndefinedBehaviorSanitizer;
-#   4. every libFuzzer target for FUZZ_SECONDS (default 10) each (the whole command stays under 20 minutes on 2 cores).
+#   4. every libFuzzer target for FUZZ_SECONDS (default 6) each (the whole command stays under 20 minutes on 2 cores).
 # Tests that need ../shared skip with a message when it is absent. FS_QUICK=1 runs step 1 only.
 set -euo pipefail
 cd "$(dirname "$0")/.."
