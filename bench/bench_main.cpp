@@ -271,8 +271,9 @@ void bench_videos(const fs::path& tmp) {
       // Every open reads the packets once (the index numbers the frames): its cost per megabyte.
       const double s_open = seconds_of([&] { VideoFileSource src(v, 1); }, 3);
       const double mb = static_cast<double>(fs::file_size(v)) / 1e6;
+      const double frames = static_cast<double>(VideoFileSource(v, 1).exact_size());
       row("  opening it (packet index, no decoding)", fmt("%.1f ms", 1e3 * s_open) + fmt(" for %.1f MB", mb),
-          fmt("%.1f us per frame, ", 1e6 * s_open / 1000) + fmt("%.0f MB/s", mb / s_open));
+          fmt("%.1f us per frame, ", 1e6 * s_open / frames) + fmt("%.0f MB/s", mb / s_open));
       g_out["video_open_ms"] = 1e3 * s_open;
       const int n = 300;
       const double ours = seconds_of([&] {

@@ -148,16 +148,25 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
   no_dynamic_teams();
   Shard s{comm, n_local, d, 0, 0, x, w, {}};
   const int ranks = comm.size();
+  // Weighting is the job's choice, agreed here with the counts: a rank without segments may pass
+  // null (an empty vector's data()). When it decided alone, it drew its k-means++ candidates
+  // unweighted while the others drew weighted, and 5 ranks on 4 windows gave other labels than one
+  // process.
+  bool weighted = false;
   {
-    std::vector<i128> c(static_cast<std::size_t>(ranks), 0);
+    std::vector<i128> c(static_cast<std::size_t>(ranks) + 1, 0);
     c[static_cast<std::size_t>(comm.rank())] = static_cast<i128>(n_local);
+    c.back() = w ? 1 : 0;
     comm.sum(c.data(), c.size());
     for (int r = 0; r < ranks; ++r) {
       s.counts.push_back(static_cast<std::size_t>(c[static_cast<std::size_t>(r)]));
       if (r < comm.rank()) s.offset += s.counts.back();
       s.n += s.counts.back();
     }
+    weighted = c.back() > 0;
   }
+  if (weighted && !w && n_local > 0)
+    throw Error(ErrorKind::InvalidArgument, "", "global k-means: this rank's segments have no weights, the other ranks' do");
   const std::size_t n = s.n;
   if (n == 0) throw Error(ErrorKind::InvalidArgument, "", "k-means needs at least one point");
   if (d == 0 || p.k <= 0) throw Error(ErrorKind::InvalidArgument, "", "k-means needs d >= 1 and k >= 1");
@@ -208,7 +217,7 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
     std::vector<float>& cen = st.c;
     std::vector<float>& mind = st.mind;
     std::vector<std::int32_t>& labels = st.labels;
-    km::assign(n_local, d, x, xn.data(), w ? wf.data() : nullptr, k, cen.data(), labels.data(), mind.data());
+    km::assign(n_local, d, x, xn.data(), weighted ? wf.data() : nullptr, k, cen.data(), labels.data(), mind.data());
     i128 in = 0;
     for (std::size_t i = 0; i < n_local; ++i) in += fixed((w ? static_cast<double>(w[i]) : 1.0) * mind[i], kInertiaScale);
     cm.sum(&in, 1);
@@ -323,7 +332,7 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
         rw[i] = w ? static_cast<float>(w[idx[i]]) : 1.0f;
       }
       km::row_norms(sample, d, rows.data(), rn.data());
-      km::seed_kmeanspp(sample, d, rows.data(), rn.data(), w ? rw.data() : nullptr, k, rng,
+      km::seed_kmeanspp(sample, d, rows.data(), rn.data(), weighted ? rw.data() : nullptr, k, rng,
                         seeds.data() + static_cast<std::size_t>(run) * ku * d, nullptr);
     };
     if (runs > 1 && omp_get_max_threads() > 1 && !omp_in_parallel()) {
@@ -403,7 +412,7 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
         gather_sample(s, draw_sample(rng), xs, ws);
         xsn.resize(sample);
         km::row_norms(sample, d, xs.data(), xsn.data());
-        km::seed_kmeanspp(sample, d, xs.data(), xsn.data(), w ? ws.data() : nullptr, k, rng, c.data(), &share);
+        km::seed_kmeanspp(sample, d, xs.data(), xsn.data(), weighted ? ws.data() : nullptr, k, rng, c.data(), &share);
       }
       const auto [inertia, it] = lloyd(comm, main_state);
       iterations_total += it;

@@ -30,7 +30,7 @@ void add_fixed_point_sums(std::size_t n, std::size_t d, const float* x, const st
                           int k, double scale, double max_abs, double max_w, Int128* sums);
 
 /// `x`: this rank's n_local segments (rank order = global order), `w`: their pixel counts (null:
-/// unweighted; every rank must pass null or every rank non-null, a rank without segments too).
+/// unweighted; the ranks agree on it inside — a rank without segments may pass null either way).
 /// Collective: every rank calls it.
 GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const float* x, const std::uint32_t* w,
                            const KMeansParams& p);

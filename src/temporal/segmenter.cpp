@@ -409,12 +409,7 @@ struct Segmenter::Impl {
       kp.n_init = p.global_restarts > 0 ? p.global_restarts : p.n_init;
       kp.max_iter = p.max_iter;
       kp.seed = global_seed(p.seed);
-      // A rank without segments must still say "weighted": an empty vector's data() may be null,
-      // and with it that rank seeded unweighted while the others weighted (5 ranks on 4 windows
-      // gave other labels than one process).
-      static const std::uint32_t no_segments = 0;
-      const std::uint32_t* weights = !p.weight_by_pixels ? nullptr : wpx.empty() ? &no_segments : wpx.data();
-      GlobalKMeans km = global_kmeans(*comm, total, d, x.data(), weights, kp);
+      GlobalKMeans km = global_kmeans(*comm, total, d, x.data(), p.weight_by_pixels ? wpx.data() : nullptr, kp);
       if (km.k_capped)
         log(LogLevel::Warning, "global clustering: K=" + std::to_string(p.k_global) + " exceeds the " + std::to_string(km.n) +
                                    " descriptors; using K=" + std::to_string(km.k));
