@@ -4,18 +4,19 @@
 source "$(dirname "$0")/lib.sh"
 source "$(dirname "$0")/mpi_lib.sh"
 command -v ffmpeg >/dev/null || { fail "ffmpeg not found (scripts/setup.sh installs it)"; finish; }
+# clip OUT ENCODER-OPTIONS...: 24 frames of ffmpeg's test pattern at 160x120.
+clip() { local out=$1; shift; ffmpeg -nostdin -hide_banner -loglevel error -y -f lavfi -i testsrc2=size=160x120:rate=25 -frames:v 24 "$@" "$out"; }
 # A video with B-frames, short GOPs and gaps in its timestamps (ffmpeg drops every 5th frame):
 # ranks seek to their blocks by the packet index, a neighbour takes frames of the slow rank by
 # seeking; labels and overlays as one process. The Matroska copy states no frame count, and its
 # duration x rate (30) is not its 24 frames: ranks split by the packets' count.
 for ext in mp4 mkv; do
-  ffmpeg -nostdin -hide_banner -loglevel error -y -f lavfi -i testsrc2=size=160x120:rate=25 -frames:v 24 \
-    -vf "select='not(eq(mod(n\,5)\,3))'" -fps_mode vfr -c:v libx264 -g 5 -bf 2 -pix_fmt yuv420p "$TMP/clip.$ext" ||
+  clip "$TMP/clip.$ext" -vf "select='not(eq(mod(n\,5)\,3))'" -fps_mode vfr -c:v libx264 -g 5 -bf 2 -pix_fmt yuv420p ||
     fail "ffmpeg (scripts/setup.sh installs it) could not write the video fixture"
   "$FS" segment "$TMP/clip.$ext" -o "$TMP/vid1$ext" "${P[@]}" || fail "video reference"
 done
-for run in mp4:2 mkv:2; do
-  ext=${run%:*} n=${run#*:}
+n=2
+for ext in mp4 mkv; do
   if FRONTIER_SEG_TEST_SLOW_RANK=1:150 "${MPIRUN[@]}" -x FRONTIER_SEG_TEST_SLOW_RANK -np $n "$FS" segment "$TMP/clip.$ext" \
        -o "$TMP/vid$n$ext" "${P[@]}" --overlay &&
      same_labels "$TMP/vid$n$ext" "$TMP/vid1$ext" && [[ $(ls "$TMP/vid$n$ext/overlay" | wc -l) == 24 ]] &&
@@ -29,8 +30,7 @@ done
 # A damaged packet (one JPEG of an MJPEG AVI zeroed): every reader numbers the frames by the
 # packet index, so one process and 2 ranks report the same frame and, with --skip-bad, label the
 # same frames; without it the job stops naming the frame.
-ffmpeg -nostdin -hide_banner -loglevel error -y -f lavfi -i testsrc2=size=160x120:rate=25 -frames:v 24 -c:v mjpeg \
-  -q:v 3 -pix_fmt yuvj420p "$TMP/damaged.avi" || fail "ffmpeg could not write the MJPEG fixture"
+clip "$TMP/damaged.avi" -c:v mjpeg -q:v 3 -pix_fmt yuvj420p || fail "ffmpeg could not write the MJPEG fixture"
 $PY - "$TMP/damaged.avi" <<'PYEOF2'
 import sys
 p = sys.argv[1]; d = bytearray(open(p, "rb").read())
@@ -56,8 +56,7 @@ fi
 
 # A raw H.264 elementary stream has no timestamps, frame count or duration: ranks split it by its
 # packets' count and reach their blocks by decoding from the start (no stealing).
-ffmpeg -nostdin -hide_banner -loglevel error -y -f lavfi -i testsrc2=size=160x120:rate=25 -frames:v 24 -c:v libx264 -g 6 \
-  -bf 2 -pix_fmt yuv420p "$TMP/raw.h264" || fail "ffmpeg could not write the raw H.264 fixture"
+clip "$TMP/raw.h264" -c:v libx264 -g 6 -bf 2 -pix_fmt yuv420p || fail "ffmpeg could not write the raw H.264 fixture"
 "$FS" segment "$TMP/raw.h264" -o "$TMP/raw1" "${P[@]}" || fail "raw H.264 reference"
 "${MPIRUN[@]}" -np 3 "$FS" segment "$TMP/raw.h264" -o "$TMP/raw3" "${P[@]}" && same_labels "$TMP/raw3" "$TMP/raw1" &&
   pass "np 3 on a raw H.264 stream (no timestamps): split by its packets, labels as one process" || fail "np 3 on a raw H.264 stream"
