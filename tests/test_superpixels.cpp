@@ -8,7 +8,9 @@
 #include <chrono>
 #include <map>
 #include <queue>
+#include <random>
 
+#include "superpixels/fast_slico.hpp"
 #include "superpixels/slic.hpp"
 #include "test_util.hpp"
 
@@ -93,6 +95,82 @@ TEST(FastSlico, CompactConnectedLabelsOnSyntheticFrame) {
   EXPECT_EQ(mn, 0);
   EXPECT_EQ(mx, sp.count - 1);
   EXPECT_TRUE(connected(sp.labels, sp.count));
+}
+
+// The plain loop the assignment kernel must reproduce float for float (contraction off here too).
+__attribute__((optimize("fp-contract=off"))) void naive_assign(const std::vector<std::uint8_t>& L, const std::vector<std::uint8_t>& A,
+                                                            const std::vector<std::uint8_t>& B, int W, int ya, int yb, int S,
+                                                            const std::vector<SlicCentre>& c, const std::vector<float>& inv_ml, float inv_s2,
+                                                            std::vector<float>& dist, std::vector<std::int32_t>& label, std::vector<float>& dlab) {
+  for (int k = 0; k < static_cast<int>(c.size()); ++k)
+    for (int y = ya; y < yb; ++y)
+      for (int x = 0; x < W; ++x) {
+        const SlicCentre& ck = c[static_cast<std::size_t>(k)];
+        if (y < static_cast<int>(ck.y) - S || y > static_cast<int>(ck.y) + S || x < static_cast<int>(ck.x) - S || x > static_cast<int>(ck.x) + S)
+          continue;
+        const std::size_t i = static_cast<std::size_t>(y) * W + x;
+        const float dl = L[i] - ck.l, da = A[i] - ck.a, db = B[i] - ck.b;
+        const float dc = dl * dl + da * da + db * db;
+        const float dx = static_cast<float>(x) - ck.x, dy = static_cast<float>(y) - ck.y;
+        const float d = dc * inv_ml[static_cast<std::size_t>(k)] + (dx * dx + dy * dy) * inv_s2;
+        if (d < dist[i]) {
+          dist[i] = d;
+          label[i] = k;
+          dlab[i] = dc;
+        }
+      }
+}
+
+TEST(FastSlico, AssignBandMatchesNaiveLoop) {
+  std::mt19937 rng(7);
+  const int W = 97, H = 61, S = 9, ya = 5, yb = 44;
+  const std::size_t N = static_cast<std::size_t>(W) * H;
+  std::vector<std::uint8_t> L(N + kSlicPad), A(N + kSlicPad), B(N + kSlicPad);
+  for (std::size_t i = 0; i < N; ++i) {
+    L[i] = static_cast<std::uint8_t>(rng() % 256);
+    A[i] = static_cast<std::uint8_t>(rng() % 256);
+    B[i] = static_cast<std::uint8_t>(rng() % 256);
+  }
+  std::uniform_real_distribution<float> u(0.0f, 1.0f);
+  std::vector<SlicCentre> c;
+  std::vector<float> inv_ml;
+  for (int k = 0; k < 40; ++k) {  // windows clipped at every image edge and at the band's rows
+    c.push_back({255 * u(rng), 255 * u(rng), 255 * u(rng), (W + 10) * u(rng) - 5, (H + 10) * u(rng) - 5});
+    inv_ml.push_back(1.0f / (1 + 400 * u(rng)));
+  }
+  std::vector<float> dist0(N), dlab0(N, -1.0f);
+  for (std::size_t i = 0; i < N; ++i) dist0[i] = i % 3 ? std::numeric_limits<float>::max() : 2 * u(rng);
+  std::vector<std::int32_t> label0(N, -1);
+  std::vector<float> dist_ref = dist0, dlab_ref = dlab0;
+  std::vector<std::int32_t> label_ref = label0;
+  const float inv_s2 = 1.0f / (S * S);
+  naive_assign(L, A, B, W, ya, yb, S, c, inv_ml, inv_s2, dist_ref, label_ref, dlab_ref);
+  std::size_t taken = 0;
+  for (std::size_t i = 0; i < N; ++i) taken += label_ref[i] >= 0;
+  const struct {
+    SlicKernel kernel;
+    const char* isa;
+    bool has;
+  } kernels[] = {{SlicKernel::best, "", true},
+                 {SlicKernel::plain, "", true},
+                 {SlicKernel::avx2, "avx2", __builtin_cpu_supports("avx2") != 0},
+                 {SlicKernel::avx512, "avx512f", __builtin_cpu_supports("avx512f") != 0}};
+  for (const auto& [kernel, isa, has] : kernels) {
+    if (!has) {
+      std::printf("[  SKIPPED ] the %s assignment kernel: this CPU lacks %s\n", isa, isa);
+      continue;
+    }
+    std::vector<float> dist = dist0, dlab = dlab0;
+    std::vector<std::int32_t> label = label0;
+    assign_band(L.data(), A.data(), B.data(), W, ya, yb, S, c.data(), static_cast<int>(c.size()), inv_ml.data(), inv_s2, dist.data(), label.data(),
+                dlab.data(), kernel);
+    for (std::size_t i = 0; i < N; ++i) {
+      ASSERT_EQ(label[i], label_ref[i]) << "kernel " << static_cast<int>(kernel) << ", pixel " << i;
+      ASSERT_EQ(dist[i], dist_ref[i]) << "kernel " << static_cast<int>(kernel) << ", pixel " << i;
+      ASSERT_EQ(dlab[i], dlab_ref[i]) << "kernel " << static_cast<int>(kernel) << ", pixel " << i;
+    }
+  }
+  EXPECT_GT(taken, N / 3);  // the case exercises the update, not only the clipping
 }
 
 TEST(FastSlico, BoundaryQualityNoWorseThanOpenCVOnCamVid) {

@@ -8,7 +8,7 @@
 #include <cstring>
 
 #include "backbones/vec_math.hpp"
-#include "backbones/simd_warnings.hpp"
+#include "common/simd_warnings.hpp"
 
 #if defined(__x86_64__)
 #include <immintrin.h>

@@ -1,5 +1,5 @@
 #include "backbones/vec_math.hpp"
-#include "backbones/simd_warnings.hpp"
+#include "common/simd_warnings.hpp"
 
 #include <algorithm>
 #include <cmath>

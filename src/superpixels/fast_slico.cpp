@@ -5,13 +5,13 @@
 #include <limits>
 #include <vector>
 
+#include <immintrin.h>
+
+#include "common/simd_warnings.hpp"
+
 namespace frontier_seg {
 
 namespace {
-
-struct Centre {
-  float l, a, b, x, y;
-};
 
 // Pieces smaller than min_size are merged into the neighbouring segment met first (as SLIC does).
 int enforce_connectivity(const std::vector<std::int32_t>& in, int W, int H, int min_size, std::vector<std::int32_t>& out) {
@@ -61,35 +61,138 @@ int enforce_connectivity(const std::vector<std::int32_t>& in, int W, int H, int 
   return label;
 }
 
-// One row segment [x0, x1) of a centre's window: SLICO distance and a branch-free keep-the-nearer
-// update, so the loop vectorises (AVX2 clone; the library targets baseline x86-64).
-__attribute__((target_clones("avx2", "default"))) void assign_row(const std::uint8_t* L, const std::uint8_t* A,
-                                                                   const std::uint8_t* B, int x0, int x1, const Centre& ck,
-                                                                   float iml, float inv_s2, float dy2, std::int32_t k,
-                                                                   float* __restrict dist, std::int32_t* __restrict label,
-                                                                   float* __restrict dlab) {
-  const float cl = ck.l, ca = ck.a, cb = ck.b, cx = ck.x;
-  for (int x = x0; x < x1; ++x) {
-    const float dl = L[x] - cl, da = A[x] - ca, db = B[x] - cb;
-    const float dc = dl * dl + da * da + db * db;
-    const float dx = static_cast<float>(x) - cx;
-    const float d = dc * iml + (dx * dx + dy2) * inv_s2;
-    const float od = dist[x], odc = dlab[x];
-    const std::int32_t ol = label[x];
-    const bool nearer = d < od;
-    dist[x] = nearer ? d : od;
-    label[x] = nearer ? k : ol;
-    dlab[x] = nearer ? dc : odc;
+}  // namespace
+
+// The assignment is most of SLICO's time, and its rows are short (2S+1 = 61 pixels at region size
+// 30): a vectorised loop left up to 15 of them to its scalar epilogue. The intrinsic kernels below
+// run every row in whole vectors with masked tails. 512^2 CamVid frames, one thread, side by side
+// in one process: SLICO 26.8 ms with the compiler-vectorised per-row loop, 16.5 ms with the AVX2
+// kernel, 14.7 ms with the AVX-512 one; labels bitwise identical on 32 of 32 frames. Contraction is
+// off everywhere: GCC fuses intrinsic multiply-adds into FMA where the target has it (AVX-512 and
+// -march=native builds), and fused distances round differently (32 of 32 frames got other labels).
+namespace {
+FS_SIMD_WARNINGS_OFF
+
+__attribute__((optimize("fp-contract=off"))) void assign_band_plain(const std::uint8_t* L, const std::uint8_t* A, const std::uint8_t* B, int W,
+                                                                   int ya, int yb, int S, const SlicCentre* c, int K, const float* inv_ml,
+                                                                   float inv_s2, float* dist, std::int32_t* label, float* dlab) {
+  for (int k = 0; k < K; ++k) {
+    const SlicCentre& ck = c[k];
+    const int y0 = std::max(ya, static_cast<int>(ck.y) - S), y1 = std::min(yb, static_cast<int>(ck.y) + S + 1);
+    const int x0 = std::max(0, static_cast<int>(ck.x) - S), x1 = std::min(W, static_cast<int>(ck.x) + S + 1);
+    for (int y = y0; y < y1; ++y) {
+      const float dy = y - ck.y, dy2 = dy * dy;
+      for (int x = x0; x < x1; ++x) {
+        const std::size_t i = static_cast<std::size_t>(y) * W + x;
+        const float dl = L[i] - ck.l, da = A[i] - ck.a, db = B[i] - ck.b;
+        const float dc = dl * dl + da * da + db * db;
+        const float dx = static_cast<float>(x) - ck.x;
+        const float d = dc * inv_ml[k] + (dx * dx + dy2) * inv_s2;
+        if (d < dist[i]) {
+          dist[i] = d;
+          label[i] = k;
+          dlab[i] = dc;
+        }
+      }
+    }
   }
 }
 
+// 8 / 16 bytes as floats.
+__attribute__((target("avx2"), always_inline)) inline __m256 load8(const std::uint8_t* p) {
+  return _mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(p))));
+}
+__attribute__((target("avx512f"), always_inline)) inline __m512 load16(const std::uint8_t* p) {
+  return _mm512_cvtepi32_ps(_mm512_cvtepu8_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p))));
+}
+
+__attribute__((target("avx2"), optimize("fp-contract=off"))) void assign_band_avx2(const std::uint8_t* L, const std::uint8_t* A,
+                                                                                  const std::uint8_t* B, int W, int ya, int yb, int S,
+                                                                                  const SlicCentre* c, int K, const float* inv_ml,
+                                                                                  float inv_s2, float* dist, std::int32_t* label, float* dlab) {
+  const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+  const __m256 lanef = _mm256_setr_ps(0, 1, 2, 3, 4, 5, 6, 7);
+  const __m256 s2 = _mm256_set1_ps(inv_s2);
+  for (int k = 0; k < K; ++k) {
+    const SlicCentre& ck = c[k];
+    const int y0 = std::max(ya, static_cast<int>(ck.y) - S), y1 = std::min(yb, static_cast<int>(ck.y) + S + 1);
+    const int x0 = std::max(0, static_cast<int>(ck.x) - S), x1 = std::min(W, static_cast<int>(ck.x) + S + 1);
+    const __m256 cl = _mm256_set1_ps(ck.l), ca = _mm256_set1_ps(ck.a), cb = _mm256_set1_ps(ck.b), cx = _mm256_set1_ps(ck.x);
+    const __m256 iml = _mm256_set1_ps(inv_ml[k]);
+    const __m256i vk = _mm256_set1_epi32(k);
+    for (int y = y0; y < y1; ++y) {
+      const float dy = y - ck.y;
+      const __m256 dy2 = _mm256_set1_ps(dy * dy);
+      for (int x = x0; x < x1; x += 8) {
+        const std::size_t i = static_cast<std::size_t>(y) * W + x;
+        const __m256i valid = _mm256_cmpgt_epi32(_mm256_set1_epi32(x1 - x), lane);
+        const __m256 dl = _mm256_sub_ps(load8(L + i), cl), da = _mm256_sub_ps(load8(A + i), ca), db = _mm256_sub_ps(load8(B + i), cb);
+        const __m256 dc = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(dl, dl), _mm256_mul_ps(da, da)), _mm256_mul_ps(db, db));
+        const __m256 dx = _mm256_sub_ps(_mm256_add_ps(_mm256_set1_ps(static_cast<float>(x)), lanef), cx);
+        const __m256 d = _mm256_add_ps(_mm256_mul_ps(dc, iml), _mm256_mul_ps(_mm256_add_ps(_mm256_mul_ps(dx, dx), dy2), s2));
+        const __m256i nearer = _mm256_and_si256(_mm256_castps_si256(_mm256_cmp_ps(d, _mm256_maskload_ps(dist + i, valid), _CMP_LT_OQ)), valid);
+        _mm256_maskstore_ps(dist + i, nearer, d);
+        _mm256_maskstore_epi32(label + i, nearer, vk);
+        _mm256_maskstore_ps(dlab + i, nearer, dc);
+      }
+    }
+  }
+}
+
+__attribute__((target("avx512f"), optimize("fp-contract=off"))) void assign_band_avx512(const std::uint8_t* L, const std::uint8_t* A,
+                                                                                       const std::uint8_t* B, int W, int ya, int yb, int S,
+                                                                                       const SlicCentre* c, int K, const float* inv_ml,
+                                                                                       float inv_s2, float* dist, std::int32_t* label,
+                                                                                       float* dlab) {
+  const __m512 lanef = _mm512_setr_ps(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+  const __m512 s2 = _mm512_set1_ps(inv_s2);
+  for (int k = 0; k < K; ++k) {
+    const SlicCentre& ck = c[k];
+    const int y0 = std::max(ya, static_cast<int>(ck.y) - S), y1 = std::min(yb, static_cast<int>(ck.y) + S + 1);
+    const int x0 = std::max(0, static_cast<int>(ck.x) - S), x1 = std::min(W, static_cast<int>(ck.x) + S + 1);
+    const __m512 cl = _mm512_set1_ps(ck.l), ca = _mm512_set1_ps(ck.a), cb = _mm512_set1_ps(ck.b), cx = _mm512_set1_ps(ck.x);
+    const __m512 iml = _mm512_set1_ps(inv_ml[k]);
+    const __m512i vk = _mm512_set1_epi32(k);
+    for (int y = y0; y < y1; ++y) {
+      const float dy = y - ck.y;
+      const __m512 dy2 = _mm512_set1_ps(dy * dy);
+      for (int x = x0; x < x1; x += 16) {
+        const std::size_t i = static_cast<std::size_t>(y) * W + x;
+        const __mmask16 valid = x1 - x >= 16 ? static_cast<__mmask16>(0xFFFF) : static_cast<__mmask16>((1u << (x1 - x)) - 1);
+        const __m512 dl = _mm512_sub_ps(load16(L + i), cl), da = _mm512_sub_ps(load16(A + i), ca), db = _mm512_sub_ps(load16(B + i), cb);
+        const __m512 dc = _mm512_add_ps(_mm512_add_ps(_mm512_mul_ps(dl, dl), _mm512_mul_ps(da, da)), _mm512_mul_ps(db, db));
+        const __m512 dx = _mm512_sub_ps(_mm512_add_ps(_mm512_set1_ps(static_cast<float>(x)), lanef), cx);
+        const __m512 d = _mm512_add_ps(_mm512_mul_ps(dc, iml), _mm512_mul_ps(_mm512_add_ps(_mm512_mul_ps(dx, dx), dy2), s2));
+        const __mmask16 nearer = _mm512_mask_cmp_ps_mask(valid, d, _mm512_maskz_loadu_ps(valid, dist + i), _CMP_LT_OQ);
+        _mm512_mask_storeu_ps(dist + i, nearer, d);
+        _mm512_mask_storeu_epi32(label + i, nearer, vk);
+        _mm512_mask_storeu_ps(dlab + i, nearer, dc);
+      }
+    }
+  }
+}
+
+FS_SIMD_WARNINGS_ON
 }  // namespace
+
+void assign_band(const std::uint8_t* L, const std::uint8_t* A, const std::uint8_t* B, int W, int ya, int yb, int S, const SlicCentre* c, int K,
+                 const float* inv_ml, float inv_s2, float* dist, std::int32_t* label, float* dlab, SlicKernel kernel) {
+  if (kernel == SlicKernel::best) {
+    static const SlicKernel best = __builtin_cpu_supports("avx512f") ? SlicKernel::avx512 : __builtin_cpu_supports("avx2") ? SlicKernel::avx2 : SlicKernel::plain;
+    kernel = best;
+  }
+  switch (kernel) {
+    case SlicKernel::avx512: return assign_band_avx512(L, A, B, W, ya, yb, S, c, K, inv_ml, inv_s2, dist, label, dlab);
+    case SlicKernel::avx2: return assign_band_avx2(L, A, B, W, ya, yb, S, c, K, inv_ml, inv_s2, dist, label, dlab);
+    default: return assign_band_plain(L, A, B, W, ya, yb, S, c, K, inv_ml, inv_s2, dist, label, dlab);
+  }
+}
 
 cv::Mat fast_slico(const cv::Mat& lab, int S, int iterations, int min_element_percent, int& n_out) {
   CV_Assert(lab.type() == CV_8UC3 && S > 0);
   const int W = lab.cols, H = lab.rows;
   const std::size_t N = static_cast<std::size_t>(W) * H;
-  std::vector<std::uint8_t> L(N), A(N), B(N);
+  std::vector<std::uint8_t> L(N + kSlicPad), A(N + kSlicPad), B(N + kSlicPad);
   for (int y = 0; y < H; ++y) {
     const cv::Vec3b* r = lab.ptr<cv::Vec3b>(y);
     for (int x = 0; x < W; ++x) {
@@ -100,7 +203,7 @@ cv::Mat fast_slico(const cv::Mat& lab, int S, int iterations, int min_element_pe
     }
   }
   // Seeds on a grid of step S, moved to the lowest colour gradient in their 3x3 neighbourhood.
-  std::vector<Centre> c;
+  std::vector<SlicCentre> c;
   auto grad = [&](int x, int y) {
     auto at = [&](int xx, int yy) { return static_cast<std::size_t>(std::clamp(yy, 0, H - 1)) * W + static_cast<std::size_t>(std::clamp(xx, 0, W - 1)); };
     int g = 0;
@@ -146,19 +249,7 @@ cv::Mat fast_slico(const cv::Mat& lab, int S, int iterations, int min_element_pe
 #pragma omp parallel for schedule(dynamic, 1)
     for (int bi = 0; bi < bands; ++bi) {
       const int ya = bi * band, yb = std::min(H, ya + band);
-      for (int k = 0; k < K; ++k) {
-        const Centre& ck = c[static_cast<std::size_t>(k)];
-        const int y0 = std::max(ya, static_cast<int>(ck.y) - S), y1 = std::min(yb, static_cast<int>(ck.y) + S + 1);
-        if (y0 >= y1) continue;
-        const int x0 = std::max(0, static_cast<int>(ck.x) - S), x1 = std::min(W, static_cast<int>(ck.x) + S + 1);
-        const float iml = inv_ml[static_cast<std::size_t>(k)];
-        for (int y = y0; y < y1; ++y) {
-          const float dy = y - ck.y;
-          const std::size_t row = static_cast<std::size_t>(y) * W;
-          assign_row(L.data() + row, A.data() + row, B.data() + row, x0, x1, ck, iml, inv_s2, dy * dy, k, dist.data() + row,
-                     label.data() + row, dlab.data() + row);
-        }
-      }
+      assign_band(L.data(), A.data(), B.data(), W, ya, yb, S, c.data(), K, inv_ml.data(), inv_s2, dist.data(), label.data(), dlab.data());
     }
     // Update centres and the per-cluster maximum colour distance: partial sums per band of rows
     // (fixed bands, added in band order, so the thread count does not change the result).
