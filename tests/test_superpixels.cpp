@@ -10,6 +10,7 @@
 #include <queue>
 #include <random>
 
+#include "common/simd_warnings.hpp"
 #include "superpixels/fast_slico.hpp"
 #include "superpixels/slic.hpp"
 #include "test_util.hpp"
@@ -98,10 +99,11 @@ TEST(FastSlico, CompactConnectedLabelsOnSyntheticFrame) {
 }
 
 // The plain loop the assignment kernel must reproduce float for float (contraction off here too).
-__attribute__((optimize("fp-contract=off"))) void naive_assign(const std::vector<std::uint8_t>& L, const std::vector<std::uint8_t>& A,
+FS_NO_CONTRACT void naive_assign(const std::vector<std::uint8_t>& L, const std::vector<std::uint8_t>& A,
                                                             const std::vector<std::uint8_t>& B, int W, int ya, int yb, int S,
                                                             const std::vector<SlicCentre>& c, const std::vector<float>& inv_ml, float inv_s2,
                                                             std::vector<float>& dist, std::vector<std::int32_t>& label, std::vector<float>& dlab) {
+  FS_NO_CONTRACT_BODY
   for (int k = 0; k < static_cast<int>(c.size()); ++k)
     for (int y = ya; y < yb; ++y)
       for (int x = 0; x < W; ++x) {
@@ -151,10 +153,14 @@ TEST(FastSlico, AssignBandMatchesNaiveLoop) {
     SlicKernel kernel;
     const char* isa;
     bool has;
-  } kernels[] = {{SlicKernel::best, "", true},
-                 {SlicKernel::plain, "", true},
-                 {SlicKernel::avx2, "avx2", __builtin_cpu_supports("avx2") != 0},
-                 {SlicKernel::avx512, "avx512f", __builtin_cpu_supports("avx512f") != 0}};
+  } kernels[] = {
+      {SlicKernel::best, "", true},
+      {SlicKernel::plain, "", true},
+#if defined(__x86_64__)
+      {SlicKernel::avx2, "avx2", __builtin_cpu_supports("avx2") != 0},
+      {SlicKernel::avx512, "avx512f", __builtin_cpu_supports("avx512f") != 0},
+#endif
+  };
   for (const auto& [kernel, isa, has] : kernels) {
     if (!has) {
       std::printf("[  SKIPPED ] the %s assignment kernel: this CPU lacks %s\n", isa, isa);

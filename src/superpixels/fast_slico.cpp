@@ -5,9 +5,11 @@
 #include <limits>
 #include <vector>
 
-#include <immintrin.h>
-
 #include "common/simd_warnings.hpp"
+
+#if defined(__x86_64__)
+#include <immintrin.h>
+#endif
 
 namespace frontier_seg {
 
@@ -30,7 +32,8 @@ int enforce_connectivity(const std::vector<std::int32_t>& in, int W, int H, int 
       const int x = start % W, y = start / W;
       for (int k = 0; k < 4; ++k) {
         const int xx = x + dx4[k], yy = y + dy4[k];
-        if (xx >= 0 && xx < W && yy >= 0 && yy < H && out[static_cast<std::size_t>(yy * W + xx)] >= 0) adjacent = out[static_cast<std::size_t>(yy * W + xx)];
+        if (xx >= 0 && xx < W && yy >= 0 && yy < H && out[static_cast<std::size_t>(yy * W + xx)] >= 0)
+          adjacent = out[static_cast<std::size_t>(yy * W + xx)];
       }
     }
     members.clear();
@@ -73,9 +76,9 @@ int enforce_connectivity(const std::vector<std::int32_t>& in, int W, int H, int 
 namespace {
 FS_SIMD_WARNINGS_OFF
 
-__attribute__((optimize("fp-contract=off"))) void assign_band_plain(const std::uint8_t* L, const std::uint8_t* A, const std::uint8_t* B, int W,
-                                                                   int ya, int yb, int S, const SlicCentre* c, int K, const float* inv_ml,
-                                                                   float inv_s2, float* dist, std::int32_t* label, float* dlab) {
+FS_NO_CONTRACT void assign_band_plain(const std::uint8_t* L, const std::uint8_t* A, const std::uint8_t* B, int W, int ya, int yb, int S,
+                                      const SlicCentre* c, int K, const float* inv_ml, float inv_s2, float* dist, std::int32_t* label, float* dlab) {
+  FS_NO_CONTRACT_BODY
   for (int k = 0; k < K; ++k) {
     const SlicCentre& ck = c[k];
     const int y0 = std::max(ya, static_cast<int>(ck.y) - S), y1 = std::min(yb, static_cast<int>(ck.y) + S + 1);
@@ -98,6 +101,7 @@ __attribute__((optimize("fp-contract=off"))) void assign_band_plain(const std::u
   }
 }
 
+#if defined(__x86_64__)
 // 8 / 16 bytes as floats.
 __attribute__((target("avx2"), always_inline)) inline __m256 load8(const std::uint8_t* p) {
   return _mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(p))));
@@ -106,10 +110,10 @@ __attribute__((target("avx512f"), always_inline)) inline __m512 load16(const std
   return _mm512_cvtepi32_ps(_mm512_cvtepu8_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p))));
 }
 
-__attribute__((target("avx2"), optimize("fp-contract=off"))) void assign_band_avx2(const std::uint8_t* L, const std::uint8_t* A,
-                                                                                  const std::uint8_t* B, int W, int ya, int yb, int S,
-                                                                                  const SlicCentre* c, int K, const float* inv_ml,
-                                                                                  float inv_s2, float* dist, std::int32_t* label, float* dlab) {
+__attribute__((target("avx2"))) FS_NO_CONTRACT void assign_band_avx2(const std::uint8_t* L, const std::uint8_t* A, const std::uint8_t* B, int W,
+                                                                     int ya, int yb, int S, const SlicCentre* c, int K, const float* inv_ml,
+                                                                     float inv_s2, float* dist, std::int32_t* label, float* dlab) {
+  FS_NO_CONTRACT_BODY
   const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
   const __m256 lanef = _mm256_setr_ps(0, 1, 2, 3, 4, 5, 6, 7);
   const __m256 s2 = _mm256_set1_ps(inv_s2);
@@ -139,11 +143,10 @@ __attribute__((target("avx2"), optimize("fp-contract=off"))) void assign_band_av
   }
 }
 
-__attribute__((target("avx512f"), optimize("fp-contract=off"))) void assign_band_avx512(const std::uint8_t* L, const std::uint8_t* A,
-                                                                                       const std::uint8_t* B, int W, int ya, int yb, int S,
-                                                                                       const SlicCentre* c, int K, const float* inv_ml,
-                                                                                       float inv_s2, float* dist, std::int32_t* label,
-                                                                                       float* dlab) {
+__attribute__((target("avx512f"))) FS_NO_CONTRACT void assign_band_avx512(const std::uint8_t* L, const std::uint8_t* A, const std::uint8_t* B, int W,
+                                                                          int ya, int yb, int S, const SlicCentre* c, int K, const float* inv_ml,
+                                                                          float inv_s2, float* dist, std::int32_t* label, float* dlab) {
+  FS_NO_CONTRACT_BODY
   const __m512 lanef = _mm512_setr_ps(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
   const __m512 s2 = _mm512_set1_ps(inv_s2);
   for (int k = 0; k < K; ++k) {
@@ -172,20 +175,29 @@ __attribute__((target("avx512f"), optimize("fp-contract=off"))) void assign_band
   }
 }
 
+#endif
 FS_SIMD_WARNINGS_ON
 }  // namespace
 
 void assign_band(const std::uint8_t* L, const std::uint8_t* A, const std::uint8_t* B, int W, int ya, int yb, int S, const SlicCentre* c, int K,
                  const float* inv_ml, float inv_s2, float* dist, std::int32_t* label, float* dlab, SlicKernel kernel) {
+#if defined(__x86_64__)
   if (kernel == SlicKernel::best) {
-    static const SlicKernel best = __builtin_cpu_supports("avx512f") ? SlicKernel::avx512 : __builtin_cpu_supports("avx2") ? SlicKernel::avx2 : SlicKernel::plain;
+    static const SlicKernel best = __builtin_cpu_supports("avx512f") ? SlicKernel::avx512
+                                   : __builtin_cpu_supports("avx2")  ? SlicKernel::avx2
+                                                                     : SlicKernel::plain;
     kernel = best;
   }
   switch (kernel) {
-    case SlicKernel::avx512: return assign_band_avx512(L, A, B, W, ya, yb, S, c, K, inv_ml, inv_s2, dist, label, dlab);
-    case SlicKernel::avx2: return assign_band_avx2(L, A, B, W, ya, yb, S, c, K, inv_ml, inv_s2, dist, label, dlab);
-    default: return assign_band_plain(L, A, B, W, ya, yb, S, c, K, inv_ml, inv_s2, dist, label, dlab);
+    case SlicKernel::avx512:
+      return assign_band_avx512(L, A, B, W, ya, yb, S, c, K, inv_ml, inv_s2, dist, label, dlab);
+    case SlicKernel::avx2:
+      return assign_band_avx2(L, A, B, W, ya, yb, S, c, K, inv_ml, inv_s2, dist, label, dlab);
+    default:
+      break;
   }
+#endif
+  assign_band_plain(L, A, B, W, ya, yb, S, c, K, inv_ml, inv_s2, dist, label, dlab);
 }
 
 cv::Mat fast_slico(const cv::Mat& lab, int S, int iterations, int min_element_percent, int& n_out) {
@@ -205,7 +217,9 @@ cv::Mat fast_slico(const cv::Mat& lab, int S, int iterations, int min_element_pe
   // Seeds on a grid of step S, moved to the lowest colour gradient in their 3x3 neighbourhood.
   std::vector<SlicCentre> c;
   auto grad = [&](int x, int y) {
-    auto at = [&](int xx, int yy) { return static_cast<std::size_t>(std::clamp(yy, 0, H - 1)) * W + static_cast<std::size_t>(std::clamp(xx, 0, W - 1)); };
+    auto at = [&](int xx, int yy) {
+      return static_cast<std::size_t>(std::clamp(yy, 0, H - 1)) * W + static_cast<std::size_t>(std::clamp(xx, 0, W - 1));
+    };
     int g = 0;
     const std::size_t r = at(x + 1, y), l = at(x - 1, y), d = at(x, y + 1), u = at(x, y - 1);
     for (const auto* ch : {&L, &A, &B}) {
@@ -302,8 +316,8 @@ cv::Mat fast_slico(const cv::Mat& lab, int S, int iterations, int min_element_pe
     for (std::size_t k = 0; k < Ku; ++k) {
       const double* q = part.data() + k * 6;  // sum L, A, B, x, y; count
       if (q[5] == 0) continue;
-      c[k] = {static_cast<float>(q[0] / q[5]), static_cast<float>(q[1] / q[5]), static_cast<float>(q[2] / q[5]),
-              static_cast<float>(q[3] / q[5]), static_cast<float>(q[4] / q[5])};
+      c[k] = {static_cast<float>(q[0] / q[5]), static_cast<float>(q[1] / q[5]), static_cast<float>(q[2] / q[5]), static_cast<float>(q[3] / q[5]),
+              static_cast<float>(q[4] / q[5])};
     }
   }
   const int min_size = std::max(1, S * S * min_element_percent / 100);
