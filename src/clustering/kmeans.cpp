@@ -299,29 +299,22 @@ void update(std::size_t n, std::size_t d, const float* x, const float* w, int k,
   const std::size_t ku = static_cast<std::size_t>(k);
   std::vector<double> sum(ku * d, 0.0), mass(ku, 0.0);
   std::vector<std::size_t> count(ku, 0);
-  for (std::size_t i = 0; i < n; ++i) ++count[static_cast<std::size_t>(labels[i])];
-  // Points grouped by cluster (counting sort, point order kept), then one cluster per task: its
-  // sum row stays in L1 and each point row is read once, contiguously. Every sum runs in point
-  // order, so the centroids do not depend on the thread count.
-  std::vector<std::size_t> start(ku + 1, 0), order(n);
-  for (std::size_t l = 0; l < ku; ++l) start[l + 1] = start[l] + count[l];
-  {
-    std::vector<std::size_t> fill(start.begin(), start.end() - 1);
-    for (std::size_t i = 0; i < n; ++i) order[fill[static_cast<std::size_t>(labels[i])]++] = i;
-  }
-#pragma omp parallel for schedule(dynamic, 1)
-  for (long long li = 0; li < static_cast<long long>(ku); ++li) {
-    const std::size_t l = static_cast<std::size_t>(li);
+  // One pass in point order: every cluster's sum runs in point order, whatever the thread count.
+  // It replaced grouping the points by cluster (a counting sort) with one cluster per thread: on a
+  // local window's shape (n 27500, d 448, K 100) 5.0 ms on one thread against 6-8 ms on two, the
+  // same sums bitwise — reading x once bounds it, the K·d sum rows (350 KB) stay in L2.
+  for (std::size_t i = 0; i < n; ++i) {
+    const std::size_t l = static_cast<std::size_t>(labels[i]);
+    ++count[l];
     if (w) {
-      for (std::size_t p = start[l]; p < start[l + 1]; ++p) {
-        add_row_scaled(d, x + order[p] * d, w[order[p]], sum.data() + l * d);
-        mass[l] += w[order[p]];
-      }
+      add_row_scaled(d, x + i * d, w[i], sum.data() + l * d);
+      mass[l] += w[i];
     } else {
-      for (std::size_t p = start[l]; p < start[l + 1]; ++p) add_row(d, x + order[p] * d, sum.data() + l * d);
-      mass[l] = static_cast<double>(count[l]);
+      add_row(d, x + i * d, sum.data() + l * d);
     }
   }
+  if (!w)
+    for (std::size_t l = 0; l < ku; ++l) mass[l] = static_cast<double>(count[l]);
   for (std::size_t l = 0; l < ku; ++l) {
     if (count[l] > 0) continue;
     std::size_t far = 0;
