@@ -660,6 +660,33 @@ int main(int argc, char** argv) {
     }
   }
 
+  // The issue's own row: the whole `segment` command (start-up, weights, PNG decoding and label
+  // writing included) on 40 real CamVid video frames, as a user runs it.
+  {
+    const std::string val = std::string(FS_SOURCE_DIR_BENCH) + "/../shared/data/camvid/CamVid/val";
+    if (!cli.empty() && fs::exists(mnv2) && fs::exists(val)) {
+      std::vector<std::string> paths;
+      for (const auto& e : fs::directory_iterator(val))
+        if (e.path().filename().string().rfind("0016E5_", 0) == 0) paths.push_back(e.path().string());
+      std::sort(paths.begin(), paths.end());
+      paths.resize(std::min<std::size_t>(paths.size(), 40));
+      const std::string list = (tmp / "camvid40.txt").string();
+      {
+        std::ofstream l(list);
+        for (const auto& p : paths) l << p << "\n";
+      }
+      double best = 1e300;
+      for (int round = 0; round < (quick ? 1 : 3); ++round) {
+        const double t = segment_seconds(cli, {"segment", list, "-o", (tmp / "camvid40").string(), "--backbone", "mobilenetv2", "--weights", mnv2,
+                                               "--threads", std::to_string(nt), "-q"}, 1);
+        best = t < 0 || best < 0 ? -1 : std::min(best, t);
+      }
+      row("segment CLI, mobilenetv2, " + std::to_string(paths.size()) + " CamVid 0016E5 frames 480x360, whole command" + (quick ? "" : ", best of 3"),
+          best > 0 ? fmt("%.2f frames/s", paths.size() / best) + fmt(" (%.2f s)", best) : std::string("failed"), "target >= 20 frames/s");
+      g_out["pipeline"]["mobilenetv2 CLI camvid40"] = {{"fps", best > 0 ? paths.size() / best : -1.0}, {"seconds", best}};
+    }
+  }
+
   // Peak RSS of a long vs a short run (separate processes).
   if (!cli.empty()) {
     const int longn = quick ? 300 : 1000;
