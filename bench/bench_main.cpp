@@ -1,5 +1,5 @@
 // fs_bench: one table of speed ratios measured in one run on this machine.
-//   fs_bench [--quick] [--threads N] [--json OUT] [--frontier-seg PATH] [--mnv2 WEIGHTS] | --only-bags | --only-videos | --only-mpi [FRONTIER_SEG]
+//   fs_bench [--quick] [--threads N] [--json OUT] [--frontier-seg PATH] [--mnv2 WEIGHTS] | --only-bags | --only-videos | --only-mpi [FRONTIER_SEG] | --only-cli FRONTIER_SEG
 // Rows: sgemm rate, DINOv2 ViT-S/B/L forwards (random weights, fp32 and bf16) vs oneDNN's matmul
 // rate at their layer shapes, MobileNetV2 (fp32, bf16),
 // SLICO, k-means vs FAISS (and scikit-learn via bench/sklearn_kmeans.py when run by bench/run.sh),
@@ -330,14 +330,52 @@ int mpi_global_child(int argc, char** argv, std::size_t n, std::size_t d, int k)
 }
 
 // `segment` through mpirun -np `ranks` (1: plain); wall seconds, -1 when it failed.
-double segment_seconds(const std::string& cli, const std::vector<std::string>& args, int ranks) {
-  std::string cmd = ranks > 1 ? "OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 mpirun --oversubscribe -np " + std::to_string(ranks) + " " : "";
+double segment_seconds(const std::string& cli, const std::vector<std::string>& args, int ranks, const std::string& env = "") {
+  std::string cmd = env.empty() ? "" : env + " ";
+  cmd += ranks > 1 ? "OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 mpirun --oversubscribe -np " + std::to_string(ranks) + " " : "";
   cmd += "'" + cli + "'";
   for (const auto& a : args) cmd += " '" + a + "'";
   cmd += " > /dev/null 2>&1";
   const auto t0 = Clock::now();
   const int rc = std::system(cmd.c_str());
   return rc == 0 ? std::chrono::duration<double>(Clock::now() - t0).count() : -1;
+}
+
+// The issue's own row: the whole `segment` command (start-up, weights, PNG decoding and label
+// writing included) on 40 real CamVid video frames, as a user runs it.
+void bench_cli(const fs::path& tmp, const std::string& cli, const std::string& mnv2, int nt, bool quick) {
+  const std::string val = std::string(FS_SOURCE_DIR_BENCH) + "/../shared/data/camvid/CamVid/val";
+  if (!cli.empty() && fs::exists(mnv2) && fs::exists(val)) {
+    std::vector<std::string> paths;
+    for (const auto& e : fs::directory_iterator(val))
+      if (e.path().filename().string().rfind("0016E5_", 0) == 0) paths.push_back(e.path().string());
+    std::sort(paths.begin(), paths.end());
+    paths.resize(std::min<std::size_t>(paths.size(), 40));
+    const std::string list = (tmp / "camvid40.txt").string();
+    {
+      std::ofstream l(list);
+      for (const auto& p : paths) l << p << "\n";
+    }
+    // Alternating with the same command under glibc's hugetlb tunable (malloc's memory
+    // madvised onto transparent huge pages): on this VM a page fault costs microseconds, and a
+    // 40-frame run first-touches ~150 MB (48k faults; 10k with the tunable).
+    const std::string thp = "GLIBC_TUNABLES=glibc.malloc.hugetlb=1";
+    double best = 1e300, best_thp = 1e300;
+    for (int round = 0; round < (quick ? 1 : 3); ++round)
+      for (const bool huge : {false, true}) {
+        const double t = segment_seconds(cli, {"segment", list, "-o", (tmp / "camvid40").string(), "--backbone", "mobilenetv2", "--weights", mnv2,
+                                               "--threads", std::to_string(nt), "-q"}, 1, huge ? thp : "");
+        double& b = huge ? best_thp : best;
+        b = t < 0 || b < 0 ? -1 : std::min(b, t);
+      }
+    row("segment CLI, mobilenetv2, " + std::to_string(paths.size()) + " CamVid 0016E5 frames 480x360, whole command" + (quick ? "" : ", best of 3"),
+        best > 0 ? fmt("%.2f frames/s", paths.size() / best) + fmt(" (%.2f s)", best) : std::string("failed"), "target >= 20 frames/s");
+    row("  same, under " + thp,
+        best_thp > 0 ? fmt("%.2f frames/s", paths.size() / best_thp) + fmt(" (%.2f s)", best_thp) : std::string("failed"),
+        best > 0 && best_thp > 0 ? fmt("%.2fx the plain command", best / best_thp) : std::string(""));
+    g_out["pipeline"]["mobilenetv2 CLI camvid40"] = {{"fps", best > 0 ? paths.size() / best : -1.0}, {"seconds", best},
+                                                      {"seconds_hugetlb", best_thp}};
+  }
 }
 
 // MPI: 2 ranks x 1 thread against 1 process x 1 thread on 160 CamVid frames with MobileNetV2,
@@ -465,6 +503,12 @@ int main(int argc, char** argv) {
     const fs::path tmp = fs::temp_directory_path() / "fs_bench";
     fs::create_directories(tmp);
     bench_mpi(tmp, argc > 2 ? argv[2] : "", std::string(FS_SOURCE_DIR_BENCH) + "/../shared/weights/mobilenet_v2_imagenet.safetensors", argv[0], false);
+    return 0;
+  }
+  if (argc >= 2 && std::string(argv[1]) == "--only-cli") {
+    const fs::path tmp = fs::temp_directory_path() / "fs_bench";
+    fs::create_directories(tmp);
+    bench_cli(tmp, argc > 2 ? argv[2] : "", std::string(FS_SOURCE_DIR_BENCH) + "/../shared/weights/mobilenet_v2_imagenet.safetensors", set_threads(0), false);
     return 0;
   }
   if (argc == 2 && (std::string(argv[1]) == "--only-bags" || std::string(argv[1]) == "--only-videos")) {
@@ -660,32 +704,7 @@ int main(int argc, char** argv) {
     }
   }
 
-  // The issue's own row: the whole `segment` command (start-up, weights, PNG decoding and label
-  // writing included) on 40 real CamVid video frames, as a user runs it.
-  {
-    const std::string val = std::string(FS_SOURCE_DIR_BENCH) + "/../shared/data/camvid/CamVid/val";
-    if (!cli.empty() && fs::exists(mnv2) && fs::exists(val)) {
-      std::vector<std::string> paths;
-      for (const auto& e : fs::directory_iterator(val))
-        if (e.path().filename().string().rfind("0016E5_", 0) == 0) paths.push_back(e.path().string());
-      std::sort(paths.begin(), paths.end());
-      paths.resize(std::min<std::size_t>(paths.size(), 40));
-      const std::string list = (tmp / "camvid40.txt").string();
-      {
-        std::ofstream l(list);
-        for (const auto& p : paths) l << p << "\n";
-      }
-      double best = 1e300;
-      for (int round = 0; round < (quick ? 1 : 3); ++round) {
-        const double t = segment_seconds(cli, {"segment", list, "-o", (tmp / "camvid40").string(), "--backbone", "mobilenetv2", "--weights", mnv2,
-                                               "--threads", std::to_string(nt), "-q"}, 1);
-        best = t < 0 || best < 0 ? -1 : std::min(best, t);
-      }
-      row("segment CLI, mobilenetv2, " + std::to_string(paths.size()) + " CamVid 0016E5 frames 480x360, whole command" + (quick ? "" : ", best of 3"),
-          best > 0 ? fmt("%.2f frames/s", paths.size() / best) + fmt(" (%.2f s)", best) : std::string("failed"), "target >= 20 frames/s");
-      g_out["pipeline"]["mobilenetv2 CLI camvid40"] = {{"fps", best > 0 ? paths.size() / best : -1.0}, {"seconds", best}};
-    }
-  }
+  bench_cli(tmp, cli, mnv2, nt, quick);
 
   // Peak RSS of a long vs a short run (separate processes).
   if (!cli.empty()) {
