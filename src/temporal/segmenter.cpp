@@ -293,6 +293,11 @@ struct Segmenter::Impl {
       throw Error(ErrorKind::Input, source, "frame " + std::to_string(ff.rec.index) + " arrived where frame " + std::to_string(n_frames) + " was expected");
     if (dim == 0) dim = ff.dim;
     if (ff.dim != dim) throw Error(ErrorKind::Input, source, "frame features of another dimension");
+    // Room for the window's frames at this frame's size (+25 %) once, not a doubling vector's
+    // copies of everything stored so far into fresh pages; the capacity stays for the next window.
+    // With serialize()'s exact size, a 40-frame MobileNetV2 run: peak RSS 263 -> 235 MB, page
+    // faults 48.3k -> 42.6k, 3.25 -> 3.09 s (5 alternating pairs); 160 frames 323 -> 296 MB.
+    if (cur.empty() && !p.per_frame) cur_pooled.reserve(static_cast<std::size_t>(p.window) * ff.pooled.size() / 4 * 5);
     cur_pooled.insert(cur_pooled.end(), ff.pooled.begin(), ff.pooled.end());
     cur_cls.push_back(std::move(ff.cls));
     cur_reg.push_back(std::move(ff.registers));
@@ -335,6 +340,7 @@ struct Segmenter::Impl {
       KMeansResult km = cluster(n, x.data(), p.k_local, window_seed(p.seed, static_cast<std::uint64_t>(w.window)),
                                 "window " + std::to_string(w.window));
       w.local_k = km.k;
+      std::size_t total = 0;
       for (std::size_t f = 0; f < cur.size(); ++f) {
         FrameRecord& rec = cur[f];
         const std::size_t m = rec.sp_pixels.size();
@@ -348,6 +354,14 @@ struct Segmenter::Impl {
           rec.sp_segment[i] = s;
         }
         rec.n_segments = segs;
+        total += static_cast<std::size_t>(segs);
+      }
+      w.descriptors.reserve(total * d);
+      w.seg_pixels.reserve(total);
+      for (std::size_t f = 0; f < cur.size(); ++f) {
+        FrameRecord& rec = cur[f];
+        const std::size_t m = rec.sp_pixels.size();
+        const int segs = rec.n_segments;
         std::vector<float> merged(static_cast<std::size_t>(segs) * d);
         merge_pooled(m, dim, cur_pooled.data() + off[f] * d, rec.sp_pixels.data(), rec.sp_segment.data(), segs,
                      merged.data());

@@ -11,21 +11,44 @@ namespace {
 constexpr char kMagic[8] = {'F', 'S', 'W', 'I', 'N', 'D', '0', '1'};
 constexpr char kFrameMagic[8] = {'F', 'S', 'F', 'R', 'A', 'M', '0', '1'};
 
+// Two passes over the same calls: the first only counts the bytes, the second writes them into a
+// string reserved to that size. Appending into a growing string copied a window's descriptors
+// into fresh pages on every regrowth and once more on return, for every window: ~5 000 of the
+// 48 000 page faults of a 40-frame MobileNetV2 run (a fault costs microseconds on a VM).
 class Writer {
  public:
+  explicit Writer(bool counting) : counting_(counting) {}
+  void bytes(const void* p, std::size_t n) {
+    if (counting_) size += n;
+    else out.append(static_cast<const char*>(p), n);
+  }
   template <class T>
-  void pod(T v) { out.append(reinterpret_cast<const char*>(&v), sizeof v); }
+  void pod(T v) { bytes(&v, sizeof v); }
   void str(const std::string& s) {
     pod<std::uint64_t>(s.size());
-    out += s;
+    bytes(s.data(), s.size());
   }
   template <class T>
   void vec(const std::vector<T>& v) {
     pod<std::uint64_t>(v.size());
-    out.append(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(T));
+    bytes(v.data(), v.size() * sizeof(T));
   }
+  std::size_t size = 0;
   std::string out;
+
+ private:
+  bool counting_;
 };
+
+template <class Put>
+std::string written(const Put& put) {
+  Writer count(true);
+  put(count);
+  Writer o(false);
+  o.out.reserve(count.size);
+  put(o);
+  return std::move(o.out);
+}
 
 class Reader {
  public:
@@ -90,21 +113,21 @@ void get_record(Reader& r, FrameRecord& f) {
 }  // namespace
 
 std::string serialize(const WindowResult& w) {
-  Writer o;
-  o.out.append(kMagic, 8);
-  o.pod<std::int32_t>(w.window);
-  o.pod<std::int32_t>(w.dim);
-  o.pod<std::int32_t>(w.local_k);
-  o.pod<std::uint64_t>(w.frames.size());
-  for (const auto& f : w.frames) {
-    put_record(o, f);
-    o.vec(f.sp_segment);
-    o.pod<std::int32_t>(f.n_segments);
-  }
-  o.vec(w.descriptors);
-  o.vec(w.seg_pixels);
-  o.vec(w.seg_label);
-  return o.out;
+  return written([&](Writer& o) {
+    o.bytes(kMagic, 8);
+    o.pod<std::int32_t>(w.window);
+    o.pod<std::int32_t>(w.dim);
+    o.pod<std::int32_t>(w.local_k);
+    o.pod<std::uint64_t>(w.frames.size());
+    for (const auto& f : w.frames) {
+      put_record(o, f);
+      o.vec(f.sp_segment);
+      o.pod<std::int32_t>(f.n_segments);
+    }
+    o.vec(w.descriptors);
+    o.vec(w.seg_pixels);
+    o.vec(w.seg_label);
+  });
 }
 
 WindowResult deserialize_window(const std::string& bytes, const std::string& path) {
@@ -137,14 +160,14 @@ WindowResult deserialize_window(const std::string& bytes, const std::string& pat
 }
 
 std::string serialize(const FrameFeatures& f) {
-  Writer o;
-  o.out.append(kFrameMagic, 8);
-  put_record(o, f.rec);
-  o.pod<std::int32_t>(f.dim);
-  o.vec(f.pooled);
-  o.vec(f.cls);
-  o.vec(f.registers);
-  return o.out;
+  return written([&](Writer& o) {
+    o.bytes(kFrameMagic, 8);
+    put_record(o, f.rec);
+    o.pod<std::int32_t>(f.dim);
+    o.vec(f.pooled);
+    o.vec(f.cls);
+    o.vec(f.registers);
+  });
 }
 
 FrameFeatures deserialize_frame(const std::string& bytes, const std::string& path) {
