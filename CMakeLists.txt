@@ -157,12 +157,22 @@ set_target_properties(frontier_seg PROPERTIES VERSION ${PROJECT_VERSION} SOVERSI
 target_compile_definitions(frontier_seg PRIVATE FS_VERSION="${PROJECT_VERSION}")
 add_library(frontier_seg::frontier_seg ALIAS frontier_seg)
 
-add_executable(frontier-seg tools/frontier_seg.cpp tools/progress.cpp)
-target_compile_options(frontier-seg PRIVATE ${FS_WARNINGS})
-target_include_directories(frontier-seg PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
-target_link_libraries(frontier-seg PRIVATE frontier_seg ${OpenCV_LIBS} CLI11::CLI11 nlohmann_json::nlohmann_json)
-target_compile_definitions(frontier-seg PRIVATE FS_VERSION="${PROJECT_VERSION}")
-target_include_directories(frontier-seg SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+# The CLI's executable lives in libexec/; `frontier-seg` (bin/, and build/ in the tree) is a libc-only
+# launcher that starts it with glibc's malloc on transparent huge pages (tools/launcher.c: why).
+# The launcher is compiled twice, for the build tree's layout and for the installed one.
+add_executable(frontier-seg-cli tools/frontier_seg.cpp tools/progress.cpp)
+set_target_properties(frontier-seg-cli PROPERTIES OUTPUT_NAME frontier-seg RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/libexec)
+target_compile_options(frontier-seg-cli PRIVATE ${FS_WARNINGS})
+target_include_directories(frontier-seg-cli PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_link_libraries(frontier-seg-cli PRIVATE frontier_seg ${OpenCV_LIBS} CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_compile_definitions(frontier-seg-cli PRIVATE FS_VERSION="${PROJECT_VERSION}")
+target_include_directories(frontier-seg-cli SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+add_executable(frontier-seg tools/launcher.c)
+target_compile_definitions(frontier-seg PRIVATE FS_CLI_RELPATH="libexec/frontier-seg")
+add_dependencies(frontier-seg frontier-seg-cli)
+add_executable(frontier-seg-installed-launcher tools/launcher.c)
+target_compile_definitions(frontier-seg-installed-launcher PRIVATE FS_CLI_RELPATH="../${CMAKE_INSTALL_LIBEXECDIR}/frontier-seg")
+set_target_properties(frontier-seg-installed-launcher PROPERTIES OUTPUT_NAME frontier-seg RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/install-launcher)
 
 if(FRONTIER_SEG_BUILD_TESTS)
   enable_testing()
@@ -179,7 +189,8 @@ include(CMakePackageConfigHelpers)
 install(TARGETS frontier_seg EXPORT frontier_segTargets
   LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR} ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
   INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
-install(TARGETS frontier-seg RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(TARGETS frontier-seg-installed-launcher RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(TARGETS frontier-seg-cli RUNTIME DESTINATION ${CMAKE_INSTALL_LIBEXECDIR})
 install(DIRECTORY include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 install(EXPORT frontier_segTargets NAMESPACE frontier_seg:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/frontier_seg)
 configure_package_config_file(cmake/frontier_segConfig.cmake.in ${CMAKE_CURRENT_BINARY_DIR}/frontier_segConfig.cmake

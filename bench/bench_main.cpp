@@ -356,25 +356,24 @@ void bench_cli(const fs::path& tmp, const std::string& cli, const std::string& m
       std::ofstream l(list);
       for (const auto& p : paths) l << p << "\n";
     }
-    // Alternating with the same command under glibc's hugetlb tunable (malloc's memory
-    // madvised onto transparent huge pages): on this VM a page fault costs microseconds, and a
-    // 40-frame run first-touches ~150 MB (48k faults; 10k with the tunable).
-    const std::string thp = "GLIBC_TUNABLES=glibc.malloc.hugetlb=1";
-    double best = 1e300, best_thp = 1e300;
-    for (int round = 0; round < (quick ? 1 : 3); ++round)
-      for (const bool huge : {false, true}) {
+    // Alternating with the same command on 4 KB pages: the launcher (tools/launcher.c) puts
+    // malloc's memory on transparent huge pages unless GLIBC_TUNABLES says otherwise.
+    const std::string small_pages = "GLIBC_TUNABLES=glibc.malloc.hugetlb=0";
+    double best = 1e300, best_small = 1e300;
+    for (int round = 0; round < (quick ? 1 : 5); ++round)
+      for (const bool small : {false, true}) {
         const double t = segment_seconds(cli, {"segment", list, "-o", (tmp / "camvid40").string(), "--backbone", "mobilenetv2", "--weights", mnv2,
-                                               "--threads", std::to_string(nt), "-q"}, 1, huge ? thp : "");
-        double& b = huge ? best_thp : best;
+                                               "--threads", std::to_string(nt), "-q"}, 1, small ? small_pages : "");
+        double& b = small ? best_small : best;
         b = t < 0 || b < 0 ? -1 : std::min(b, t);
       }
-    row("segment CLI, mobilenetv2, " + std::to_string(paths.size()) + " CamVid 0016E5 frames 480x360, whole command" + (quick ? "" : ", best of 3"),
+    row("segment CLI, mobilenetv2, " + std::to_string(paths.size()) + " CamVid 0016E5 frames 480x360, whole command" + (quick ? "" : ", best of 5"),
         best > 0 ? fmt("%.2f frames/s", paths.size() / best) + fmt(" (%.2f s)", best) : std::string("failed"), "target >= 20 frames/s");
-    row("  same, under " + thp,
-        best_thp > 0 ? fmt("%.2f frames/s", paths.size() / best_thp) + fmt(" (%.2f s)", best_thp) : std::string("failed"),
-        best > 0 && best_thp > 0 ? fmt("%.2fx the plain command", best / best_thp) : std::string(""));
+    row("  same, " + small_pages + " (4 KB pages)",
+        best_small > 0 ? fmt("%.2f frames/s", paths.size() / best_small) + fmt(" (%.2f s)", best_small) : std::string("failed"),
+        best > 0 && best_small > 0 ? fmt("huge pages %.2fx faster", best_small / best) : std::string(""));
     g_out["pipeline"]["mobilenetv2 CLI camvid40"] = {{"fps", best > 0 ? paths.size() / best : -1.0}, {"seconds", best},
-                                                      {"seconds_hugetlb", best_thp}};
+                                                      {"seconds_4k_pages", best_small}};
   }
 }
 
