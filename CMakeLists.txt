@@ -39,6 +39,7 @@ fs_require(OpenCV 4 COMPONENTS core imgproc imgcodecs videoio ximgproc)
 fs_require(nlohmann_json 3)
 fs_require(CLI11)
 fs_require(PNG)
+fs_require(JPEG)
 fs_require(dnnl)
 fs_require(PkgConfig)
 # Bags: MCAP chunks (zstd, lz4 frames), ROS 1 chunks (bz2, lz4), rosbag2 sqlite3, CRC-32 (zlib).
@@ -92,6 +93,8 @@ add_library(frontier_seg
   src/io/video_source.cpp
   src/io/npy.cpp
   src/io/label_io.cpp
+  src/io/image_codec.cpp
+  src/io/opencv_module.cpp
   src/io/indexed_png.cpp
   src/io/bag/bytes.cpp
   src/io/bag/ros_image.cpp
@@ -147,7 +150,8 @@ if(FRONTIER_SEG_NATIVE)
 endif()
 # The public headers (include/frontier_seg) use no third-party types, so every dependency is
 # private; targets inside this tree that use the private src/ headers link OpenCV themselves.
-target_link_libraries(frontier_seg PRIVATE ${OpenCV_LIBS} PNG::PNG PkgConfig::FS_BAGLIBS PkgConfig::FS_AVLIBS BZip2::BZip2 DNNL::dnnl OpenMP::OpenMP_CXX $<BUILD_INTERFACE:fs_blas> nlohmann_json::nlohmann_json)
+# OpenCV's core and imgproc only: imgcodecs, videoio and ximgproc are the module's (below).
+target_link_libraries(frontier_seg PRIVATE opencv_core opencv_imgproc PNG::PNG JPEG::JPEG ${CMAKE_DL_LIBS} PkgConfig::FS_BAGLIBS PkgConfig::FS_AVLIBS BZip2::BZip2 DNNL::dnnl OpenMP::OpenMP_CXX $<BUILD_INTERFACE:fs_blas> nlohmann_json::nlohmann_json)
 target_include_directories(frontier_seg SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 if(MPI_C_FOUND)
   target_link_libraries(frontier_seg PRIVATE MPI::MPI_C)
@@ -157,6 +161,16 @@ set_target_properties(frontier_seg PROPERTIES VERSION ${PROJECT_VERSION} SOVERSI
 target_compile_definitions(frontier_seg PRIVATE FS_VERSION="${PROJECT_VERSION}")
 add_library(frontier_seg::frontier_seg ALIAS frontier_seg)
 
+# OpenCV's imgcodecs, videoio and ximgproc, loaded by libfrontier_seg only when a run needs them
+# (src/io/opencv_module.hpp: why); built and installed next to it.
+add_library(frontier_seg_opencv MODULE src/io/opencv_module_impl.cpp)
+target_compile_options(frontier_seg_opencv PRIVATE ${FS_WARNINGS})
+target_include_directories(frontier_seg_opencv PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_include_directories(frontier_seg_opencv SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+target_link_libraries(frontier_seg_opencv PRIVATE opencv_core opencv_imgcodecs opencv_videoio opencv_ximgproc)
+set_target_properties(frontier_seg_opencv PROPERTIES PREFIX "lib" LIBRARY_OUTPUT_DIRECTORY $<TARGET_FILE_DIR:frontier_seg>)
+add_dependencies(frontier_seg frontier_seg_opencv)
+
 # The CLI's executable lives in libexec/; `frontier-seg` (bin/, and build/ in the tree) is a libc-only
 # launcher that starts it with glibc's malloc on transparent huge pages (tools/launcher.c: why).
 # The launcher is compiled twice, for the build tree's layout and for the installed one.
@@ -164,7 +178,7 @@ add_executable(frontier-seg-cli tools/frontier_seg.cpp tools/progress.cpp)
 set_target_properties(frontier-seg-cli PROPERTIES OUTPUT_NAME frontier-seg RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/libexec)
 target_compile_options(frontier-seg-cli PRIVATE ${FS_WARNINGS})
 target_include_directories(frontier-seg-cli PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
-target_link_libraries(frontier-seg-cli PRIVATE frontier_seg ${OpenCV_LIBS} CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_link_libraries(frontier-seg-cli PRIVATE frontier_seg opencv_core opencv_imgproc CLI11::CLI11 nlohmann_json::nlohmann_json)
 target_compile_definitions(frontier-seg-cli PRIVATE FS_VERSION="${PROJECT_VERSION}")
 target_include_directories(frontier-seg-cli SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 add_executable(frontier-seg tools/launcher.c)
@@ -189,6 +203,7 @@ include(CMakePackageConfigHelpers)
 install(TARGETS frontier_seg EXPORT frontier_segTargets
   LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR} ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
   INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(TARGETS frontier_seg_opencv LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(TARGETS frontier-seg-installed-launcher RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(TARGETS frontier-seg-cli RUNTIME DESTINATION ${CMAKE_INSTALL_LIBEXECDIR})
 install(DIRECTORY include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})

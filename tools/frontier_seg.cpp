@@ -13,7 +13,6 @@
 #include <iostream>
 #include <nlohmann/json.hpp>
 #include <opencv2/core/utils/logger.hpp>
-#include <opencv2/imgcodecs.hpp>
 
 #include "common/memory.hpp"
 #include "common/threads.hpp"
@@ -23,6 +22,7 @@
 #include "frontier_seg/segmenter.hpp"
 #include "io/bag/bag_reader.hpp"
 #include "io/bag/bag_source.hpp"
+#include "io/image_codec.hpp"
 #include "io/image_convert.hpp"
 #include "io/npy.hpp"
 #include "metrics/eval_job.hpp"
@@ -161,7 +161,7 @@ int features_command(const std::string& image, const BackboneOptions& bo, int si
   set_threads(threads);
   cv::Mat bgr;
   try {
-    bgr = cv::imread(image, cv::IMREAD_COLOR);
+    bgr = read_image(image, ImageRead::color);
   } catch (const cv::Exception&) {
   }
   if (bgr.empty()) throw Error(ErrorKind::Input, image, "cannot read or decode image");

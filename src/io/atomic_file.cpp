@@ -8,10 +8,10 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
-#include <opencv2/imgcodecs.hpp>
 #include <sstream>
 
 #include "frontier_seg/error.hpp"
+#include "io/image_codec.hpp"
 
 namespace fs = std::filesystem;
 
@@ -58,10 +58,10 @@ void write_text_atomic(const std::string& path, const std::string& text) {
 
 void write_image_atomic(const std::string& path, const cv::Mat& image, const std::vector<int>& encode_params) {
   std::string ext = fs::path(path).extension().string();
-  std::vector<uchar> buf;
+  std::vector<std::uint8_t> buf;
   bool ok = false;
   try {
-    ok = cv::imencode(ext, image, buf, encode_params);
+    ok = encode_image(ext, image, buf, encode_params);
   } catch (const cv::Exception& e) {
     throw Error(ErrorKind::Output, path, std::string("cannot encode image: ") + e.what());
   }

@@ -12,7 +12,7 @@ namespace frontier_seg {
 /// Writes `bytes` to `path` atomically; throws Error(Output) naming the path on failure.
 void write_file_atomic(const std::string& path, const void* bytes, std::size_t size);
 void write_text_atomic(const std::string& path, const std::string& text);
-/// Encodes with cv::imencode by the extension of `path`, then writes atomically.
+/// Encodes by the extension of `path` (encode_image: cv::imencode's output), then writes atomically.
 void write_image_atomic(const std::string& path, const cv::Mat& image,
                         const std::vector<int>& encode_params = {});
 /// Reads a whole file; throws Error(Input) when it cannot.

@@ -4,16 +4,17 @@
 #include <cctype>
 #include <filesystem>
 #include <map>
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <unistd.h>
-#include <opencv2/videoio.hpp>
+#include <opencv2/videoio.hpp>  // the CAP_PROP_ constants only
 #include <sstream>
 
 #include "frontier_seg/error.hpp"
 #include "io/atomic_file.hpp"
 #include "io/bag/bag_reader.hpp"
 #include "io/bag/bag_source.hpp"
+#include "io/image_codec.hpp"
+#include "io/opencv_module.hpp"
 #include "io/video_source.hpp"
 
 namespace fs = std::filesystem;
@@ -120,7 +121,7 @@ class FileListSource : public FrameSource {
     std::error_code ec;
     if (!fs::is_regular_file(paths_[i], ec)) throw Error(ErrorKind::Input, paths_[i], "frame file does not exist");
     try {
-      bgr = cv::imread(paths_[i], cv::IMREAD_COLOR);
+      bgr = read_image(paths_[i], ImageRead::color);
     } catch (const cv::Exception&) {
       bgr.release();
     }
@@ -150,17 +151,20 @@ class FileListSource : public FrameSource {
 // A camera device (V4L2), read live through OpenCV; video files are VideoFileSource.
 class CameraSource : public FrameSource {
  public:
-  CameraSource(const std::string& path, int stride) : path_(path), stride_(stride) {
-    cap_.open(path, cv::CAP_V4L2);
-    if (!cap_.isOpened()) throw Error(ErrorKind::Input, path, "cannot open the camera device (V4L2)");
-    fps_ = cap_.get(cv::CAP_PROP_FPS) / stride;
-    double n = cap_.get(cv::CAP_PROP_FRAME_COUNT);
+  CameraSource(const std::string& path, int stride) : cv_(opencv_module("a V4L2 camera")), path_(path), stride_(stride) {
+    cap_ = cv_.camera_open(path);
+    if (!cap_) throw Error(ErrorKind::Input, path, "cannot open the camera device (V4L2)");
+    fps_ = cv_.camera_get(cap_, cv::CAP_PROP_FPS) / stride;
+    double n = cv_.camera_get(cap_, cv::CAP_PROP_FRAME_COUNT);
     if (n > 0) hint_ = static_cast<std::size_t>((n + stride - 1) / stride);
     stem_ = fs::path(path).stem().string();
   }
+  ~CameraSource() override { cv_.camera_close(cap_); }
+  CameraSource(const CameraSource&) = delete;
+  CameraSource& operator=(const CameraSource&) = delete;
   bool skip(FrameRef& ref) override {
     for (;;) {
-      if (!cap_.grab()) return false;
+      if (!cv_.camera_grab(cap_)) return false;
       const std::size_t decoded = decoded_++;
       if (decoded % static_cast<std::size_t>(stride_) != 0) continue;
       fill(ref, decoded);
@@ -170,7 +174,7 @@ class CameraSource : public FrameSource {
   bool next(cv::Mat& bgr, FrameRef& ref) override {
     for (;;) {
       cv::Mat f;
-      if (!cap_.read(f) || f.empty()) return false;
+      if (!cv_.camera_read(cap_, f) || f.empty()) return false;
       const std::size_t decoded = decoded_++;
       if (decoded % static_cast<std::size_t>(stride_) != 0) continue;
       fill(ref, decoded);
@@ -192,9 +196,10 @@ class CameraSource : public FrameSource {
     std::snprintf(buf, sizeof buf, "_%06zu", decoded);
     ref.name = stem_ + buf;
   }
+  const OpenCvModule& cv_;
   std::string path_;
   int stride_;
-  cv::VideoCapture cap_;
+  void* cap_ = nullptr;
   std::size_t decoded_ = 0, index_ = 0, hint_ = 0;
   std::string stem_;
 };

@@ -1,9 +1,10 @@
 #include "io/label_io.hpp"
 
-#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgcodecs.hpp>  // the IMWRITE_ constants only
 
 #include "frontier_seg/error.hpp"
 #include "io/atomic_file.hpp"
+#include "io/image_codec.hpp"
 
 namespace frontier_seg {
 
@@ -17,7 +18,7 @@ void write_label_png(const std::string& path, const cv::Mat& labels16) {
 cv::Mat read_label_png(const std::string& path) {
   cv::Mat m;
   try {
-    m = cv::imread(path, cv::IMREAD_UNCHANGED);
+    m = read_image(path, ImageRead::unchanged);
   } catch (const cv::Exception&) {
     m.release();
   }

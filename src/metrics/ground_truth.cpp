@@ -2,11 +2,11 @@
 
 #include <filesystem>
 #include <mutex>
-#include <opencv2/imgcodecs.hpp>
 #include <sstream>
 
 #include "frontier_seg/error.hpp"
 #include "io/atomic_file.hpp"
+#include "io/image_codec.hpp"
 #include "io/indexed_png.hpp"
 #include "viz/palette.hpp"
 
@@ -185,7 +185,7 @@ std::vector<std::int32_t> GroundTruth::read(const std::string& path, int& width,
   const bool colour = format_ == GtFormat::Color || format_ == GtFormat::Rugd;
   cv::Mat m;
   try {
-    m = cv::imread(path, colour ? cv::IMREAD_COLOR : cv::IMREAD_UNCHANGED);
+    m = read_image(path, colour ? ImageRead::color : ImageRead::unchanged);
   } catch (const cv::Exception&) {
     m.release();
   }

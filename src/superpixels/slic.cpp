@@ -1,9 +1,9 @@
 #include "superpixels/slic.hpp"
 
+#include "io/opencv_module.hpp"
 #include "superpixels/fast_slico.hpp"
 
 #include <opencv2/imgproc.hpp>
-#include <opencv2/ximgproc/slic.hpp>
 #include <vector>
 
 namespace frontier_seg {
@@ -35,11 +35,8 @@ Superpixels compute_superpixels(const cv::Mat& bgr, const SuperpixelParams& para
     sp.labels = fast_slico(lab, params.region_size, params.iterations, params.min_element_percent, sp.count);
     return sp;
   }
-  cv::Ptr<cv::ximgproc::SuperpixelSLIC> slic =
-      cv::ximgproc::createSuperpixelSLIC(lab, cv::ximgproc::SLICO, params.region_size, params.ruler);
-  slic->iterate(params.iterations);
-  if (params.min_element_percent > 0) slic->enforceLabelConnectivity(params.min_element_percent);
-  slic->getLabels(sp.labels);
+  opencv_module("OpenCV's SLICO (fast_slico off)")
+      .slico(lab, params.region_size, params.ruler, params.iterations, params.min_element_percent, sp.labels);
   sp.count = compact_labels(sp.labels);
   return sp;
 }

@@ -10,9 +10,8 @@
 #include <cstdio>
 #include <functional>
 #include <map>
-#include <opencv2/videoio.hpp>
 #include <filesystem>
-#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgcodecs.hpp>  // the IMWRITE_ constants only
 #include <opencv2/imgproc.hpp>
 
 #include "common/memory.hpp"
@@ -27,6 +26,7 @@
 #include "io/frame_source.hpp"
 #include "io/image_convert.hpp"
 #include "io/label_io.hpp"
+#include "io/opencv_module.hpp"
 #include "io/run_json.hpp"
 #include "temporal/comm.hpp"
 #include "temporal/shard.hpp"
@@ -110,8 +110,8 @@ class OutputWriter {
     if (!job.output_bag.empty()) bag_ = std::make_unique<bag::LabelBagWriter>(job.output_bag);
   }
   ~OutputWriter() {
-    if (writer_.isOpened()) {
-      writer_.release();
+    if (writer_) {
+      cv_->writer_close(writer_);
       std::error_code ec;
       fs::remove(tmp_video_, ec);  // not closed: an error happened, leave nothing half-written
     }
@@ -145,8 +145,9 @@ class OutputWriter {
   }
   void close() {
     if (bag_) bag_->close();
-    if (!writer_.isOpened()) return;
-    writer_.release();
+    if (!writer_) return;
+    cv_->writer_close(writer_);
+    writer_ = nullptr;
     if (std::rename(tmp_video_.c_str(), job_.video.c_str()) != 0)
       throw Error(ErrorKind::Output, job_.video, "cannot move the finished video into place");
   }
@@ -155,20 +156,22 @@ class OutputWriter {
   void add_video_frame(const cv::Mat& img, const cv::Mat& ov) {
     cv::Mat frame = ov;
     if (job_.side_by_side) cv::hconcat(img, ov, frame);
-    if (!writer_.isOpened()) {
+    if (!writer_) {
       size_ = frame.size();
       const fs::path v(job_.video);
       tmp_video_ = (v.parent_path() / (v.stem().string() + ".tmp." + std::to_string(::getpid()) + v.extension().string())).string();
-      writer_.open(tmp_video_, cv::CAP_FFMPEG, cv::VideoWriter::fourcc('m', 'p', '4', 'v'), fps_, size_);
-      if (!writer_.isOpened()) throw Error(ErrorKind::Output, job_.video, "cannot open a video writer (OpenCV/FFmpeg, mp4v)");
+      cv_ = &opencv_module("writing an .mp4 video");
+      writer_ = cv_->writer_open(tmp_video_, fps_, size_.width, size_.height);
+      if (!writer_) throw Error(ErrorKind::Output, job_.video, "cannot open a video writer (OpenCV/FFmpeg, mp4v)");
     }
     if (frame.size() != size_) cv::resize(frame, frame, size_);
-    writer_.write(frame);
+    cv_->writer_write(writer_, frame);
   }
   const SegmentJob& job_;
   double fps_;
   std::unique_ptr<bag::LabelBagWriter> bag_;
-  cv::VideoWriter writer_;
+  const OpenCvModule* cv_ = nullptr;  // loaded with the first video frame
+  void* writer_ = nullptr;
   cv::Size size_;
   std::string tmp_video_;
 };

@@ -2,12 +2,13 @@
 
 #include <cstdio>
 #include <filesystem>
-#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgcodecs.hpp>  // the IMWRITE_ constants only
 #include <opencv2/imgproc.hpp>
 
 #include "io/atomic_file.hpp"
 #include "io/bag/bag_reader.hpp"
 #include "io/frame_source.hpp"
+#include "io/image_codec.hpp"
 #include "io/label_io.hpp"
 #include "viz/palette.hpp"
 
@@ -34,7 +35,7 @@ std::string esc(const std::string& s) {
 cv::Mat load_input(const std::string& input) {
   const std::size_t hash = input.rfind('#');
   try {
-    if (hash == std::string::npos || fs::exists(input)) return cv::imread(input, cv::IMREAD_COLOR);
+    if (hash == std::string::npos || fs::exists(input)) return read_image(input, ImageRead::color);
     const std::size_t n = std::stoul(input.substr(hash + 1));
     std::string path = input.substr(0, hash), topic;
     const std::size_t h2 = path.rfind('#');

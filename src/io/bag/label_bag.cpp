@@ -1,9 +1,11 @@
 #include "io/bag/label_bag.hpp"
 
-#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgcodecs.hpp>  // the IMWRITE_ constants only
 
+#include "frontier_seg/error.hpp"
 #include "io/bag/mcap.hpp"
 #include "io/bag/ros_image.hpp"
+#include "io/image_codec.hpp"
 
 namespace frontier_seg::bag {
 
@@ -27,7 +29,7 @@ void LabelBagWriter::add(std::int64_t stamp_ns, std::uint64_t log_time_ns, const
   w_->write(labels_, log_time_ns, pub, msg);
   if (!overlay.empty()) {
     std::vector<std::uint8_t> jpg;
-    cv::imencode(".jpg", overlay, jpg, {cv::IMWRITE_JPEG_QUALITY, 90});
+    if (!encode_image(".jpg", overlay, jpg, {cv::IMWRITE_JPEG_QUALITY, 90})) throw Error(ErrorKind::Output, "", "cannot encode an overlay as JPEG");
     w_->write(overlay_, log_time_ns, pub, encode_cdr_compressed(stamp_ns, frame_id, "jpeg", jpg.data(), jpg.size()));
   }
 }

@@ -3,8 +3,9 @@
 #include <cstring>
 #include <vector>
 
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+
+#include "io/image_codec.hpp"
 
 namespace frontier_seg::bag {
 
@@ -83,7 +84,7 @@ cv::Mat decode_compressed(const ImageMsg& m, const std::string& what) {
     throw Error(ErrorKind::Input, what, "compressed image states an implausible size " + std::to_string(w) + "x" + std::to_string(h));
   cv::Mat img;
   try {
-    img = cv::imdecode(cv::Mat(1, static_cast<int>(m.size), CV_8U, const_cast<std::uint8_t*>(m.data)), cv::IMREAD_COLOR);
+    img = decode_image(m.data, m.size, ImageRead::color);
   } catch (const cv::Exception&) {
     img.release();
   }

@@ -1,0 +1,29 @@
+# What a run loads: on PNG frames neither OpenCV's imgcodecs / videoio (Debian's pull in ~240
+# libraries, 0.19 s at every start) nor the module that holds them; an .mp4 output or another
+# image format loads the module, and the run still works. Seen through the dynamic loader's log.
+source "$(dirname "$0")/lib.sh"
+"$FS" demo -o "$TMP/demo" --frames 6 --size 96 --region-size 16 --quiet >/dev/null || fail "demo"
+frames="$TMP/demo/demo-input/frames"
+loaded() { grep -o 'file=[^ ]*' "$1" | sort -u; }
+LD_DEBUG=files "$FS" segment "$frames" -o "$TMP/png" --size 96 --region-size 16 -q 2> "$TMP/png.log" >/dev/null &&
+  pass "segment on PNG frames" || fail "segment on PNG frames failed: $(tail -3 "$TMP/png.log")"
+for lib in libopencv_imgcodecs libopencv_videoio libopencv_ximgproc libfrontier_seg_opencv; do
+  loaded "$TMP/png.log" | grep -q "$lib" && fail "a PNG run loaded $lib" || pass "a PNG run does not load $lib"
+done
+loaded "$TMP/png.log" | grep -q libfrontier_seg.so && pass "the log names the libraries it loads" || fail "no loader log (LD_DEBUG ignored?)"
+LD_DEBUG=files "$FS" segment "$frames" -o "$TMP/vid" --size 96 --region-size 16 -q --video "$TMP/out.mp4" 2> "$TMP/vid.log" >/dev/null &&
+  pass "segment --video" || fail "segment --video failed: $(tail -3 "$TMP/vid.log")"
+loaded "$TMP/vid.log" | grep -q libfrontier_seg_opencv && pass "--video loads the OpenCV module" || fail "--video did not load the module"
+[[ -s "$TMP/out.mp4" ]] && pass "the video is written" || fail "no video"
+# A BMP frame list: decoded by OpenCV through the module, the same labels as from the PNGs.
+mkdir -p "$TMP/bmp"
+for f in "$frames"/*.png; do /usr/bin/python3 - "$f" "$TMP/bmp/$(basename "${f%.png}").bmp" <<'PY'
+import sys
+from PIL import Image
+Image.open(sys.argv[1]).save(sys.argv[2])
+PY
+done
+"$FS" segment "$TMP/bmp" -o "$TMP/bmpout" --size 96 --region-size 16 -q && pass "segment on BMP frames" || fail "segment on BMP frames"
+cmp -s <(cd "$TMP/png/labels" && cat *) <(cd "$TMP/bmpout/labels" && cat *) && pass "BMP frames: the PNG frames' labels" ||
+  fail "BMP frames gave other labels"
+finish
