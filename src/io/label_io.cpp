@@ -1,7 +1,5 @@
 #include "io/label_io.hpp"
 
-#include <opencv2/imgcodecs.hpp>  // the IMWRITE_ constants only
-
 #include "frontier_seg/error.hpp"
 #include "io/atomic_file.hpp"
 #include "io/image_codec.hpp"
@@ -10,9 +8,12 @@ namespace frontier_seg {
 
 void write_label_png(const std::string& path, const cv::Mat& labels16) {
   CV_Assert(labels16.type() == CV_16UC1);
-  // Label maps are runs of equal values: zlib's RLE strategy is both faster and smaller than its
-  // default here (480x360 CamVid labels: 2.2 ms / 9.9 KB vs 3.2 ms / 14 KB at level 1).
-  write_image_atomic(path, labels16, {cv::IMWRITE_PNG_COMPRESSION, 1, cv::IMWRITE_PNG_STRATEGY, cv::IMWRITE_PNG_STRATEGY_RLE});
+  // Label maps are runs of equal values: zlib level 1 with its RLE strategy behind the SUB filter
+  // alone (OpenCV's default for PNG: no parameters). libpng's adaptive filter choice, which a
+  // compression level turns on, tries five filters per row for little: 480x360 CamVid labels
+  // 0.69 ms / 13.1 KB against 2.19 ms / 10.5 KB (level 1 + RLE, adaptive) and 3.2 ms / 14 KB
+  // (level 1). The label PNGs are written one after another after the global stage.
+  write_image_atomic(path, labels16);
 }
 
 cv::Mat read_label_png(const std::string& path) {
