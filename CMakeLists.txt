@@ -90,11 +90,10 @@ add_library(frontier_seg
   src/common/memory.cpp
   src/io/atomic_file.cpp
   src/io/frame_source.cpp
-  src/io/video_source.cpp
   src/io/npy.cpp
   src/io/label_io.cpp
   src/io/image_codec.cpp
-  src/io/opencv_module.cpp
+  src/io/modules.cpp
   src/io/indexed_png.cpp
   src/io/bag/bytes.cpp
   src/io/bag/ros_image.cpp
@@ -151,7 +150,7 @@ endif()
 # The public headers (include/frontier_seg) use no third-party types, so every dependency is
 # private; targets inside this tree that use the private src/ headers link OpenCV themselves.
 # OpenCV's core and imgproc only: imgcodecs, videoio and ximgproc are the module's (below).
-target_link_libraries(frontier_seg PRIVATE opencv_core opencv_imgproc PNG::PNG JPEG::JPEG ${CMAKE_DL_LIBS} PkgConfig::FS_BAGLIBS PkgConfig::FS_AVLIBS BZip2::BZip2 DNNL::dnnl OpenMP::OpenMP_CXX $<BUILD_INTERFACE:fs_blas> nlohmann_json::nlohmann_json)
+target_link_libraries(frontier_seg PRIVATE opencv_core opencv_imgproc PNG::PNG JPEG::JPEG ${CMAKE_DL_LIBS} PkgConfig::FS_BAGLIBS BZip2::BZip2 DNNL::dnnl OpenMP::OpenMP_CXX $<BUILD_INTERFACE:fs_blas> nlohmann_json::nlohmann_json)
 target_include_directories(frontier_seg SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 if(MPI_C_FOUND)
   target_link_libraries(frontier_seg PRIVATE MPI::MPI_C)
@@ -171,6 +170,24 @@ target_link_libraries(frontier_seg_opencv PRIVATE opencv_core opencv_imgcodecs o
 set_target_properties(frontier_seg_opencv PROPERTIES PREFIX "lib" LIBRARY_OUTPUT_DIRECTORY $<TARGET_FILE_DIR:frontier_seg>)
 add_dependencies(frontier_seg frontier_seg_opencv)
 
+# Video files through FFmpeg: a shared library of its own next to libfrontier_seg, which loads it
+# for the first video input (modules.hpp); tests and bench link it directly. A static build has
+# no module to load: the decoder goes into libfrontier_seg.
+if(BUILD_SHARED_LIBS)
+  add_library(frontier_seg_video SHARED src/io/video_source.cpp)
+  target_compile_options(frontier_seg_video PRIVATE ${FS_WARNINGS})
+  target_include_directories(frontier_seg_video PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+  target_include_directories(frontier_seg_video SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+  target_link_libraries(frontier_seg_video PRIVATE frontier_seg opencv_core opencv_imgproc PkgConfig::FS_AVLIBS)
+  set_target_properties(frontier_seg_video PROPERTIES LIBRARY_OUTPUT_DIRECTORY $<TARGET_FILE_DIR:frontier_seg>)
+  install(TARGETS frontier_seg_video LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
+else()
+  target_sources(frontier_seg PRIVATE src/io/video_source.cpp)
+  target_link_libraries(frontier_seg PRIVATE PkgConfig::FS_AVLIBS)
+  target_compile_definitions(frontier_seg PRIVATE FS_VIDEO_BUILTIN=1)
+  add_library(frontier_seg_video INTERFACE)
+endif()
+
 # The CLI's executable lives in libexec/; `frontier-seg` (bin/, and build/ in the tree) is a libc-only
 # launcher that starts it with glibc's malloc on transparent huge pages (tools/launcher.c: why).
 # The launcher is compiled twice, for the build tree's layout and for the installed one.
@@ -184,6 +201,7 @@ target_include_directories(frontier-seg-cli SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS
 add_executable(frontier-seg tools/launcher.c)
 target_compile_definitions(frontier-seg PRIVATE FS_CLI_RELPATH="libexec/frontier-seg")
 add_dependencies(frontier-seg frontier-seg-cli)
+add_dependencies(frontier-seg-cli frontier_seg_video)
 add_executable(frontier-seg-installed-launcher tools/launcher.c)
 target_compile_definitions(frontier-seg-installed-launcher PRIVATE FS_CLI_RELPATH="../${CMAKE_INSTALL_LIBEXECDIR}/frontier-seg")
 set_target_properties(frontier-seg-installed-launcher PROPERTIES OUTPUT_NAME frontier-seg RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/install-launcher)

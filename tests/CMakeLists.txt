@@ -26,7 +26,7 @@ target_compile_options(frontier_seg_tests PRIVATE ${FS_WARNINGS})
 target_compile_definitions(frontier_seg_tests PRIVATE
   FS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   FS_CLI="$<TARGET_FILE:frontier-seg>")
-target_link_libraries(frontier_seg_tests PRIVATE frontier_seg ${OpenCV_LIBS} PNG::PNG GTest::gtest nlohmann_json::nlohmann_json OpenMP::OpenMP_CXX)
+target_link_libraries(frontier_seg_tests PRIVATE frontier_seg frontier_seg_video ${OpenCV_LIBS} PNG::PNG GTest::gtest nlohmann_json::nlohmann_json OpenMP::OpenMP_CXX)
 gtest_discover_tests(frontier_seg_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 # OMP_DYNAMIC=true lets OpenMP hand out smaller teams than oneDNN planned its products for (on a
 # loaded machine it does: the k-means distances came out wrong); the library turns it off.

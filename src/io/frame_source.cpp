@@ -14,6 +14,7 @@
 #include "io/bag/bag_reader.hpp"
 #include "io/bag/bag_source.hpp"
 #include "io/image_codec.hpp"
+#include "io/modules.hpp"
 #include "io/opencv_module.hpp"
 #include "io/video_source.hpp"
 
@@ -277,7 +278,13 @@ std::unique_ptr<FrameSource> FrameSource::open(const std::string& input, int str
   if (is_image_path(input)) return std::make_unique<FileListSource>(std::vector<std::string>{input}, 1);
   if (::access(input.c_str(), R_OK) != 0) throw Error(ErrorKind::Input, input, "input is not readable");
   if (input.rfind("/dev/video", 0) == 0) return std::make_unique<CameraSource>(input, stride);
+#ifdef FS_VIDEO_BUILTIN
   return std::make_unique<VideoFileSource>(input, stride);
+#else
+  using Open = FrameSource* (*)(const std::string&, int);
+  const auto open = reinterpret_cast<Open>(module_symbol("libfrontier_seg_video.so", "frontier_seg_open_video", "decoding a video file"));
+  return std::unique_ptr<FrameSource>(open(input, stride));
+#endif
 }
 
 }  // namespace frontier_seg

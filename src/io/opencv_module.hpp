@@ -1,10 +1,9 @@
 #pragma once
 // OpenCV's imgcodecs, videoio and ximgproc behind a table of functions in a module of their own
-// (libfrontier_seg_opencv.so, opencv_module_impl.cpp), loaded the first time something needs
-// one of them: an image format other than plain PNG / JPEG (image_codec.hpp), an .mp4 overlay
-// video, a V4L2 camera, OpenCV's own SLICO. Debian's builds of the three pull in ~240 shared
-// libraries (GDAL, gdcm, GStreamer, ...): 0.19 s of dynamic loading at every start, which a run on
-// PNG / JPEG frames, a video file or a bag no longer pays.
+// (libfrontier_seg_opencv.so, opencv_module_impl.cpp; modules.hpp: why), loaded the first time
+// something needs one of them: an image format other than plain PNG / JPEG (image_codec.hpp), an
+// .mp4 overlay video, a V4L2 camera, OpenCV's own SLICO. Debian's builds of the three pull in
+// ~240 shared libraries (GDAL, gdcm, GStreamer, ...).
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -33,8 +32,7 @@ struct OpenCvModule {
 };
 constexpr int kOpenCvModuleAbi = 1;
 
-/// The module, loaded once (thread-safe) from the folder of libfrontier_seg, else the loader's
-/// search path; throws Error(Input) naming the module and `needed_for` when it cannot be loaded.
+/// The module (module_symbol()); throws Error(Input) naming it and `needed_for` when it cannot be loaded.
 const OpenCvModule& opencv_module(const std::string& needed_for);
 
 }  // namespace frontier_seg

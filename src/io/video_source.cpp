@@ -371,3 +371,8 @@ bool VideoFileSource::jump(std::size_t raw) {
 }
 
 }  // namespace frontier_seg
+
+// The entry frame_source.cpp looks up when libfrontier_seg_video is a module of its own (modules.hpp).
+extern "C" __attribute__((visibility("default"))) frontier_seg::FrameSource* frontier_seg_open_video(const std::string& path, int stride) {
+  return new frontier_seg::VideoFileSource(path, stride);
+}
