@@ -38,7 +38,8 @@ int main(int argc, char** argv) {
     char* value = malloc(len);
     if (value) {
       snprintf(value, len, "%s%s%s", user ? user : "", user ? ":" : "", kTunable);
-      setenv("GLIBC_TUNABLES", value, 1);
+      setenv("GLIBC_TUNABLES", value, 1);  // copies it
+      free(value);
     }
   }
   execv(path, argv);
