@@ -411,9 +411,12 @@ struct Segmenter::Impl {
       const std::size_t d = static_cast<std::size_t>(dim);
       std::vector<float> x(total * d);
       std::size_t o = 0;
-      for (const auto& w : windows) {
+      for (auto& w : windows) {
         std::copy(w.descriptors.begin(), w.descriptors.end(), x.begin() + static_cast<std::ptrdiff_t>(o * d));
         o += w.segments();
+        // Each window's store goes as soon as it is copied: the run's peak holds the descriptors
+        // once, not twice (nothing after the reduce reads them; the cache has them on disk).
+        std::vector<float>().swap(w.descriptors);
       }
       std::vector<std::uint32_t> wpx;
       if (p.weight_by_pixels)
@@ -447,7 +450,7 @@ struct Segmenter::Impl {
         fo += static_cast<std::size_t>(w.frames[f].n_segments);
       }
       o += w.segments();
-      std::vector<float>().swap(w.descriptors);  // the reduce is done: drop the descriptor store
+      std::vector<float>().swap(w.descriptors);  // the reduce is done (per-frame runs kept them until here)
     }
     if (comm->size() > 1) {
       std::vector<Int128> all(sizes.begin(), sizes.end());
