@@ -3,7 +3,7 @@
 # Usage: sudo bash scripts/setup.sh [--dev]   (--dev adds the PyTorch/sklearn references used by scripts/ and bench/)
 set -euo pipefail
 pkgs=(build-essential cmake pkg-config
-      libopencv-dev libopencv-contrib-dev libpng-dev
+      libopencv-dev libopencv-contrib-dev libpng-dev libjpeg-dev   # PNG / JPEG read and written directly (src/io/image_codec.hpp)
       libopenblas-dev libopenblas-openmp-dev
       libdnnl-dev ocl-icd-opencl-dev   # oneDNN; its CMake config looks for OpenCL (only Recommended, so named here)
       libfaiss-dev libeigen3-dev
