@@ -1,17 +1,19 @@
 #include "io/image_codec.hpp"
 
+#include <cctype>
 #include <csetjmp>
 #include <cstdio>
 #include <cstring>
-#include <fstream>
-#include <iterator>
 
 #include <jpeglib.h>
 #include <png.h>
 
 #include <opencv2/imgcodecs.hpp>  // the IMREAD_ / IMWRITE_ constants only: nothing of imgcodecs is linked
 
+#include "frontier_seg/error.hpp"
+#include "io/atomic_file.hpp"
 #include "io/opencv_module.hpp"
+#include "io/png_memory.hpp"
 
 namespace frontier_seg {
 
@@ -28,16 +30,6 @@ bool is_jpeg(const std::uint8_t* d, std::size_t n) { return n >= 3 && d[0] == 0x
 
 // ---- PNG -----------------------------------------------------------------------------------
 
-struct PngSource {
-  const std::uint8_t* data;
-  std::size_t size, pos;
-};
-void png_read_mem(png_structp png, png_bytep dst, png_size_t n) {
-  auto* s = static_cast<PngSource*>(png_get_io_ptr(png));
-  if (n > s->size - s->pos) png_error(png, "PNG input buffer is incomplete");
-  std::memcpy(dst, s->data + s->pos, n);
-  s->pos += n;
-}
 // The library never prints: errors end the decode without a message (the caller names the file),
 // warnings change no pixel.
 void png_fail(png_structp png, png_const_charp) { png_longjmp(png, 1); }
@@ -48,12 +40,12 @@ bool decode_png(const std::uint8_t* data, std::size_t size, ImageRead mode, cv::
   png_structp png = png_create_read_struct(PNG_LIBPNG_VER_STRING, nullptr, png_fail, png_quiet);
   if (!png) return false;
   png_infop info = png_create_info_struct(png), end = png_create_info_struct(png);
-  PngSource src{data, size, 0};
+  PngMemory src{data, size, 0};
   cv::Mat img;
   std::vector<png_bytep> rows;
   volatile bool ok = false;  // set after the last call that may longjmp
   if (info && end && setjmp(png_jmpbuf(png)) == 0) {
-    png_set_read_fn(png, &src, png_read_mem);
+    png_set_read_fn(png, &src, png_read_memory);
     png_read_info(png, info);
     png_uint_32 w = 0, h = 0;
     int depth = 0, ctype = 0;
@@ -331,12 +323,15 @@ cv::Mat decode_image(const std::uint8_t* data, std::size_t size, ImageRead mode)
 }
 
 cv::Mat read_image(const std::string& path, ImageRead mode) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return {};
-  const std::vector<std::uint8_t> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  if (in.bad()) return {};
+  std::string bytes;
+  try {
+    bytes = read_file(path);
+  } catch (const Error&) {
+    return {};  // as imread: the caller names the file and the problem
+  }
   cv::Mat img;
-  if (!bytes.empty() && codec_detail::decode_native(bytes.data(), bytes.size(), mode, img)) return img;
+  const auto* data = reinterpret_cast<const std::uint8_t*>(bytes.data());
+  if (!bytes.empty() && codec_detail::decode_native(data, bytes.size(), mode, img)) return img;
   // imread itself, not imdecode of the bytes: the two differ on a truncated JPEG (OpenCV's memory
   // source suspends where its file source ends the data as libjpeg's does, which ours follows).
   return opencv_module("reading an image that is not a plain PNG / JPEG").imread(path, opencv_flags(mode));

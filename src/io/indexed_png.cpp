@@ -7,6 +7,7 @@
 
 #include "frontier_seg/error.hpp"
 #include "io/atomic_file.hpp"
+#include "io/png_memory.hpp"
 
 namespace frontier_seg {
 
@@ -16,8 +17,7 @@ struct PngRead {
   png_structp png = nullptr;
   png_infop info = nullptr;
   std::string message;
-  const std::uint8_t* data = nullptr;
-  std::size_t size = 0, pos = 0;
+  PngMemory src;
   bool wrong_kind = false;  // a valid PNG of a kind we do not read (colour, 16-bit), not a damaged one
   ~PngRead() { png_destroy_read_struct(&png, info ? &info : nullptr, nullptr); }
 };
@@ -28,12 +28,6 @@ extern "C" void on_png_error(png_structp png, png_const_charp msg) {
   std::longjmp(png_jmpbuf(png), 1);
 }
 extern "C" void on_png_warning(png_structp, png_const_charp) {}
-extern "C" void on_png_read(png_structp png, png_bytep out, png_size_t n) {
-  auto* r = static_cast<PngRead*>(png_get_io_ptr(png));
-  if (n > r->size - r->pos) png_error(png, "file ends early (truncated)");
-  std::memcpy(out, r->data + r->pos, n);
-  r->pos += n;
-}
 
 }  // namespace
 
@@ -53,9 +47,9 @@ std::vector<std::uint8_t> parse_png_indices(const std::uint8_t* data, std::size_
   if (size < 8 || png_sig_cmp(data, 0, 8) != 0)
     throw Error(ErrorKind::Input, path, "not a PNG file (expected a palette-indexed or 8-bit grey PNG)");
   PngRead r;
-  r.data = data;
-  r.size = size;
-  r.pos = 8;
+  r.src.data = data;
+  r.src.size = size;
+  r.src.pos = 8;
   r.png = png_create_read_struct(PNG_LIBPNG_VER_STRING, &r, on_png_error, on_png_warning);
   if (!r.png) throw Error(ErrorKind::Input, path, "libpng could not start");
   r.info = png_create_info_struct(r.png);
@@ -64,7 +58,7 @@ std::vector<std::uint8_t> parse_png_indices(const std::uint8_t* data, std::size_
   std::vector<png_bytep> rows;
   // Nothing with a destructor is created between setjmp and a longjmp back to it.
   if (setjmp(png_jmpbuf(r.png))) throw Error(ErrorKind::Input, path, r.wrong_kind ? r.message : "damaged PNG: " + r.message);
-  png_set_read_fn(r.png, &r, on_png_read);
+  png_set_read_fn(r.png, &r.src, png_read_memory);
   png_set_sig_bytes(r.png, 8);
   // Bounded by what a label image can be: a damaged header must not ask for gigabytes.
   png_set_user_limits(r.png, 1u << 16, 1u << 16);
