@@ -23,13 +23,7 @@ namespace {
 
 // The fixtures, written once per test binary by the independent writers.
 const std::string& fixtures() {
-  static fst::TempDir dir;
-  static const std::string path = [] {
-    const std::string out = dir / "fx";
-    const std::string cmd = "bash " FS_SOURCE_DIR "/tests/fixtures/bags/make_all.sh '" + out + "' 4 64 48 >/dev/null";
-    if (std::system(cmd.c_str()) != 0) ADD_FAILURE() << "writing the bag fixtures failed: " << cmd;
-    return out;
-  }();
+  static const std::string path = fst::write_fixtures("bash " FS_SOURCE_DIR "/tests/fixtures/bags/make_all.sh {OUT} 4 64 48 >/dev/null", "bag");
   return path;
 }
 

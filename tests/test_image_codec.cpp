@@ -5,7 +5,6 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
-#include <cstdlib>
 #include <fstream>
 #include <iterator>
 
@@ -20,13 +19,8 @@ namespace fs = std::filesystem;
 namespace {
 
 const std::string& fixtures() {
-  static fst::TempDir dir;
-  static const std::string path = [] {
-    const std::string out = dir / "img";
-    const std::string cmd = "/usr/bin/python3 " FS_SOURCE_DIR "/tests/fixtures/images/make_images.py '" + out + "'";
-    if (std::system(cmd.c_str()) != 0) ADD_FAILURE() << "writing the image fixtures failed (scripts/setup.sh installs python3-pil): " << cmd;
-    return out;
-  }();
+  static const std::string path =
+      fst::write_fixtures("/usr/bin/python3 " FS_SOURCE_DIR "/tests/fixtures/images/make_images.py {OUT}", "image (python3-pil)");
   return path;
 }
 

@@ -1,6 +1,8 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <deque>
+
 #include <opencv2/imgcodecs.hpp>
 
 #include "demo/synthetic.hpp"
@@ -21,6 +23,15 @@ TempDir::TempDir() {
 TempDir::~TempDir() {
   std::error_code ec;
   fs::remove_all(path_, ec);
+}
+
+std::string write_fixtures(const std::string& command, const std::string& what) {
+  static std::deque<TempDir> dirs;  // each call's folder lives until the binary exits
+  const std::string out = dirs.emplace_back() / "fx";
+  std::string cmd = command;
+  for (std::size_t at; (at = cmd.find("{OUT}")) != std::string::npos;) cmd.replace(at, 5, "'" + out + "'");
+  if (std::system(cmd.c_str()) != 0) ADD_FAILURE() << "writing the " << what << " fixtures failed: " << cmd;
+  return out;
 }
 
 std::string shared_dir() {

@@ -24,6 +24,10 @@ class TempDir {
   std::string path_;
 };
 
+/// A fresh folder (alive for the whole test binary) filled by `command`, a shell command in which
+/// "{OUT}" stands for the folder; a failing command is a test failure naming `what`.
+std::string write_fixtures(const std::string& command, const std::string& what);
+
 /// ../shared next to the repository (or $FRONTIER_SEG_SHARED); "" when absent.
 std::string shared_dir();
 
