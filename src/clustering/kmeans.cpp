@@ -51,15 +51,30 @@ using km::uniform01;
 // at the window's shape (29 blocks of 1024 x 448 by 100 centres: 9.5 vs 17.2 ms).
 class BlockProducts {
  public:
-  // For n points in blocks of kBlock: one primitive for the full blocks, one for the last.
+  // For n points in blocks of kBlock: one primitive for the full blocks, one for the last, whose
+  // rows are rounded up to a multiple of kTailStep (zero rows added). oneDNN keeps every
+  // primitive it creates in its cache (LRU of 1024), and a stream's windows each had a last block
+  // of their own size: 1000 frames at --window 10 kept ~8 MB of such kernels. Rounded, the
+  // shapes are few (kBlock / kTailStep per d and K); the products of the real rows are unchanged.
   BlockProducts(std::size_t n, std::size_t d, std::size_t m, const float* c) : d_(d), m_(m), c_(c) {
     if (n >= kBlock) full_ = make(kBlock);
-    if (n % kBlock) tail_ = make(n % kBlock);
+    if (n % kBlock) {
+      tail_rows_ = std::min(kBlock, (n % kBlock + kTailStep - 1) / kTailStep * kTailStep);
+      tail_ = tail_rows_ == kBlock && n >= kBlock ? full_ : make(tail_rows_);
+    }
   }
+  /// Rows of the dist buffer run() writes: up to kBlock, or the rounded last block.
+  std::size_t max_rows(std::size_t n) const { return n >= kBlock ? kBlock : tail_rows_; }
   // dist (rows x m) = -2 x c^T. Each thread passes its own scratchpad (concurrent executions of
   // one primitive must not share oneDNN's).
-  void run(std::size_t rows, const float* x, float* dist, std::vector<std::uint8_t>& scratch) const {
+  // `pad`: the caller's buffer for the rounded last block's rows.
+  void run(std::size_t rows, const float* x, float* dist, std::vector<std::uint8_t>& scratch, std::vector<float>& pad) const {
     const Prim& p = rows == kBlock ? full_ : tail_;
+    if (rows != kBlock && rows != tail_rows_) {
+      pad.assign(tail_rows_ * d_, 0.0f);
+      std::copy(x, x + rows * d_, pad.begin());
+      x = pad.data();
+    }
     using dnnl::memory;
     if (scratch.size() < p.scratch.get_size()) scratch.resize(p.scratch.get_size());
     memory src(p.src, dnn::engine(), const_cast<float*>(x)), wei(p.wei, dnn::engine(), const_cast<float*>(c_));
@@ -85,8 +100,10 @@ class BlockProducts {
     dnnl::matmul::primitive_desc pd(dnnl::matmul::desc(src, wei, dst), attr, dnn::engine());
     return {dnnl::matmul(pd), src, wei, dst, pd.scratchpad_desc()};
   }
+  static constexpr std::size_t kTailStep = 64;
   std::size_t d_, m_;
   const float* c_;
+  std::size_t tail_rows_ = 0;
   Prim full_, tail_;
 };
 
@@ -251,12 +268,12 @@ double assign(std::size_t n, std::size_t d, const float* x, const float* xn, con
   const BlockProducts products(n, d, ku, c);
 #pragma omp parallel
   {
-    std::vector<float> dist(std::min(kBlock, n) * ku);
+    std::vector<float> dist(products.max_rows(n) * ku), pad;
     std::vector<std::uint8_t> scratch;
 #pragma omp for schedule(dynamic, 1)
     for (long long bi = 0; bi < blocks; ++bi) {
       const std::size_t b = static_cast<std::size_t>(bi) * kBlock, rows = std::min(kBlock, n - b);
-      products.run(rows, x + b * d, dist.data(), scratch);
+      products.run(rows, x + b * d, dist.data(), scratch, pad);
       add_norms(rows, ku, xn + b, cn.data(), dist.data());
       double in = 0;
       for (std::size_t i = 0; i < rows; ++i) {
