@@ -19,6 +19,7 @@ add_executable(frontier_seg_tests
   test_superpixels.cpp
   test_bags.cpp
   test_image_codec.cpp
+  test_run_json.cpp
 )
 target_include_directories(frontier_seg_tests PRIVATE ${PROJECT_SOURCE_DIR}/src ${CMAKE_CURRENT_SOURCE_DIR})
 target_include_directories(frontier_seg_tests SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})

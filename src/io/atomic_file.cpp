@@ -22,34 +22,58 @@ static std::string temp_name(const std::string& path) {
   return path + ".tmp." + std::to_string(::getpid()) + "." + std::to_string(counter++);
 }
 
-void write_file_atomic(const std::string& path, const void* bytes, std::size_t size) {
-  const std::string tmp = temp_name(path);
-  int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) throw Error(ErrorKind::Output, path, std::string("cannot create: ") + std::strerror(errno));
+AtomicFileWriter::AtomicFileWriter(const std::string& path) : path_(path), tmp_(temp_name(path)) {
+  fd_ = ::open(tmp_.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd_ < 0) throw Error(ErrorKind::Output, path_, std::string("cannot create: ") + std::strerror(errno));
+}
+
+AtomicFileWriter::~AtomicFileWriter() {
+  if (fd_ >= 0) {
+    ::close(fd_);
+    ::unlink(tmp_.c_str());
+  }
+}
+
+void AtomicFileWriter::fail(const std::string& what) {
+  const int e = errno;
+  if (fd_ >= 0) ::close(fd_);
+  fd_ = -1;
+  ::unlink(tmp_.c_str());
+  throw Error(ErrorKind::Output, path_, what + ": " + std::strerror(e));
+}
+
+void AtomicFileWriter::write(const void* bytes, std::size_t size) {
+  if (fd_ < 0) throw Error(ErrorKind::Output, path_, "written after it was committed or failed");
   const char* p = static_cast<const char*>(bytes);
-  std::size_t left = size;
-  while (left > 0) {
-    ssize_t n = ::write(fd, p, left);
+  while (size > 0) {
+    const ssize_t n = ::write(fd_, p, size);
     if (n < 0) {
       if (errno == EINTR) continue;
-      int e = errno;
-      ::close(fd);
-      ::unlink(tmp.c_str());
-      throw Error(ErrorKind::Output, path, std::string("write failed: ") + std::strerror(e));
+      fail("write failed");
     }
     p += n;
-    left -= static_cast<std::size_t>(n);
+    size -= static_cast<std::size_t>(n);
   }
-  if (::close(fd) != 0) {
-    int e = errno;
-    ::unlink(tmp.c_str());
-    throw Error(ErrorKind::Output, path, std::string("write failed: ") + std::strerror(e));
+}
+
+void AtomicFileWriter::commit() {
+  if (fd_ < 0) throw Error(ErrorKind::Output, path_, "committed twice or after a failure");
+  if (::close(fd_) != 0) {
+    fd_ = -1;
+    fail("write failed");
   }
-  if (::rename(tmp.c_str(), path.c_str()) != 0) {
-    int e = errno;
-    ::unlink(tmp.c_str());
-    throw Error(ErrorKind::Output, path, std::string("cannot rename into place: ") + std::strerror(e));
+  fd_ = -1;
+  if (::rename(tmp_.c_str(), path_.c_str()) != 0) {
+    const int e = errno;
+    ::unlink(tmp_.c_str());
+    throw Error(ErrorKind::Output, path_, std::string("cannot rename into place: ") + std::strerror(e));
   }
+}
+
+void write_file_atomic(const std::string& path, const void* bytes, std::size_t size) {
+  AtomicFileWriter w(path);
+  w.write(bytes, size);
+  w.commit();
 }
 
 void write_text_atomic(const std::string& path, const std::string& text) {

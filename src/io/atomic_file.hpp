@@ -9,6 +9,25 @@
 
 namespace frontier_seg {
 
+/// A file written piece by piece under a temporary name and renamed into place by commit():
+/// readers see the old file or the whole new one; destroyed before commit(), it leaves nothing.
+/// Every failure throws Error(Output) naming `path`.
+class AtomicFileWriter {
+ public:
+  explicit AtomicFileWriter(const std::string& path);
+  ~AtomicFileWriter();
+  AtomicFileWriter(const AtomicFileWriter&) = delete;
+  AtomicFileWriter& operator=(const AtomicFileWriter&) = delete;
+  void write(const void* bytes, std::size_t size);
+  void write(const std::string& text) { write(text.data(), text.size()); }
+  void commit();
+
+ private:
+  [[noreturn]] void fail(const std::string& what);
+  std::string path_, tmp_;
+  int fd_ = -1;
+};
+
 /// Writes `bytes` to `path` atomically; throws Error(Output) naming the path on failure.
 void write_file_atomic(const std::string& path, const void* bytes, std::size_t size);
 void write_text_atomic(const std::string& path, const std::string& text);

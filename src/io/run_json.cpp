@@ -1,6 +1,7 @@
 #include "io/run_json.hpp"
 
 #include <filesystem>
+#include <fstream>
 
 #include "frontier_seg/error.hpp"
 #include "io/atomic_file.hpp"
@@ -55,6 +56,40 @@ std::vector<RunFrame> parse_run_frames(const std::string& text, const std::strin
   }
   if (out.empty()) throw Error(ErrorKind::Input, path, "frame list is empty");
   return out;
+}
+
+void write_run_json_streaming(const std::string& path, nlohmann::json run, const std::string& frames_jsonl) {
+  // The frames go where a placeholder string stands in run.dump(2): "frames" is one member of the
+  // top-level object, so its elements sit at indent 4 and their members at 6.
+  const std::string mark = "@frontier-seg frames@";
+  run["frames"] = mark;
+  const std::string text = run.dump(2) + "\n";
+  const std::string quoted = "\"" + mark + "\"";
+  const std::size_t at = text.find(quoted);
+  if (at == std::string::npos) throw Error(ErrorKind::Output, path, "internal: no frames member to fill");
+  std::ifstream in(frames_jsonl);
+  if (!in) throw Error(ErrorKind::Input, frames_jsonl, "cannot open the frames spilled during the run");
+  AtomicFileWriter out(path);
+  out.write(text.data(), at);
+  std::string line, body;
+  std::size_t count = 0, line_no = 0;
+  while (std::getline(in, line)) {
+    ++line_no;
+    if (line.empty()) continue;
+    const nlohmann::json f = nlohmann::json::parse(line, nullptr, false);
+    if (f.is_discarded()) throw Error(ErrorKind::Input, frames_jsonl, "line " + std::to_string(line_no) + " is not JSON");
+    body = (count++ ? ",\n    " : "[\n    ");
+    const std::string e = f.dump(2);
+    for (char c : e) {
+      body += c;
+      if (c == '\n') body += "    ";
+    }
+    out.write(body);
+  }
+  if (in.bad()) throw Error(ErrorKind::Input, frames_jsonl, "read failed");
+  out.write(count ? std::string("\n  ]") : std::string("[]"));
+  out.write(text.data() + at + quoted.size(), text.size() - at - quoted.size());
+  out.commit();
 }
 
 std::vector<RunFrame> read_run_frames(const std::string& outdir) {

@@ -17,6 +17,11 @@ struct RunFrame {
   std::string labels;  ///< absolute path of the label PNG
 };
 
+/// Writes `run` to `path` atomically as run.dump(2) would with run["frames"] the array of the JSON
+/// values in `frames_jsonl` (one per line), reading them one at a time: a stream's run.json never
+/// holds its frames in memory. Throws Error(Input) for a bad line, Error(Output) on write failure.
+void write_run_json_streaming(const std::string& path, nlohmann::json run, const std::string& frames_jsonl);
+
 /// Reads OUTDIR/run.json's frame list; throws Error(Input) naming the file when it is missing or
 /// malformed.
 std::vector<RunFrame> read_run_frames(const std::string& outdir);

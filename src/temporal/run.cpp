@@ -5,6 +5,7 @@
 #include <chrono>
 #include <climits>
 #include <cstdlib>
+#include <fstream>
 #include <thread>
 #include <cstdint>
 #include <cstdio>
@@ -466,18 +467,35 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   OutputWriter out(rank_job, src->fps());
   nlohmann::json frames = nlohmann::json::array();
   std::unique_ptr<OnlineSegmenter> online;
-  std::map<std::size_t, std::pair<cv::Mat, Clock::time_point>> pending;  // online: frames awaiting their labels
+  // Online, a stream may run for hours: a frame's reference waits in `pending` only until its
+  // labels are written, and its run.json entry goes to a spill file that run.json is assembled
+  // from at the end, so nothing is kept per frame (1000 frames at --window 10 grew peak RSS by
+  // ~1 KB per frame before).
+  struct Pending {
+    FrameRef ref;
+    cv::Mat image;  // for overlays, the video and the bag
+    Clock::time_point taken;
+  };
+  std::map<std::size_t, Pending> pending;
+  std::size_t streamed = 0;  // frames taken online (`refs` holds the offline ones)
+  std::string stream_topic;  // the first online frame's topic
+  const std::string spill_path = (fs::path(cache_dir) / "online_frames.jsonl").string();
+  std::ofstream spill;
   if (job.online) {
     online = std::make_unique<OnlineSegmenter>(job.params, *backbone, job.online_params, cb);
+    ensure_writable_dir(cache_dir);
+    spill.open(spill_path, std::ios::trunc);
+    if (!spill) throw Error(ErrorKind::Output, spill_path, "cannot create");
   }
   auto emit = [&](std::vector<EmittedFrame> done) {
     for (EmittedFrame& e : done) {
       auto it = pending.find(e.index);
-      const cv::Mat* img = it != pending.end() && !it->second.first.empty() ? &it->second.first : nullptr;
-      frames.push_back(out.write(refs[e.index - first], e.labels, img));
-      if (job.on_frame_written && it != pending.end())
-        job.on_frame_written(e.index, std::chrono::duration<double>(Clock::now() - it->second.second).count());
-      if (it != pending.end()) pending.erase(it);
+      if (it == pending.end()) throw Error(ErrorKind::Output, job.outdir, "internal: frame " + std::to_string(e.index) + " emitted twice");
+      const cv::Mat* img = it->second.image.empty() ? nullptr : &it->second.image;
+      spill << out.write(it->second.ref, e.labels, img).dump() << '\n';
+      if (!spill) throw Error(ErrorKind::Output, spill_path, "write failed");
+      if (job.on_frame_written) job.on_frame_written(e.index, std::chrono::duration<double>(Clock::now() - it->second.taken).count());
+      pending.erase(it);
     }
   };
   try {
@@ -489,13 +507,14 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
       if (!prefetch.next(bgr, ref, sum.skipped, cb)) return false;
       if (sum.skipped.size() != nskipped && !job.online) write_text_atomic(skipped_path, nlohmann::json(sum.skipped).dump() + "\n");
       decode_s += std::chrono::duration<double>(Clock::now() - t0).count();
-      ref.index = first + refs.size();
+      ref.index = first + refs.size() + streamed;
       if (!steal.claim(ref.index)) return false;  // a neighbour took the rest of the run
-      refs.push_back(ref);
       if (online) {
-        pending[ref.index] = {out.needs_images() ? bgr.clone() : cv::Mat(), t0};
+        if (streamed++ == 0) stream_topic = ref.topic;
+        pending[ref.index] = {ref, out.needs_images() ? bgr.clone() : cv::Mat(), t0};
         emit(online->push(view_of(bgr, PixelFormat::BGR8)));
       } else {
+        refs.push_back(ref);
         const double clustering_s = seg.times().local_clustering;
         if (steal.on() && ref.index + 1 == own_end && own_end == run_end) {
           // The frame that closes this rank's last window: take frames from a slower neighbour
@@ -512,7 +531,7 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
           steal.publish(ref.index + 1, kmeans_left(ref.index + 1));
         }
       }
-      if (cb.progress) cb.progress("frames", refs.size(), hint);
+      if (cb.progress) cb.progress("frames", refs.size() + streamed, hint);
       return true;
     };
     {
@@ -545,7 +564,7 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
         }
       }
     }
-    if (refs.empty() && ranks == 1) throw Error(ErrorKind::Input, job.input, "no frame could be decoded");
+    if (refs.empty() && streamed == 0 && ranks == 1) throw Error(ErrorKind::Input, job.input, "no frame could be decoded");
     if (online) emit(online->flush());
     else seg.finish();
   } catch (const Error& e) {
@@ -593,7 +612,8 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   run["version"] = FS_VERSION;
   run["command_line"] = job.command_line;
   run["input"] = job.input;
-  if (!job.topic.empty() || bag::is_bag_path(job.input)) run["topic"] = refs.empty() ? job.topic : refs[0].topic;
+  if (!job.topic.empty() || bag::is_bag_path(job.input))
+    run["topic"] = online ? (streamed ? stream_topic : job.topic) : refs.empty() ? job.topic : refs[0].topic;
   run["stride"] = job.stride;
   run["mode"] = job.params.per_frame ? "per-frame" : (job.online ? "online" : "temporal");
   run["params"] = params_to_json(job.params);
@@ -617,7 +637,7 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   }
   if (!job.video.empty()) run["video"] = rank_job.video;
   if (!job.output_bag.empty()) run["output_bag"] = rank_job.output_bag;
-  std::size_t n_frames = refs.size();
+  std::size_t n_frames = refs.size() + streamed;
   if (ranks > 1) {
     // Rank 0 writes run.json with every rank's frames (in rank order = frame order), skipped
     // inputs, timings and peak memory.
@@ -654,8 +674,15 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
     }
   }
   run["skipped"] = sum.skipped;
-  run["frames"] = frames;
-  if (rank == 0) write_text_atomic((fs::path(job.outdir) / "run.json").string(), run.dump(2) + "\n");
+  const std::string run_path = (fs::path(job.outdir) / "run.json").string();
+  if (online) {
+    spill.close();
+    if (!spill) throw Error(ErrorKind::Output, spill_path, "write failed");
+    write_run_json_streaming(run_path, run, spill_path);
+  } else {
+    run["frames"] = frames;
+    if (rank == 0) write_text_atomic(run_path, run.dump(2) + "\n");
+  }
   comm.barrier();  // every rank is done with the cache
   if (!job.keep_cache && rank == 0) fs::remove_all(cache_dir, ec);
   run["resumed_windows"] = sum.resumed_windows;
