@@ -1,5 +1,5 @@
 // fs_bench: one table of speed ratios measured in one run on this machine.
-//   fs_bench [--quick] [--threads N] [--json OUT] [--frontier-seg PATH] [--mnv2 WEIGHTS] | --only-bags | --only-videos | --only-mpi [FRONTIER_SEG] | --only-cli FRONTIER_SEG
+//   fs_bench [--quick] [--threads N] [--json OUT] [--frontier-seg PATH] [--mnv2 WEIGHTS] | --only-bags | --only-videos | --only-mpi [FRONTIER_SEG] | --only-cli FRONTIER_SEG | --only-rss FRONTIER_SEG
 // Rows: sgemm rate, DINOv2 ViT-S/B/L forwards (random weights, fp32 and bf16) vs oneDNN's matmul
 // rate at their layer shapes, MobileNetV2 (fp32, bf16),
 // SLICO, k-means vs FAISS (and scikit-learn via bench/sklearn_kmeans.py when run by bench/run.sh),
@@ -469,6 +469,36 @@ double peak_rss_mib_of(const std::vector<std::string>& argv, const std::string& 
   return rj.is_object() && rj.contains("peak_rss_mib") ? rj["peak_rss_mib"].get<double>() : -1;
 }
 
+// Peak RSS of a long vs a short run (separate processes), offline and online.
+void bench_rss(const fs::path& tmp, const std::string& cli, int nt, bool quick) {
+  if (cli.empty()) return;
+  const int longn = quick ? 300 : 1000;
+  DemoVideo v = render_demo_video((tmp / "rss").string(), longn, 320, 240, 5);
+  std::ofstream l100(tmp / "rss100.txt"), llong(tmp / "rsslong.txt");
+  for (int i = 0; i < longn; ++i) {
+    char n[32];
+    std::snprintf(n, sizeof n, "/%04d.png", i);
+    if (i < 100) l100 << v.frames_dir << n << "\n";
+    llong << v.frames_dir << n << "\n";
+  }
+  l100.close();
+  llong.close();
+  for (bool on : {false, true}) {
+    auto args = [&](const std::string& list, const std::string& out) {
+      std::vector<std::string> argv_{cli, "segment", list, "-o", out, "--size", "256", "--region-size", "15", "-q",
+                                 "--threads", std::to_string(nt)};
+      if (on) argv_.insert(argv_.end(), {"--online", "--window", "10"});
+      return argv_;
+    };
+    const double a = peak_rss_mib_of(args((tmp / "rss100.txt").string(), (tmp / "rss100").string()), (tmp / "rss100").string());
+    const double b = peak_rss_mib_of(args((tmp / "rsslong.txt").string(), (tmp / "rsslong").string()), (tmp / "rsslong").string());
+    row(std::string("peak RSS, segment") + (on ? " --online" : "") + " 100 vs " + std::to_string(longn) + " frames (color, 256^2)",
+        fmt("%.0f MiB", a) + fmt(" vs %.0f MiB", b), fmt("%.2fx (target <= 1.2x)", b / a));
+    g_out[on ? "rss_mib_online" : "rss_mib"] = {{"100", a}, {std::to_string(longn), b}};
+  }
+}
+
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -508,6 +538,12 @@ int main(int argc, char** argv) {
     const fs::path tmp = fs::temp_directory_path() / "fs_bench";
     fs::create_directories(tmp);
     bench_cli(tmp, argc > 2 ? argv[2] : "", std::string(FS_SOURCE_DIR_BENCH) + "/../shared/weights/mobilenet_v2_imagenet.safetensors", set_threads(0), false);
+    return 0;
+  }
+  if (argc >= 2 && std::string(argv[1]) == "--only-rss") {
+    const fs::path tmp = fs::temp_directory_path() / "fs_bench";
+    fs::create_directories(tmp);
+    bench_rss(tmp, argc > 2 ? argv[2] : "", set_threads(0), false);
     return 0;
   }
   if (argc == 2 && (std::string(argv[1]) == "--only-bags" || std::string(argv[1]) == "--only-videos")) {
@@ -705,33 +741,7 @@ int main(int argc, char** argv) {
 
   bench_cli(tmp, cli, mnv2, nt, quick);
 
-  // Peak RSS of a long vs a short run (separate processes).
-  if (!cli.empty()) {
-    const int longn = quick ? 300 : 1000;
-    DemoVideo v = render_demo_video((tmp / "rss").string(), longn, 320, 240, 5);
-    std::ofstream l100(tmp / "rss100.txt"), llong(tmp / "rsslong.txt");
-    for (int i = 0; i < longn; ++i) {
-      char n[32];
-      std::snprintf(n, sizeof n, "/%04d.png", i);
-      if (i < 100) l100 << v.frames_dir << n << "\n";
-      llong << v.frames_dir << n << "\n";
-    }
-    l100.close();
-    llong.close();
-    for (bool on : {false, true}) {
-      auto args = [&](const std::string& list, const std::string& out) {
-        std::vector<std::string> argv_{cli, "segment", list, "-o", out, "--size", "256", "--region-size", "15", "-q",
-                                   "--threads", std::to_string(nt)};
-        if (on) argv_.insert(argv_.end(), {"--online", "--window", "10"});
-        return argv_;
-      };
-      const double a = peak_rss_mib_of(args((tmp / "rss100.txt").string(), (tmp / "rss100").string()), (tmp / "rss100").string());
-      const double b = peak_rss_mib_of(args((tmp / "rsslong.txt").string(), (tmp / "rsslong").string()), (tmp / "rsslong").string());
-      row(std::string("peak RSS, segment") + (on ? " --online" : "") + " 100 vs " + std::to_string(longn) + " frames (color, 256^2)",
-          fmt("%.0f MiB", a) + fmt(" vs %.0f MiB", b), fmt("%.2fx (target <= 1.2x)", b / a));
-      g_out[on ? "rss_mib_online" : "rss_mib"] = {{"100", a}, {std::to_string(longn), b}};
-    }
-  }
+  bench_rss(tmp, cli, nt, quick);
   bench_bags(tmp, argv[0]);
   bench_videos(tmp);
   bench_mpi(tmp, cli, mnv2, argv[0], quick);

@@ -366,7 +366,13 @@ int run_main(int argc, char** argv) {
       };
       Cli quiet_cli;
       quiet_cli.quiet = true;
-      SegmentSummary s = run_segment(st, quiet_cli.callbacks());
+      SegmentSummary s;
+      try {
+        s = run_segment(st, quiet_cli.callbacks());
+      } catch (const Error&) {
+        if (written) std::fprintf(stderr, "\n");  // end the live line before the message
+        throw;
+      }
       std::fprintf(stderr, "\nfrontier-seg: %zu frames, %d clusters, %.1f s, last latency %.2f s -> %s\n", s.frames, s.clusters,
                    s.seconds, last_latency, st.outdir.c_str());
       return 0;

@@ -478,6 +478,7 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   };
   std::map<std::size_t, Pending> pending;
   std::size_t streamed = 0;  // frames taken online (`refs` holds the offline ones)
+  bool stream_interrupted = false;
   std::string stream_topic;  // the first online frame's topic
   const std::string spill_path = (fs::path(cache_dir) / "online_frames.jsonl").string();
   std::ofstream spill;
@@ -568,11 +569,17 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
     if (online) emit(online->flush());
     else seg.finish();
   } catch (const Error& e) {
-    if (e.kind() != ErrorKind::Interrupted || job.online) throw;
-    std::size_t done = 0;
-    for (fs::directory_iterator it(fs::path(cache_dir) / "windows", ec), end; !ec && it != end; it.increment(ec)) ++done;
-    throw Error(ErrorKind::Interrupted, job.outdir,
-                "interrupted with " + std::to_string(done) + " finished windows cached; rerun the same command with --resume to continue");
+    if (e.kind() != ErrorKind::Interrupted) throw;
+    if (!job.online) {
+      std::size_t done = 0;
+      for (fs::directory_iterator it(fs::path(cache_dir) / "windows", ec), end; !ec && it != end; it.increment(ec)) ++done;
+      throw Error(ErrorKind::Interrupted, job.outdir,
+                  "interrupted with " + std::to_string(done) + " finished windows cached; rerun the same command with --resume to continue");
+    }
+    // A stream is stopped by a signal (Ctrl-C on `stream`): what it wrote is final, so its
+    // run.json, video and bag are finished below for those frames; the frames still waiting in
+    // the bank's delay have no labels and are left out.
+    stream_interrupted = true;
   }
 
   if (!online) {
@@ -675,6 +682,10 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   }
   run["skipped"] = sum.skipped;
   const std::string run_path = (fs::path(job.outdir) / "run.json").string();
+  if (stream_interrupted) {
+    run["interrupted"] = true;
+    run["frames_without_labels"] = pending.size();
+  }
   if (online) {
     spill.close();
     if (!spill) throw Error(ErrorKind::Output, spill_path, "write failed");
@@ -685,6 +696,10 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   }
   comm.barrier();  // every rank is done with the cache
   if (!job.keep_cache && rank == 0) fs::remove_all(cache_dir, ec);
+  if (stream_interrupted)
+    throw Error(ErrorKind::Interrupted, job.outdir,
+                "interrupted after " + std::to_string(streamed) + " frames: run.json lists the " + std::to_string(streamed - pending.size()) +
+                    " whose labels were written (the last " + std::to_string(pending.size()) + " were still waiting for theirs)");
   run["resumed_windows"] = sum.resumed_windows;
   sum.frames = n_frames;
   sum.clusters = online ? online->clusters() : seg.clusters();
