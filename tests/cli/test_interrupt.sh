@@ -6,8 +6,12 @@ frames="$TMP/d/demo-input/frames"
 
 # `stream` stopped by SIGINT (how a live run ends): exit 130, and what it wrote is a finished
 # output — run.json listing exactly the frames whose labels exist, readable by eval's reader.
-"$FS" demo -o "$TMP/long" --frames 400 --quiet --size 128 --region-size 16 >/dev/null || fail "demo for the stream"
-"$FS" stream "$TMP/long/demo-input/frames" -o "$TMP/live" --size 128 --region-size 16 --window 4 --k-local 10 --k-global 6 \
+mkdir -p "$TMP/long"  # the 24 demo frames 17 times over: a stream long enough to be stopped
+i=0
+for _ in $(seq 1 17); do
+  for f in "$frames"/*; do ln "$f" "$TMP/long/$(printf '%04d' $i).${f##*.}"; i=$((i + 1)); done
+done
+"$FS" stream "$TMP/long" -o "$TMP/live" --size 128 --region-size 16 --window 4 --k-local 10 --k-global 6 \
   --threads 2 2> "$TMP/serr" > /dev/null &
 spid=$!
 for _ in $(seq 1 600); do [[ $(ls "$TMP/live/labels" 2>/dev/null | wc -l) -ge 12 ]] && break; sleep 0.02; done
