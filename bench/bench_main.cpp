@@ -498,7 +498,6 @@ void bench_rss(const fs::path& tmp, const std::string& cli, int nt, bool quick) 
   }
 }
 
-
 }  // namespace
 
 int main(int argc, char** argv) {

@@ -62,9 +62,10 @@ class BlockProducts {
       tail_rows_ = std::min(kBlock, (n % kBlock + kTailStep - 1) / kTailStep * kTailStep);
       tail_ = tail_rows_ == kBlock && n >= kBlock ? full_ : make(tail_rows_);
     }
+    max_rows_ = n >= kBlock ? kBlock : tail_rows_;
   }
-  /// Rows of the dist buffer run() writes: up to kBlock, or the rounded last block.
-  std::size_t max_rows(std::size_t n) const { return n >= kBlock ? kBlock : tail_rows_; }
+  /// Rows of the dist buffer run() writes: kBlock, or the rounded last block when n < kBlock.
+  std::size_t max_rows() const { return max_rows_; }
   // dist (rows x m) = -2 x c^T. Each thread passes its own scratchpad (concurrent executions of
   // one primitive must not share oneDNN's).
   // `pad`: the caller's buffer for the rounded last block's rows.
@@ -103,7 +104,7 @@ class BlockProducts {
   static constexpr std::size_t kTailStep = 64;
   std::size_t d_, m_;
   const float* c_;
-  std::size_t tail_rows_ = 0;
+  std::size_t tail_rows_ = 0, max_rows_ = 0;
   Prim full_, tail_;
 };
 
@@ -268,7 +269,7 @@ double assign(std::size_t n, std::size_t d, const float* x, const float* xn, con
   const BlockProducts products(n, d, ku, c);
 #pragma omp parallel
   {
-    std::vector<float> dist(products.max_rows(n) * ku), pad;
+    std::vector<float> dist(products.max_rows() * ku), pad;
     std::vector<std::uint8_t> scratch;
 #pragma omp for schedule(dynamic, 1)
     for (long long bi = 0; bi < blocks; ++bi) {
