@@ -5,10 +5,12 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <numeric>
 #include <random>
 
 #include "clustering/assignment.hpp"
+#include "clustering/kmeans_parts.hpp"
 #include "frontier_seg/error.hpp"
 #include "frontier_seg/kmeans.hpp"
 #include "temporal/global_kmeans.hpp"
@@ -290,4 +292,23 @@ TEST(MinCostAssignment, MatchesBruteForceOnRandomMatrices) {
       } while (std::next_permutation(perm.begin(), perm.end()));
       EXPECT_NEAR(got, best, 1e-9) << "n " << n << " trial " << trial;
     }
+}
+
+TEST(KMeansSeeding, BlockedDotKernelGivesTheReferenceBits) {
+  // The k-means++ distance passes run a register-blocked AVX-512 kernel; the seeding (and so
+  // every label) stays what the reference kernel gives only if each product is the same float.
+  if (!km::small_dots_blocked()) GTEST_SKIP() << "skipped: this CPU has no AVX-512, small_dots runs the reference kernel";
+  for (std::size_t d : {448u, 768u, 384u, 1024u, 16u, 32u, 14u, 37u, 1u}) {
+    for (std::size_t m : {1u, 4u, 5u, 6u, 7u, 13u, 16u}) {
+      for (std::size_t rows : {1u, 3u, 4u, 9u, 256u}) {
+        const std::vector<float> x = fst::random_floats(rows * d, static_cast<unsigned>(d * 31 + m * 7 + rows), -2, 2);
+        const std::vector<float> c = fst::random_floats(m * d, static_cast<unsigned>(d + m + rows), -2, 2);
+        std::vector<float> want(rows * m, -1.f), got(rows * m, -2.f);
+        km::small_dots_reference(rows, d, x.data(), m, c.data(), want.data());
+        km::small_dots(rows, d, x.data(), m, c.data(), got.data());  // the blocked kernel where d % 16 == 0
+        ASSERT_EQ(0, std::memcmp(want.data(), got.data(), want.size() * sizeof(float)))
+            << "d " << d << " m " << m << " rows " << rows;
+      }
+    }
+  }
 }

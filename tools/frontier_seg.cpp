@@ -222,14 +222,8 @@ int info_command(const std::string& path, bool as_json) {
 
 int run_main(int argc, char** argv);
 
-// libgomp's default spin-waiting makes every OpenMP barrier burn a core; on a robot computer
-// shared with other processes that turned a 2 s ViT forward into 26 s here, and even on an idle
-// machine passive waiting measured 10 % faster. libgomp reads the policy when it loads, before
-// main; the executable's .preinit_array runs before any shared library's initialiser, so the
-// default is set there (unless the user chose one). Re-executing the tool with it set, as
-// before, cost every command 0.18 s (a second load of OpenCV's ~260 libraries).
-extern "C" void fs_default_wait_policy(int, char**, char**) { ::setenv("OMP_WAIT_POLICY", "PASSIVE", 0); }
-__attribute__((section(".preinit_array"), used)) void (*const fs_preinit)(int, char**, char**) = fs_default_wait_policy;
+// OpenMP waits passively by default: the launcher (tools/launcher.c) sets OMP_WAIT_POLICY before
+// this executable, and libgomp with it, loads.
 
 // Under mpirun/srun every rank runs this; a rank that fails ends the whole job (MPI_Abort) so
 // that no rank waits forever in a collective for it.

@@ -1,5 +1,5 @@
 // The `frontier-seg` command: runs the CLI's executable (FS_CLI_RELPATH, relative to this file's
-// directory) with glibc's malloc on transparent huge pages. glibc reads its tunables only when a
+// directory) with glibc's malloc on transparent huge pages and OpenMP waiting passively. glibc reads its tunables only when a
 // program starts, so the CLI cannot ask for this itself, and re-executing itself would pay its
 // start-up (0.2 s of dynamic loading) twice; this program links libc only. Why: a 40-frame
 // MobileNetV2 command first-touches ~150 MB of heap, and on a VM each 4 KB page fault costs
@@ -42,6 +42,14 @@ int main(int argc, char** argv) {
       free(value);
     }
   }
+  // libgomp's default spin-waiting (GOMP_SPINCOUNT 300000 before a waiting thread sleeps) makes
+  // every OpenMP barrier burn a core: on a robot computer shared with other processes that turned
+  // a 2 s ViT forward into 26 s, and even on an idle machine the 40-frame MobileNetV2 command runs
+  // 2.78 -> 2.60 s passive (README, "OpenMP waiting"). libgomp reads the policy when it loads,
+  // so it is set here, before the CLI starts. (The CLI's own attempt, a .preinit_array setenv,
+  // never took effect: libc's initialiser, which runs after it, resets environ to the original
+  // block.) A user's OMP_WAIT_POLICY or GOMP_SPINCOUNT wins.
+  if (!getenv("OMP_WAIT_POLICY") && !getenv("GOMP_SPINCOUNT")) setenv("OMP_WAIT_POLICY", "PASSIVE", 1);
   execv(path, argv);
   fprintf(stderr, "frontier-seg: error: %s: cannot run the CLI's executable (%s); the build or installation is incomplete\n", path,
           strerror(errno));

@@ -116,58 +116,6 @@ void add_norms(std::size_t rows, std::size_t m, const float* xn, const float* cn
   }
 }
 
-// dist[i*m + j] = x_i . c_j for a few centres (m small): plain dot products with 16 lane
-// accumulators, four centres per pass over a point so each load of x_i feeds four products;
-// cloned for AVX2 / AVX-512.
-__attribute__((target_clones("avx512f", "avx2", "default"))) void small_dots(std::size_t rows, std::size_t d, const float* x,
-                                                                             std::size_t m, const float* c, float* dist) {
-  constexpr std::size_t L = 16;
-  const std::size_t dv = d / L * L;
-  for (std::size_t i = 0; i < rows; ++i) {
-    const float* r = x + i * d;
-    std::size_t j = 0;
-    for (; j + 4 <= m; j += 4) {
-      const float *q0 = c + j * d, *q1 = q0 + d, *q2 = q1 + d, *q3 = q2 + d;
-      float a0[L] = {}, a1[L] = {}, a2[L] = {}, a3[L] = {};
-      for (std::size_t e = 0; e < dv; e += L)
-        for (std::size_t l = 0; l < L; ++l) {
-          const float v = r[e + l];
-          a0[l] += v * q0[e + l];
-          a1[l] += v * q1[e + l];
-          a2[l] += v * q2[e + l];
-          a3[l] += v * q3[e + l];
-        }
-      float t0 = 0, t1 = 0, t2 = 0, t3 = 0;
-      for (std::size_t e = dv; e < d; ++e) {
-        t0 += r[e] * q0[e];
-        t1 += r[e] * q1[e];
-        t2 += r[e] * q2[e];
-        t3 += r[e] * q3[e];
-      }
-      for (std::size_t l = 0; l < L; ++l) {
-        t0 += a0[l];
-        t1 += a1[l];
-        t2 += a2[l];
-        t3 += a3[l];
-      }
-      dist[i * m + j] = t0;
-      dist[i * m + j + 1] = t1;
-      dist[i * m + j + 2] = t2;
-      dist[i * m + j + 3] = t3;
-    }
-    for (; j < m; ++j) {
-      const float* q = c + j * d;
-      float acc[L] = {};
-      for (std::size_t e = 0; e < dv; e += L)
-        for (std::size_t l = 0; l < L; ++l) acc[l] += r[e + l] * q[e + l];
-      float t = 0;
-      for (std::size_t e = dv; e < d; ++e) t += r[e] * q[e];
-      for (std::size_t l = 0; l < L; ++l) t += acc[l];
-      dist[i * m + j] = t;
-    }
-  }
-}
-
 }  // namespace
 
 namespace km {

@@ -13,6 +13,14 @@ double uniform01(std::mt19937_64& rng);
 /// global stage must draw the same sample as kmeans() to give its labels.
 inline std::size_t seeding_sample(std::size_t n, std::size_t k) { return n < 4096 || n < 30 * k ? n : (30 * k > 4096 ? 30 * k : 4096); }
 void row_norms(std::size_t n, std::size_t d, const float* x, float* out);
+/// dist[i * m + j] = x_i . c_j for rows points and a few centres m (k-means++ candidates): the
+/// AVX-512 blocked kernel where the CPU has it and d % 16 == 0 (every learned backbone's D), else
+/// small_dots_reference; both give the same bits.
+void small_dots(std::size_t rows, std::size_t d, const float* x, std::size_t m, const float* c, float* dist);
+void small_dots_reference(std::size_t rows, std::size_t d, const float* x, std::size_t m, const float* c, float* dist);
+/// Whether small_dots() runs the blocked AVX-512 kernel (small_dots_avx512) on this CPU, for d % 16 == 0.
+bool small_dots_blocked();
+void small_dots_avx512(std::size_t rows, std::size_t d, const float* x, std::size_t m, const float* c, float* dist);
 /// Squared distances dist[i * m + j] of n points to m <= 16 centres (norms xn, cn). A row's
 /// result depends only on that row and the centres.
 void few_distances(std::size_t n, std::size_t d, const float* x, const float* xn, std::size_t m, const float* c, const float* cn,

@@ -18,11 +18,14 @@ grep -q '<img id=confusion' "$out/report.html" && [[ $(grep -o '<img src="report
   && pass "report.html has the frame strip and the confusion image" || fail "report.html incomplete"
 [[ "$("$FS" --version)" =~ ^frontier-seg\ [0-9]+\.[0-9]+\.[0-9]+$ ]] && pass "--version prints the version" || fail "--version"
 # libgomp reads OMP_WAIT_POLICY when it loads: the tool's default (passive) must be in place by
-# then, and a policy the user set must win.
-env -u OMP_WAIT_POLICY OMP_DISPLAY_ENV=true "$FS" --help 2>&1 | grep -q "OMP_WAIT_POLICY = 'PASSIVE'" && pass "OpenMP waits passively by default" \
-  || fail "OMP_WAIT_POLICY is not PASSIVE by default"
-OMP_WAIT_POLICY=active OMP_DISPLAY_ENV=true "$FS" --help 2>&1 | grep -q "OMP_WAIT_POLICY = 'ACTIVE'" \
+# then, and a policy the user set must win. libgomp displays an unset policy as PASSIVE too, so
+# what is checked is its effect: no spinning before a waiting thread sleeps (GOMP_SPINCOUNT 0).
+env -u OMP_WAIT_POLICY -u GOMP_SPINCOUNT OMP_DISPLAY_ENV=verbose "$FS" --help 2>&1 | grep -q "GOMP_SPINCOUNT = '0'" \
+  && pass "OpenMP waits passively by default" || fail "OpenMP spins before it waits (GOMP_SPINCOUNT is not 0)"
+OMP_WAIT_POLICY=active OMP_DISPLAY_ENV=verbose "$FS" --help 2>&1 | grep -q "OMP_WAIT_POLICY = 'ACTIVE'" \
   && pass "the user's OMP_WAIT_POLICY wins" || fail "the user's OMP_WAIT_POLICY was overridden"
+env -u OMP_WAIT_POLICY GOMP_SPINCOUNT=1000 OMP_DISPLAY_ENV=verbose "$FS" --help 2>&1 | grep -q "GOMP_SPINCOUNT = '1000'" \
+  && pass "the user's GOMP_SPINCOUNT wins" || fail "the user's GOMP_SPINCOUNT was overridden"
 # OMP_DYNAMIC=true would let OpenMP hand out smaller teams than oneDNN planned for (wrong k-means
 # distances on a loaded machine): the tool turns it off, so the labels are the same with it set.
 frames="$out/demo-input/frames"
