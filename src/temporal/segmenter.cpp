@@ -7,6 +7,7 @@
 #include <map>
 #include <mutex>
 #include <filesystem>
+#include <functional>
 #include <opencv2/imgproc.hpp>
 
 #include <omp.h>
@@ -149,7 +150,7 @@ struct Segmenter::Impl {
   }
 
   std::vector<std::pair<std::string, std::string>> resume(int wi) {
-    if (p.per_frame || !cur.empty() || wi != next_window) return {};
+    if (p.per_frame || !cur.empty() || deferred || wi != next_window) return {};
     const std::string path = window_path(wi);
     std::error_code ec;
     if (!fs::exists(path, ec)) return {};
@@ -192,13 +193,38 @@ struct Segmenter::Impl {
     finalize_descriptors(n, dim, pooled, tok, p.descriptors, normalize, out, channel_scale.empty() ? nullptr : channel_scale.data());
   }
 
+  // A frame with its superpixels, features and pooling weights, before the pooling itself.
+  struct Staged {
+    FrameRecord rec;
+    FeatureMap fm;
+    int sp_count = 0;
+    SegmentWeights sw;
+  };
+
   // The per-frame stage of frame `index`: superpixels (spilled to the cache by index), features
   // and the pooled rows of every superpixel.
   FrameFeatures compute(const ImageView& view, std::uint64_t index, const std::string& input, const std::string& name) {
+    Staged st = stage(view, index, input, name, {});
+    const auto t0 = Clock::now();
+    FrameFeatures ff = pool(std::move(st));
+    t.pooling += since(t0);
+    return ff;
+  }
+
+  bool overlapped() const {
+    return current_threads() >= 2 && (p.overlap_stages == 1 || (p.overlap_stages < 0 && bb.overlaps_superpixels()));
+  }
+
+  // Superpixels and features of a frame and its pooling weights. With stage overlap SLICO (and
+  // the weights) run on the helper thread beside the backbone, after `before` (a job of the
+  // previous frame's, see add_pipelined), which runs there first.
+  Staged stage(const ImageView& view, std::uint64_t index, const std::string& input, const std::string& name,
+               const std::function<void()>& before) {
     check_abort();
     auto t0 = Clock::now();
     cv::Mat bgr = to_bgr_mat(view);
-    FrameRecord rec;
+    Staged st;
+    FrameRecord& rec = st.rec;
     rec.input = input;
     rec.name = name;
     rec.index = index;
@@ -223,20 +249,18 @@ struct Segmenter::Impl {
       }
       sp_seconds = since(ts);
     };
-    FeatureMap fm;
     auto features = [&] {
       const auto ts = Clock::now();
-      fm = bb.extract(view_of(work, PixelFormat::BGR8));
+      st.fm = bb.extract(view_of(work, PixelFormat::BGR8));
       t.features += since(ts);
     };
     const int threads = current_threads();
-    const bool overlap = threads >= 2 && (p.overlap_stages == 1 || (p.overlap_stages < 0 && bb.overlaps_superpixels()));
+    const bool overlap = overlapped();
     // The pixel-to-grid pooling weights depend only on the superpixels and the feature grid, which
     // is the same for every frame of a run: with the grid of the previous frame they are computed
     // beside the backbone too (and recomputed below should this frame's grid differ).
     const GridShape guess = last_grid;
     const bool early_weights = overlap && guess.h > 0;
-    SegmentWeights sw;
     if (overlap) {
       if (!worker) {
         warm_up_opencv_tables();
@@ -244,11 +268,12 @@ struct Segmenter::Impl {
       }
       worker->submit([&] {
         omp_set_num_threads(1);
+        if (before) before();
         superpixels();
         if (!early_weights) return;
         const auto ts = Clock::now();
-        sw = segment_grid_weights(work.rows, work.cols, sp.labels.ptr<std::int32_t>(), sp.count, guess.h, guess.w, guess.extent_w,
-                                  guess.extent_h);
+        st.sw = segment_grid_weights(work.rows, work.cols, sp.labels.ptr<std::int32_t>(), sp.count, guess.h, guess.w, guess.extent_w,
+                                     guess.extent_h);
         pool_seconds = since(ts);
       });
       try {
@@ -263,28 +288,69 @@ struct Segmenter::Impl {
       }
       worker->wait();
     } else {
+      if (before) before();
       superpixels();
       features();
     }
     t.superpixels += sp_seconds;
-    if (dim == 0) dim = fm.dim;
-    CV_Assert(fm.dim == dim && fm.h > 0 && fm.w > 0 && fm.data.size() == static_cast<std::size_t>(fm.h) * fm.w * fm.dim);
+    const FeatureMap& fm = st.fm;
+    CV_Assert(fm.dim > 0 && fm.h > 0 && fm.w > 0 && fm.data.size() == static_cast<std::size_t>(fm.h) * fm.w * fm.dim);
 
     t0 = Clock::now();
     const GridShape grid{fm.h, fm.w, fm.extent_w, fm.extent_h};
     if (!early_weights || !(grid == guess))
-      sw = segment_grid_weights(work.rows, work.cols, sp.labels.ptr<std::int32_t>(), sp.count, fm.h, fm.w, fm.extent_w, fm.extent_h);
+      st.sw = segment_grid_weights(work.rows, work.cols, sp.labels.ptr<std::int32_t>(), sp.count, fm.h, fm.w, fm.extent_w, fm.extent_h);
     last_grid = grid;
-    FrameFeatures ff;
-    ff.dim = dim;
-    ff.pooled.resize(static_cast<std::size_t>(sp.count) * static_cast<std::size_t>(dim));
-    pool_features(sw, dim, fm.data.data(), ff.pooled.data());
-    rec.sp_pixels = sw.pixels;
+    st.sp_count = sp.count;
+    rec.sp_pixels = st.sw.pixels;
     t.pooling += since(t0) + pool_seconds;
-    ff.rec = std::move(rec);
-    ff.cls = std::move(fm.cls);
-    ff.registers = std::move(fm.registers);
+    return st;
+  }
+
+  // The pooled rows of a staged frame (any thread: it reads only the frame).
+  static FrameFeatures pool(Staged&& st) {
+    FrameFeatures ff;
+    ff.dim = st.fm.dim;
+    ff.pooled.resize(static_cast<std::size_t>(st.sp_count) * static_cast<std::size_t>(ff.dim));
+    pool_features(st.sw, ff.dim, st.fm.data.data(), ff.pooled.data());
+    ff.rec = std::move(st.rec);
+    ff.cls = std::move(st.fm.cls);
+    ff.registers = std::move(st.fm.registers);
     return ff;
+  }
+
+  // Offline with stage overlap, a frame's pooling runs on the helper thread beside the next
+  // frame's backbone, before that frame's SLICO, and the frame is appended then (or when the
+  // run's frames end): the backbone, the critical path at 1 thread (27 ms a frame against SLICO's
+  // 17), no longer waits for it. Online adds stay synchronous (a frame is final one window later).
+  std::unique_ptr<Staged> deferred;
+  void add_pipelined(const ImageView& view, const std::string& input, const std::string& name) {
+    std::unique_ptr<Staged> prev = std::move(deferred);
+    FrameFeatures prev_ff;
+    double prev_s = 0;
+    auto before = [&] {
+      if (!prev) return;
+      const auto ts = Clock::now();
+      prev_ff = pool(std::move(*prev));
+      prev_s = since(ts);
+    };
+    Staged st = stage(view, n_frames + (prev ? 1 : 0), input, name, before);
+    t.pooling += prev_s;
+    if (prev) {
+      const std::string source = prev_ff.rec.input;
+      append(std::move(prev_ff), source);
+    }
+    deferred = std::make_unique<Staged>(std::move(st));
+  }
+  // Appends the deferred frame, if any (before anything else is appended).
+  void flush_deferred() {
+    if (!deferred) return;
+    std::unique_ptr<Staged> st = std::move(deferred);
+    const auto t0 = Clock::now();
+    FrameFeatures ff = pool(std::move(*st));
+    t.pooling += since(t0);
+    const std::string source = ff.rec.input;
+    append(std::move(ff), source);
   }
 
   // Adds a computed frame (here or on another rank) as the next frame of the current window.
@@ -306,7 +372,10 @@ struct Segmenter::Impl {
     if (p.per_frame || cur.size() == static_cast<std::size_t>(p.window)) close_window();
   }
 
-  void add(const ImageView& view, const std::string& input, const std::string& name) { append(compute(view, n_frames, input, name), input); }
+  void add(const ImageView& view, const std::string& input, const std::string& name) {
+    if (!memory_sp && overlapped()) add_pipelined(view, input, name);
+    else append(compute(view, n_frames, input, name), input);
+  }
 
   void close_window() {
     if (cur.empty()) return;
@@ -388,6 +457,7 @@ struct Segmenter::Impl {
 
   void finish() {
     if (finished) throw Error(ErrorKind::InvalidArgument, "", "Segmenter::finish() called twice");
+    flush_deferred();
     if (n_frames == first_frame && comm->size() == 1) throw Error(ErrorKind::InvalidArgument, "", "no frames were added");
     check_abort();
     close_window();
@@ -524,7 +594,7 @@ void Segmenter::add_frame(const ImageView& image, const std::string& input, cons
 }
 std::vector<std::pair<std::string, std::string>> Segmenter::resume_window(int w) { return impl_->resume(w); }
 void Segmenter::finish() { impl_->finish(); }
-std::size_t Segmenter::frames() const { return impl_->n_frames; }
+std::size_t Segmenter::frames() const { return impl_->n_frames + (impl_->deferred ? 1 : 0); }
 LabelMap Segmenter::labels(std::size_t i) const { return impl_->labels(i); }
 int Segmenter::clusters() const { return impl_->n_clusters; }
 std::vector<std::uint64_t> Segmenter::cluster_sizes() const { return impl_->sizes; }
@@ -541,6 +611,7 @@ std::string Segmenter::compute_frame(const ImageView& image, std::uint64_t index
   return serialize(impl_->compute(image, index, input, name));
 }
 void Segmenter::add_computed_frame(const std::string& bytes, const std::string& where) {
+  impl_->flush_deferred();  // the frame that waits for its pooling comes first
   impl_->append(deserialize_frame(bytes, where), where);
 }
 
