@@ -1,5 +1,7 @@
 #include "superpixels/slic.hpp"
 
+#include <mutex>
+
 #include "io/opencv_module.hpp"
 #include "superpixels/fast_slico.hpp"
 
@@ -23,6 +25,14 @@ int compact_labels(cv::Mat& labels) {
     }
   }
   return n;
+}
+
+void prepare_lab_tables() {
+  static std::once_flag once;
+  std::call_once(once, [] {
+    cv::Mat px(1, 1, CV_8UC3, cv::Scalar(0, 0, 0)), lab;
+    cv::cvtColor(px, lab, cv::COLOR_BGR2Lab);
+  });
 }
 
 Superpixels compute_superpixels(const cv::Mat& bgr, const SuperpixelParams& params) {

@@ -40,17 +40,6 @@ double since(Clock::time_point t0) { return std::chrono::duration<double>(Clock:
 std::uint64_t window_seed(std::uint64_t seed, std::uint64_t w) { return seed * 0x9E3779B97F4A7C15ull + 2 * w + 1; }
 std::uint64_t global_seed(std::uint64_t seed) { return seed * 0x9E3779B97F4A7C15ull; }
 
-// OpenCV 4.6 fills its BGR->Lab lookup tables on first use without a lock: two threads converting
-// at once for the first time race on them (LeakSanitizer saw the loser's tables leak). Fill them
-// once before SLICO and a colour backbone run side by side.
-void warm_up_opencv_tables() {
-  static std::once_flag once;
-  std::call_once(once, [] {
-    cv::Mat px(1, 1, CV_8UC3, cv::Scalar(0, 0, 0)), lab;
-    cv::cvtColor(px, lab, cv::COLOR_BGR2Lab);
-  });
-}
-
 }  // namespace
 
 void validate(const PipelineParams& p) {
@@ -263,7 +252,7 @@ struct Segmenter::Impl {
     const bool early_weights = overlap && guess.h > 0;
     if (overlap) {
       if (!worker) {
-        warm_up_opencv_tables();
+        prepare_lab_tables();
         worker = std::make_unique<StageWorker>();
       }
       worker->submit([&] {
