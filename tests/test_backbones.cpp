@@ -16,6 +16,7 @@
 
 #include "backbones/attention.hpp"
 #include "backbones/dinov2.hpp"
+#include "backbones/image_tensor.hpp"
 #include "backbones/mobilenetv2.hpp"
 #include "backbones/onednn.hpp"
 #include "backbones/safetensors.hpp"
@@ -514,4 +515,33 @@ TEST(Attention, OneDnnBf16MatchesNaive) {
       }
       EXPECT_LT(fst::nmse(got.data(), want.data(), want.size()), 1e-4) << "T " << T << " D " << D;
     }
+}
+
+TEST(ImageTensor, TableGivesThePerPixelFormulaInEveryFormat) {
+  // The backbones' input: (v / 255 - mean) / std per channel, R G B planes. The table must give
+  // those floats bit for bit, from BGR, RGB and gray pixels and with a padded row stride.
+  const int W = 37, H = 5;
+  const float mean[3] = {0.485f, 0.456f, 0.406f}, stdev[3] = {0.229f, 0.224f, 0.225f};
+  std::vector<std::uint8_t> px(static_cast<std::size_t>(H) * (W * 3 + 7));
+  for (std::size_t i = 0; i < px.size(); ++i) px[i] = static_cast<std::uint8_t>((i * 97 + 13) % 256);
+  for (PixelFormat f : {PixelFormat::BGR8, PixelFormat::RGB8, PixelFormat::GRAY8}) {
+    ImageView v;
+    v.data = px.data();
+    v.width = W;
+    v.height = H;
+    v.format = f;
+    v.stride = static_cast<std::size_t>(W * v.channels() + 7);
+    const std::vector<float> got = image_to_chw(v, mean, stdev);
+    ASSERT_EQ(got.size(), static_cast<std::size_t>(3 * W * H));
+    for (int y = 0; y < H; ++y)
+      for (int x = 0; x < W; ++x)
+        for (int c = 0; c < 3; ++c) {  // c: R, G, B
+          const std::uint8_t* p = px.data() + static_cast<std::size_t>(y) * v.stride + static_cast<std::size_t>(x * v.channels());
+          const std::uint8_t b = f == PixelFormat::GRAY8 ? p[0] : f == PixelFormat::BGR8 ? p[2 - c] : p[c];
+          const float want = (static_cast<float>(b) / 255.0f - mean[c]) / stdev[c];
+          ASSERT_EQ(want, got[static_cast<std::size_t>(c) * W * H + static_cast<std::size_t>(y) * W + x]) << "format " << static_cast<int>(f);
+        }
+  }
+  ImageView empty;
+  EXPECT_THROW(image_to_chw(empty, mean, stdev), Error);
 }

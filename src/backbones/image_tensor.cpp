@@ -36,31 +36,16 @@ std::vector<float> image_to_chw(const ImageView& view, const float mean[3], cons
   float* R = out.data();
   float* G = R + plane;
   float* B = G + plane;
+  // Byte offsets of R, G and B within a pixel (all 0 for gray) and the pixel's size.
+  const bool gray = view.format == PixelFormat::GRAY8, bgr = view.format == PixelFormat::BGR8;
+  const std::size_t step = gray ? 1 : 3, ri = bgr ? 2 : 0, gi = gray ? 0 : 1, bi = bgr || gray ? 0 : 2;
   for (int y = 0; y < H; ++y) {
     const std::uint8_t* p = view.data + static_cast<std::size_t>(y) * view.stride;
     const std::size_t o = static_cast<std::size_t>(y) * W;
-    switch (view.format) {
-      case PixelFormat::BGR8:
-        for (int x = 0; x < W; ++x, p += 3) {
-          R[o + x] = lut[0][p[2]];
-          G[o + x] = lut[1][p[1]];
-          B[o + x] = lut[2][p[0]];
-        }
-        break;
-      case PixelFormat::RGB8:
-        for (int x = 0; x < W; ++x, p += 3) {
-          R[o + x] = lut[0][p[0]];
-          G[o + x] = lut[1][p[1]];
-          B[o + x] = lut[2][p[2]];
-        }
-        break;
-      case PixelFormat::GRAY8:
-        for (int x = 0; x < W; ++x) {
-          R[o + x] = lut[0][p[x]];
-          G[o + x] = lut[1][p[x]];
-          B[o + x] = lut[2][p[x]];
-        }
-        break;
+    for (int x = 0; x < W; ++x, p += step) {
+      R[o + x] = lut[0][p[ri]];
+      G[o + x] = lut[1][p[gi]];
+      B[o + x] = lut[2][p[bi]];
     }
   }
   return out;
