@@ -90,6 +90,29 @@ TEST(Segmenter, StageOverlapGivesTheSameLabels) {
   EXPECT_THROW(validate(p), Error);
 }
 
+TEST(Segmenter, PipelinedPoolingSurvivesAThreadChangeMidRun) {
+  // With stage overlap a frame waits for its pooling until the next frame's backbone runs; a
+  // thread count that drops to 1 mid-run (a library user's set_threads) must still append every
+  // frame in order, with the labels of the serial run.
+  fst::TempDir t;
+  std::vector<cv::Mat> frames = demo_frames(t, 7);
+  PipelineParams p = small_params();
+  set_threads(1);
+  auto serial = segment(frames, p, t / "c1");
+  auto bb = make_backbone(BackboneOptions{});
+  p.overlap_stages = 1;
+  Segmenter s(p, *bb, t / "c2");
+  for (std::size_t i = 0; i < frames.size(); ++i) {
+    set_threads(i < 3 || i == 5 ? 2 : 1);
+    s.add_frame(view_of(frames[i], PixelFormat::BGR8));
+    EXPECT_EQ(s.frames(), i + 1);
+  }
+  s.finish();
+  set_threads(2);
+  ASSERT_EQ(s.frames(), serial.size());
+  for (std::size_t i = 0; i < serial.size(); ++i) EXPECT_EQ(s.labels(i).labels, serial[i].labels) << "frame " << i;
+}
+
 TEST(Segmenter, ThreadCountDoesNotChangeTheLabels) {
   fst::TempDir t;
   std::vector<cv::Mat> frames = demo_frames(t, 6);

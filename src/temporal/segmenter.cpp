@@ -362,8 +362,12 @@ struct Segmenter::Impl {
   }
 
   void add(const ImageView& view, const std::string& input, const std::string& name) {
-    if (!memory_sp && overlapped()) add_pipelined(view, input, name);
-    else append(compute(view, n_frames, input, name), input);
+    if (!memory_sp && overlapped()) {
+      add_pipelined(view, input, name);
+    } else {
+      flush_deferred();  // the thread count fell under 2 mid-run: the waiting frame goes first
+      append(compute(view, n_frames, input, name), input);
+    }
   }
 
   void close_window() {
