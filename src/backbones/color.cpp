@@ -18,6 +18,7 @@ FeatureMap ColorBackbone::extract(const ImageView& view) {
   cv::Mat bgr = to_bgr_mat(view);
   cv::Mat f32, lab;
   bgr.convertTo(f32, CV_32FC3, 1.0 / 255.0);
+  prepare_lab_tables();
   cv::cvtColor(f32, lab, cv::COLOR_BGR2Lab);
   std::vector<cv::Mat> ch(3);
   cv::split(lab, ch);

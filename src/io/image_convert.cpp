@@ -1,5 +1,6 @@
 #include "io/image_convert.hpp"
 
+#include <mutex>
 #include <opencv2/imgproc.hpp>
 
 #include "frontier_seg/error.hpp"
@@ -30,6 +31,14 @@ ImageView view_of(const cv::Mat& mat, PixelFormat format) {
   v.format = format;
   v.data = mat.data;
   return v;
+}
+
+void prepare_lab_tables() {
+  static std::once_flag once;
+  std::call_once(once, [] {
+    cv::Mat px(1, 1, CV_8UC3, cv::Scalar(0, 0, 0)), lab;
+    cv::cvtColor(px, lab, cv::COLOR_BGR2Lab);
+  });
 }
 
 cv::Mat resize_square(const cv::Mat& bgr, int size) {

@@ -1,7 +1,6 @@
 #include "superpixels/slic.hpp"
 
-#include <mutex>
-
+#include "io/image_convert.hpp"
 #include "io/opencv_module.hpp"
 #include "superpixels/fast_slico.hpp"
 
@@ -27,17 +26,10 @@ int compact_labels(cv::Mat& labels) {
   return n;
 }
 
-void prepare_lab_tables() {
-  static std::once_flag once;
-  std::call_once(once, [] {
-    cv::Mat px(1, 1, CV_8UC3, cv::Scalar(0, 0, 0)), lab;
-    cv::cvtColor(px, lab, cv::COLOR_BGR2Lab);
-  });
-}
-
 Superpixels compute_superpixels(const cv::Mat& bgr, const SuperpixelParams& params) {
   CV_Assert(bgr.type() == CV_8UC3);
   cv::Mat lab;
+  prepare_lab_tables();
   cv::cvtColor(bgr, lab, cv::COLOR_BGR2Lab);
   if (params.blur_sigma > 0) cv::GaussianBlur(lab, lab, cv::Size(0, 0), params.blur_sigma);
   Superpixels sp;

@@ -30,7 +30,6 @@
 #include "io/label_io.hpp"
 #include "io/opencv_module.hpp"
 #include "io/run_json.hpp"
-#include "superpixels/slic.hpp"
 #include "temporal/comm.hpp"
 #include "temporal/shard.hpp"
 #include "temporal/steal.hpp"

@@ -251,10 +251,7 @@ struct Segmenter::Impl {
     const GridShape guess = last_grid;
     const bool early_weights = overlap && guess.h > 0;
     if (overlap) {
-      if (!worker) {
-        prepare_lab_tables();
-        worker = std::make_unique<StageWorker>();
-      }
+      if (!worker) worker = std::make_unique<StageWorker>();
       worker->submit([&] {
         omp_set_num_threads(1);
         if (before) before();
