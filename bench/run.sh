@@ -8,7 +8,7 @@ bash scripts/setup.sh
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release >/dev/null
 cmake --build build -j"$(nproc)" --target fs_bench frontier-seg >/dev/null
 threads=$(nproc)
-# As the CLI does (tools/frontier_seg.cpp): passive OpenMP waiting.
+# As the frontier-seg launcher does (tools/launcher.c): passive OpenMP waiting.
 export OMP_WAIT_POLICY=${OMP_WAIT_POLICY:-PASSIVE}
 out=build/bench.json
 ./build/bench/fs_bench --threads "$threads" --json "$out" --frontier-seg "$PWD/build/frontier-seg" "$@"
