@@ -20,6 +20,7 @@ void small_dots(std::size_t rows, std::size_t d, const float* x, std::size_t m, 
 void small_dots_reference(std::size_t rows, std::size_t d, const float* x, std::size_t m, const float* c, float* dist);
 /// Whether small_dots() runs the blocked AVX-512 kernel (small_dots_avx512) on this CPU, for d % 16 == 0.
 bool small_dots_blocked();
+/// The blocked kernel itself: AVX-512 only, and d % 16 == 0.
 void small_dots_avx512(std::size_t rows, std::size_t d, const float* x, std::size_t m, const float* c, float* dist);
 /// Squared distances dist[i * m + j] of n points to m <= 16 centres (norms xn, cn). A row's
 /// result depends only on that row and the centres.

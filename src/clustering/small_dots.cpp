@@ -65,13 +65,13 @@ namespace {
 // in small_dots_reference's avx512f clone (tests: bitwise equal), so the seeding, and the labels,
 // do not change. k-means++ at the pipeline's shapes (n 2000-4096, d 448, m 5-6):
 // 3-4x faster per distance pass (bench: few_distances row).
+// d % 16 == 0 (small_dots() sends other dimensions to the reference), so there is no tail.
 template <int R, int M>
 __attribute__((target("avx512f"))) void dots_block(std::size_t d, const float* x, const float* c, std::size_t ldd, float* dist) {
-  const std::size_t dv = d / 16 * 16;
   __m512 acc[R][M];
   for (int r = 0; r < R; ++r)
     for (int j = 0; j < M; ++j) acc[r][j] = _mm512_setzero_ps();
-  for (std::size_t e = 0; e < dv; e += 16) {
+  for (std::size_t e = 0; e < d; e += 16) {
     __m512 xr[R];
     for (int r = 0; r < R; ++r) xr[r] = _mm512_loadu_ps(x + static_cast<std::size_t>(r) * d + e);
     for (int j = 0; j < M; ++j) {
@@ -81,10 +81,7 @@ __attribute__((target("avx512f"))) void dots_block(std::size_t d, const float* x
   }
   for (int r = 0; r < R; ++r)
     for (int j = 0; j < M; ++j) {
-      const float* xr = x + static_cast<std::size_t>(r) * d;
-      const float* q = c + static_cast<std::size_t>(j) * d;
-      float t = 0;  // small_dots() calls this for d % 16 == 0 only: no tail
-      for (std::size_t e = dv; e < d; ++e) t = __builtin_fmaf(xr[e], q[e], t);
+      float t = 0;
       alignas(64) float lanes[16];
       _mm512_store_ps(lanes, acc[r][j]);
       for (int l = 0; l < 16; ++l) t += lanes[l];

@@ -303,7 +303,7 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   const int threads = set_threads(want_threads);
   // SLICO's first frame needs OpenCV's Lab tables (~0.13 s to fill, one core): filled on a second
   // thread while the backbone's weights load (the future waits for it when the run ends). The
-  // 40-frame MobileNetV2 command: 2.50 -> 2.40 s.
+  // 40-frame MobileNetV2 command: 2.32 -> 2.22 s (6 alternating pairs).
   auto lab_tables = std::async(std::launch::async, prepare_lab_tables);
   std::unique_ptr<Backbone> backbone = make_backbone(job.backbone);
   if (job.backbone.precision == "bf16" && !native_bf16() && cb.log)

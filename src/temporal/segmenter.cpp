@@ -5,7 +5,6 @@
 #include <cmath>
 #include <deque>
 #include <map>
-#include <mutex>
 #include <filesystem>
 #include <functional>
 #include <opencv2/imgproc.hpp>
@@ -186,8 +185,7 @@ struct Segmenter::Impl {
   struct Staged {
     FrameRecord rec;
     FeatureMap fm;
-    int sp_count = 0;
-    SegmentWeights sw;
+    SegmentWeights sw;  // its n_segments: the frame's superpixels
   };
 
   // The per-frame stage of frame `index`: superpixels (spilled to the cache by index), features
@@ -287,7 +285,6 @@ struct Segmenter::Impl {
     if (!early_weights || !(grid == guess))
       st.sw = segment_grid_weights(work.rows, work.cols, sp.labels.ptr<std::int32_t>(), sp.count, fm.h, fm.w, fm.extent_w, fm.extent_h);
     last_grid = grid;
-    st.sp_count = sp.count;
     rec.sp_pixels = st.sw.pixels;
     t.pooling += since(t0) + pool_seconds;
     return st;
@@ -297,7 +294,7 @@ struct Segmenter::Impl {
   static FrameFeatures pool(Staged&& st) {
     FrameFeatures ff;
     ff.dim = st.fm.dim;
-    ff.pooled.resize(static_cast<std::size_t>(st.sp_count) * static_cast<std::size_t>(ff.dim));
+    ff.pooled.resize(static_cast<std::size_t>(st.sw.n_segments) * static_cast<std::size_t>(ff.dim));
     pool_features(st.sw, ff.dim, st.fm.data.data(), ff.pooled.data());
     ff.rec = std::move(st.rec);
     ff.cls = std::move(st.fm.cls);
@@ -322,10 +319,7 @@ struct Segmenter::Impl {
     };
     Staged st = stage(view, n_frames + (prev ? 1 : 0), input, name, before);
     t.pooling += prev_s;
-    if (prev) {
-      const std::string source = prev_ff.rec.input;
-      append(std::move(prev_ff), source);
-    }
+    if (prev) append_own(std::move(prev_ff));
     deferred = std::make_unique<Staged>(std::move(st));
   }
   // Appends the deferred frame, if any (before anything else is appended).
@@ -335,6 +329,10 @@ struct Segmenter::Impl {
     const auto t0 = Clock::now();
     FrameFeatures ff = pool(std::move(*st));
     t.pooling += since(t0);
+    append_own(std::move(ff));
+  }
+  // append() with the frame's own input as the source its errors name (a copy: append moves it).
+  void append_own(FrameFeatures&& ff) {
     const std::string source = ff.rec.input;
     append(std::move(ff), source);
   }
