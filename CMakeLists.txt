@@ -119,6 +119,7 @@ add_library(frontier_seg
   src/descriptors/region_descriptor.cpp
   src/clustering/assignment.cpp
   src/clustering/kmeans.cpp
+  src/clustering/lloyd.cpp
   src/clustering/small_dots.cpp
   src/temporal/window.cpp
   src/temporal/segmenter.cpp

@@ -137,6 +137,69 @@ TEST(KMeans, AssignNearestAgreesWithBruteForce) {
   }
 }
 
+// Lloyd with Elkan's bounds against every point compared with every centre in every iteration,
+// from the same seeds: the same labels, iterations and centres (the bounds only skip comparisons
+// they prove useless), inertia to rounding — on unit-normalised descriptors as the pipeline's, in
+// the backbones' dimensions, weighted and not, with an empty cluster to re-seed, on 1-3 threads.
+TEST(KMeans, BoundedLloydGivesTheFullAssignmentsResult) {
+  struct Case {
+    std::size_t n, d;
+    int k;
+    bool weighted, empty;
+  };
+  const int before = omp_get_max_threads();
+  for (const Case cs : {Case{3000, 448, 100, false, false}, Case{2500, 448, 50, true, false}, Case{1200, 14, 30, true, false},
+                        Case{800, 768, 20, false, true}, Case{5000, 40, 64, true, true}, Case{300, 33, 1, false, false}}) {
+    SCOPED_TRACE("n " + std::to_string(cs.n) + " d " + std::to_string(cs.d) + " k " + std::to_string(cs.k));
+    // Points around 12 directions, unit length: many near ties between centres, as in real windows.
+    std::vector<float> dirs = fst::random_floats(12 * cs.d, static_cast<unsigned>(cs.d + cs.n), -1, 1);
+    std::vector<float> x = fst::random_floats(cs.n * cs.d, static_cast<unsigned>(cs.n), -0.6f, 0.6f), w(cs.n);
+    for (std::size_t i = 0; i < cs.n; ++i) {
+      float* r = x.data() + i * cs.d;
+      double s = 0;
+      for (std::size_t j = 0; j < cs.d; ++j) {
+        r[j] += dirs[(i % 12) * cs.d + j];
+        s += static_cast<double>(r[j]) * r[j];
+      }
+      for (std::size_t j = 0; j < cs.d; ++j) r[j] = static_cast<float>(r[j] / std::sqrt(s));
+      w[i] = static_cast<float>(1 + (i * 7919) % 500);
+    }
+    std::vector<float> xn(cs.n);
+    km::row_norms(cs.n, cs.d, x.data(), xn.data());
+    const std::size_t ku = static_cast<std::size_t>(cs.k);
+    std::vector<float> seeds(ku * cs.d);
+    for (std::size_t l = 0; l < ku; ++l)
+      std::copy(x.begin() + static_cast<std::ptrdiff_t>((l * 37 % cs.n) * cs.d),
+                x.begin() + static_cast<std::ptrdiff_t>((l * 37 % cs.n + 1) * cs.d), seeds.begin() + static_cast<std::ptrdiff_t>(l * cs.d));
+    if (cs.empty) std::fill(seeds.begin(), seeds.begin() + static_cast<std::ptrdiff_t>(cs.d), 50.0f);  // nobody's nearest
+    const float* wp = cs.weighted ? w.data() : nullptr;
+    std::vector<float> cr = seeds;
+    std::vector<std::int32_t> lr(cs.n);
+    omp_set_num_threads(2);
+    const km::LloydRun ref = km::lloyd_reference(cs.n, cs.d, x.data(), xn.data(), wp, cs.k, 60, 1e-7, cr.data(), lr.data());
+    for (int t : {1, 2, 3, 0}) {
+      // 0: two threads without the bounds (too many for the limit): every assignment a full one.
+      SCOPED_TRACE("threads " + std::to_string(t));
+      omp_set_num_threads(t ? t : 2);
+      std::vector<float> cb = seeds;
+      std::vector<std::int32_t> lb(cs.n);
+      const km::LloydRun got = km::lloyd(cs.n, cs.d, x.data(), xn.data(), wp, cs.k, 60, 1e-7, cb.data(), lb.data(),
+                                         t ? km::ElkanAssign::kAuto : 0);
+      EXPECT_EQ(lb, lr);
+      EXPECT_EQ(got.iterations, ref.iterations);
+      EXPECT_NEAR(got.inertia, ref.inertia, 1e-5 * ref.inertia);
+      double err = 0, nrm = 0;
+      for (std::size_t q = 0; q < cr.size(); ++q) {
+        err += (cb[q] - cr[q]) * (cb[q] - cr[q]);
+        nrm += cr[q] * cr[q];
+      }
+      EXPECT_LT(err, 1e-12 * nrm);
+    }
+    EXPECT_GE(ref.iterations, cs.k > 1 ? 2 : 1) << "the case should take several iterations";
+  }
+  omp_set_num_threads(before);
+}
+
 // n points in `groups` groups (point i in group i % groups) with integer weights 1 + i % wmod, also
 // as floats (kmeans() takes float weights, global_kmeans() pixel counts).
 static KMeansParams params(int k, int n_init, int max_iter, std::uint64_t seed) {

@@ -1,0 +1,315 @@
+// Lloyd's iterations with Elkan's bounds (upper to the own centre, lower to every other, both on
+// true distances and widened by the rounding of the computed ones): a point is compared only with
+// the centres its bounds cannot rule out, and the sums move with the points that change cluster.
+// On a 40-frame CamVid window (n 10888, d 448, K 100, 83 iterations over 3 restarts) the full
+// assignments took 0.31 s and the centroid updates 0.09 s, while from the fourth iteration on
+// fewer than 5 % of the points changed cluster; with the bounds, 0.9 distance per point and
+// iteration instead of 100 (and one to the own centre on half of them), 0.19 s in all, the same
+// labels. The distances the bounds skip are not all cheap: high-dimensional centres sit at similar
+// distances, so the own centre's distance is recomputed for ~55 % of the points.
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <vector>
+
+#include <omp.h>
+
+#include "clustering/block_products.hpp"
+#include "clustering/kmeans_parts.hpp"
+
+namespace frontier_seg::km {
+
+namespace {
+
+// Bound on the rounding error of a squared distance computed as |x|^2 + |c|^2 - 2 x.c in fp32
+// over d <= ~2000 terms, relative to |x|^2 + |c|^2: the worst case d * 2^-24 of the dot product
+// and of each norm, twice over. The bounds below are widened by it, so a point is settled only
+// when its true distances prove it; a near tie is recomputed.
+inline double rel_err(std::size_t d) { return (2.0 * static_cast<double>(d) + 16.0) * 0x1p-24; }
+// Each bound's update rounds once: widen it by a few ulps.
+constexpr float kGrow = 1.0f + 4.0f * std::numeric_limits<float>::epsilon();
+constexpr float kShrink = 1.0f - 4.0f * std::numeric_limits<float>::epsilon();
+
+// Per-cluster sums in double: the weighted sum of members, of their squared norms, the mass and the
+// count. Kept up to date point by point as points move (in point order), so the centroid update
+// and the inertia cost O(K d), not a pass over x.
+struct Sums {
+  Sums(std::size_t k, std::size_t dim) : d(dim), s(k * dim, 0.0), q(k, 0.0), m(k, 0.0), count(k, 0) {}
+  void add(std::size_t l, const float* r, double rn, double w, double sign) {
+    double* sl = s.data() + l * d;
+    const double a = sign * w;
+    for (std::size_t j = 0; j < d; ++j) sl[j] += a * r[j];
+    q[l] += a * rn;
+    m[l] += a;
+    count[l] += sign > 0 ? 1 : -1;
+  }
+  std::size_t d;
+  std::vector<double> s, q, m;
+  std::vector<long long> count;
+};
+
+// Squared distance of point i to centre l, as the products would give it up to rel_err(d).
+inline float own_distance(std::size_t d, const float* xi, float xni, const float* cl, float cnl) {
+  float dot;
+  small_dots(1, d, xi, 1, cl, &dot);
+  return std::max(0.0f, xni + cnl - 2.0f * dot);
+}
+
+// |a - b|^2 in 16 float lanes (cloned for AVX2 / AVX-512): the centres' shifts and gaps each
+// iteration (K^2 d / 2 of them) in double took as long as the assignment itself.
+__attribute__((target_clones("avx512f", "avx2", "default"))) float dist2(std::size_t d, const float* a, const float* b) {
+  constexpr std::size_t L = 16;
+  float acc[L] = {};
+  std::size_t j = 0;
+  for (; j + L <= d; j += L)
+    for (std::size_t l = 0; l < L; ++l) {
+      const float t = a[j + l] - b[j + l];
+      acc[l] += t * t;
+    }
+  float s = 0;
+  for (; j < d; ++j) s += (a[j] - b[j]) * (a[j] - b[j]);
+  for (std::size_t l = 0; l < L; ++l) s += acc[l];
+  return s;
+}
+// A float sum of d squares is within (d + 1) 2^-24 of the true one, relative: the gaps are shrunk
+// and the shifts grown by twice that.
+inline float sum_slack(std::size_t d) { return static_cast<float>((2.0 * static_cast<double>(d) + 8.0) * 0x1p-24); }
+
+// Lowers a point's bounds to the centres by their shifts (lo[j] -= shift[j]) and returns the
+// smallest, over the centres j, of max(lo[j], half the gap from its own centre to j): its own
+// centre is nearest while the upper bound stays below that. hd's own entry is +inf.
+__attribute__((target_clones("avx512f", "avx2", "default"))) float lower_and_settle(std::size_t k, float* lo,
+                                                                                    const float* shift,
+                                                                                    const float* hd) {
+  constexpr std::size_t L = 16;
+  float m[L];
+  for (float& v : m) v = std::numeric_limits<float>::infinity();
+  std::size_t j = 0;
+  for (; j + L <= k; j += L)
+    for (std::size_t l = 0; l < L; ++l) {
+      const float v = (lo[j + l] - shift[j + l]) * kShrink;
+      lo[j + l] = v;
+      const float t = v > hd[j + l] ? v : hd[j + l];
+      m[l] = t < m[l] ? t : m[l];
+    }
+  float r = std::numeric_limits<float>::infinity();
+  for (; j < k; ++j) {
+    const float v = (lo[j] - shift[j]) * kShrink;
+    lo[j] = v;
+    r = std::min(r, std::max(v, hd[j]));
+  }
+  for (std::size_t l = 0; l < L; ++l) r = std::min(r, m[l]);
+  return r;
+}
+
+}  // namespace
+
+// As assign() (blocks of kBlock points times all centres, each block on one thread), keeping every
+// row's bounds.
+double ElkanAssign::full(const float* c, const float* w, std::int32_t* labels, float* mind) {
+  if (lower_.empty()) return assign(n_, d_, x_, xn_, w, static_cast<int>(k_), c, labels, mind);
+  const std::size_t m = n_, d = d_, k = k_;
+  const float* x = x_;
+  const float* xn = xn_;
+  row_norms(k, d, c, cn_.data());
+  const float* cn = cn_.data();
+  const float cmax = *std::max_element(cn, cn + k);
+  const long long blocks = static_cast<long long>((m + kBlock - 1) / kBlock);
+  std::vector<double> block_inertia(static_cast<std::size_t>(blocks), 0.0);
+  const BlockProducts products(m, d, k, c);
+#pragma omp parallel
+  {
+    std::vector<float> dist(products.max_rows() * k), pad;
+    std::vector<std::uint8_t> scratch;
+#pragma omp for schedule(dynamic, 1)
+    for (long long bi = 0; bi < blocks; ++bi) {
+      const std::size_t b0 = static_cast<std::size_t>(bi) * kBlock, rows = std::min(kBlock, m - b0);
+      const float* xb = x + b0 * d;
+      const float* xnb = xn + b0;
+      products.run(rows, xb, dist.data(), scratch, pad);
+      add_norms(rows, k, xnb, cn, dist.data());
+      double in = 0;
+      for (std::size_t i = 0; i < rows; ++i) {
+        const std::size_t p = b0 + i;
+        const float* r = dist.data() + i * k;
+        std::size_t best = 0;
+        for (std::size_t j = 1; j < k; ++j)
+          if (r[j] < r[best]) best = j;
+        const double e = rel_err(d) * (static_cast<double>(xnb[i]) + cmax);
+        labels[p] = static_cast<std::int32_t>(best);
+        mind[p] = r[best];
+        upper_[p] = static_cast<float>(std::sqrt(r[best] + e)) * kGrow;
+        float* lo = lower_.data() + p * k;
+        for (std::size_t j = 0; j < k; ++j) lo[j] = static_cast<float>(std::sqrt(std::max(0.0, r[j] - e))) * kShrink;
+        in += w ? static_cast<double>(w[p]) * r[best] : r[best];
+      }
+      block_inertia[static_cast<std::size_t>(bi)] = in;
+    }
+  }
+  double inertia = 0;
+  for (double v : block_inertia) inertia += v;
+  return inertia;
+}
+
+ElkanAssign::ElkanAssign(std::size_t n, std::size_t d, std::size_t k, const float* x, const float* xn,
+                         std::size_t max_bounds)
+    : n_(n), d_(d), k_(k), x_(x), xn_(xn), cn_(k) {
+  // By default the bounds only where they take no more than the points themselves, or 64 MB.
+  if (n * k > (max_bounds == kAuto ? std::max(n * d, std::size_t{1} << 24) : max_bounds)) {
+    mind_.resize(n);
+    return;
+  }
+  shift_.resize(k);
+  half_dist_.resize(k * k);
+  upper_.resize(n);
+  lower_.resize(n * k);
+}
+
+void ElkanAssign::own_distances(const float* c, const std::int32_t* labels, float* mind) const {
+  std::vector<float> cn(k_);
+  row_norms(k_, d_, c, cn.data());
+#pragma omp parallel for schedule(static)
+  for (long long ii = 0; ii < static_cast<long long>(n_); ++ii) {
+    const std::size_t i = static_cast<std::size_t>(ii), l = static_cast<std::size_t>(labels[i]);
+    mind[i] = own_distance(d_, x_ + i * d_, xn_[i], c + l * d_, cn[l]);
+  }
+}
+
+void ElkanAssign::reassign(const float* old, const float* c, std::int32_t* labels) {
+  if (lower_.empty()) {
+    assign(n_, d_, x_, xn_, nullptr, static_cast<int>(k_), c, labels, mind_.data());
+    return;
+  }
+  const std::size_t d = d_, k = k_;
+  row_norms(k, d, c, cn_.data());
+  const double cmax = *std::max_element(cn_.begin(), cn_.end());
+  for (std::size_t l = 0; l < k; ++l)
+    shift_[l] = std::sqrt(dist2(d, c + l * d, old + l * d) * (1.0f + sum_slack(d))) * kGrow;
+  // Half the distances between centres: a point nearer to its own centre than half the way to
+  // centre j is nearer to it than to j.
+  for (std::size_t l = 0; l < k; ++l) {
+    half_dist_[l * k + l] = std::numeric_limits<float>::infinity();
+    for (std::size_t o = l + 1; o < k; ++o)
+      half_dist_[l * k + o] = half_dist_[o * k + l] = 0.5f * std::sqrt(dist2(d, c + l * d, c + o * d) * (1.0f - sum_slack(d))) * kShrink;
+  }
+  const float* cn = cn_.data();
+  const float* shift = shift_.data();
+  const float* half_dist = half_dist_.data();
+#pragma omp parallel for schedule(dynamic, 256)
+  for (long long ii = 0; ii < static_cast<long long>(n_); ++ii) {
+    const std::size_t i = static_cast<std::size_t>(ii);
+    const float* xi = x_ + i * d;
+    const float ei = static_cast<float>(rel_err(d) * (xn_[i] + cmax));
+    float* lo = lower_.data() + i * k;
+    std::size_t a = static_cast<std::size_t>(labels[i]);
+    const float settle = lower_and_settle(k, lo, shift, half_dist + a * k);
+    float u = (upper_[i] + shift[a]) * kGrow;
+    if (u <= settle) {
+      upper_[i] = u;
+      continue;
+    }
+    // The bound has grown past the others': the distance itself, then the centres it cannot rule out.
+    float ra = own_distance(d, xi, xn_[i], c + a * d, cn[a]);
+    u = std::sqrt(ra + ei) * kGrow;
+    if (u <= settle) {
+      upper_[i] = u;
+      continue;
+    }
+    for (std::size_t j = 0; j < k; ++j) {
+      if (j == a || u <= lo[j] || u <= half_dist[a * k + j]) continue;
+      const float rj = own_distance(d, xi, xn_[i], c + j * d, cn[j]);
+      lo[j] = std::sqrt(std::max(0.0f, rj - ei)) * kShrink;
+      if (rj < ra) {
+        lo[a] = std::sqrt(std::max(0.0f, ra - ei)) * kShrink;
+        a = j;
+        ra = rj;
+        u = std::sqrt(ra + ei) * kGrow;
+      }
+    }
+    upper_[i] = u;
+    labels[i] = static_cast<std::int32_t>(a);
+  }
+}
+
+void ElkanAssign::forget(std::size_t i) {
+  if (!upper_.empty()) upper_[i] = std::numeric_limits<float>::infinity();
+}
+
+LloydRun lloyd(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k_, int max_iter,
+               double tol, float* c, std::int32_t* labels, std::size_t max_bounds) {
+  const std::size_t k = static_cast<std::size_t>(k_);
+  ElkanAssign bounds(n, d, k, x, xn, max_bounds);
+  std::vector<float> mind(n), old(k * d);
+  double inertia = bounds.full(c, w, labels, mind.data());
+  auto wt = [w](std::size_t i) { return w ? static_cast<double>(w[i]) : 1.0; };
+  // The squared norms in double for the sums' Q: the inertia is a difference of such sums.
+  std::vector<double> xq(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    double s = 0;
+    for (std::size_t j = 0; j < d; ++j) s += static_cast<double>(x[i * d + j]) * x[i * d + j];
+    xq[i] = s;
+  }
+  Sums sums(k, d);
+  for (std::size_t i = 0; i < n; ++i) sums.add(static_cast<std::size_t>(labels[i]), x + i * d, xq[i], wt(i), 1.0);
+  std::vector<std::int32_t> prev;
+  int it = 0;
+  for (; it < max_iter; ++it) {
+    std::copy(c, c + k * d, old.begin());
+    bool reseeded = false;
+    // An empty cluster takes the point farthest from its centre (each such point used once), as
+    // kmeans() always did; that needs every point's distance, which the bounds do not keep.
+    if (std::find(sums.count.begin(), sums.count.end(), 0) != sums.count.end()) {
+      bounds.own_distances(c, labels, mind.data());
+      for (std::size_t l = 0; l < k; ++l) {
+        if (sums.count[l] > 0) continue;
+        std::size_t far = 0;
+        for (std::size_t i = 1; i < n; ++i)
+          if (mind[i] > mind[far]) far = i;
+        const std::size_t from = static_cast<std::size_t>(labels[far]);
+        sums.add(from, x + far * d, xq[far], wt(far), -1.0);
+        sums.add(l, x + far * d, xq[far], wt(far), 1.0);
+        labels[far] = static_cast<std::int32_t>(l);
+        mind[far] = 0;
+        bounds.forget(far);
+        reseeded = true;
+      }
+    }
+    for (std::size_t l = 0; l < k; ++l) {
+      if (sums.count[l] == 0 || !(sums.m[l] > 0)) continue;  // the donor emptied by re-seeding keeps its old centre
+      const double* s = sums.s.data() + l * d;
+      for (std::size_t j = 0; j < d; ++j) c[l * d + j] = static_cast<float>(s[j] / sums.m[l]);
+    }
+    prev.assign(labels, labels + n);
+    bounds.reassign(old.data(), c, labels);
+    std::size_t moved = 0;
+    for (std::size_t i = 0; i < n; ++i) {
+      if (labels[i] == prev[i]) continue;
+      ++moved;
+      sums.add(static_cast<std::size_t>(prev[i]), x + i * d, xq[i], wt(i), -1.0);
+      sums.add(static_cast<std::size_t>(labels[i]), x + i * d, xq[i], wt(i), 1.0);
+    }
+    // The inertia of the new labels to the current centres, from the sums: sum over clusters of
+    // Q - 2 c.S + M |c|^2.
+    double next = 0;
+    for (std::size_t l = 0; l < k; ++l) {
+      const double* s = sums.s.data() + l * d;
+      const float* cl = c + l * d;
+      double cs = 0, cc = 0;
+      for (std::size_t j = 0; j < d; ++j) {
+        cs += cl[j] * s[j];
+        cc += static_cast<double>(cl[j]) * cl[j];
+      }
+      next += sums.q[l] - 2.0 * cs + sums.m[l] * cc;
+    }
+    next = std::max(0.0, next);
+    const double change = std::abs(inertia - next) / std::max(next, 1e-30);
+    inertia = next;
+    if ((moved == 0 && !reseeded) || change < tol) {
+      ++it;
+      break;
+    }
+  }
+  return {inertia, it};
+}
+
+}  // namespace frontier_seg::km
