@@ -193,55 +193,98 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
   if (w) wf.assign(w, w + n_local);
   std::mt19937_64 master(p.seed);
   best.inertia = std::numeric_limits<double>::infinity();
-  // One restart's state: centres, each point's label and distance, the sums (sums, counts, masses).
+  // One restart's state: centres, each point's label and distance, the sums of the job (acc) and of
+  // this rank's points (mine), each laid out as sums (k d), counts, masses, the members' w |x|^2
+  // (k each, on the inertia's grid) and the points that changed cluster (1).
+  const std::size_t acc_size = ku * d + 3 * ku + 1;
   struct State {
-    std::vector<float> c, mind;
+    std::vector<float> c, mind, old;
     std::vector<std::int32_t> labels, prev;
-    std::vector<i128> acc;
+    std::vector<i128> acc, mine;
   };
   auto make_state = [&] {
     State st;
     st.c.resize(ku * d);
+    st.old.resize(ku * d);
     st.mind.resize(n_local);
     st.labels.resize(n_local);
     st.prev.resize(n_local);
-    st.acc.resize(ku * d + 2 * ku);
+    st.acc.resize(acc_size);
+    st.mine.resize(acc_size);
     return st;
   };
   State main_state = make_state();
   std::vector<float>& c = main_state.c;
   const std::size_t sample = km::seeding_sample(n, ku);
   std::vector<float> xs, xsn, ws;
-
-  auto assign = [&](Comm& cm, State& st) {
-    std::vector<float>& cen = st.c;
-    std::vector<float>& mind = st.mind;
-    std::vector<std::int32_t>& labels = st.labels;
-    km::assign(n_local, d, x, xn.data(), weighted ? wf.data() : nullptr, k, cen.data(), labels.data(), mind.data());
+  // Each point's w |x|^2 on the inertia's grid: the inertia of a clustering is
+  // sum over clusters of Q - 2 c.S + M |c|^2, from sums every rank holds the same.
+  std::vector<i128> q_fixed(n_local);
+  for (std::size_t i = 0; i < n_local; ++i) {
+    double q = 0;
+    for (std::size_t j = 0; j < d; ++j) q += static_cast<double>(x[i * d + j]) * x[i * d + j];
+    q_fixed[i] = fixed((w ? static_cast<double>(w[i]) : 1.0) * q, kInertiaScale);
+  }
+  // Point i joins (sign 1) or leaves (-1) cluster l in a rank's sums: the same integers as adding
+  // all members up (add_fixed_point_sums).
+  auto move_point = [&](std::vector<i128>& a, std::size_t i, std::size_t l, int sign) {
+    i128* sum = a.data();
+    const i128 wi = sign * static_cast<i128>(w ? w[i] : 1);
+    const float* xi = x + i * d;
+    for (std::size_t j = 0; j < d; ++j) sum[l * d + j] += wi * fixed(xi[j], scale);
+    sum[ku * d + l] += sign;
+    sum[ku * d + ku + l] += wi;
+    sum[ku * d + 2 * ku + l] += sign * q_fixed[i];
+  };
+  auto inertia_of = [&](const State& st) {
+    const i128* sum = st.acc.data();
+    double in = 0;
+    for (std::size_t l = 0; l < ku; ++l) {
+      double cs = 0, cc = 0;
+      for (std::size_t j = 0; j < d; ++j) {
+        const double cj = st.c[l * d + j];
+        cs += cj * (static_cast<double>(sum[l * d + j]) / scale);
+        cc += cj * cj;
+      }
+      in += static_cast<double>(sum[ku * d + 2 * ku + l]) / kInertiaScale - 2.0 * cs +
+            static_cast<double>(sum[ku * d + ku + l]) * cc;
+    }
+    return std::max(0.0, in);
+  };
+  // The first assignment: every point against every centre, the rank's sums from scratch.
+  auto first_assign = [&](Comm& cm, State& st, km::ElkanAssign& ea) {
+    ea.full(st.c.data(), weighted ? wf.data() : nullptr, st.labels.data(), st.mind.data());
     i128 in = 0;
-    for (std::size_t i = 0; i < n_local; ++i) in += fixed((w ? static_cast<double>(w[i]) : 1.0) * mind[i], kInertiaScale);
+    for (std::size_t i = 0; i < n_local; ++i) in += fixed((w ? static_cast<double>(w[i]) : 1.0) * st.mind[i], kInertiaScale);
     cm.sum(&in, 1);
+    std::fill(st.mine.begin(), st.mine.end(), 0);
+    i128* sum = st.mine.data();
+    add_fixed_point_sums(n_local, d, x, w, st.labels.data(), k, scale, maxabs, maxw, sum);
+    for (std::size_t i = 0; i < n_local; ++i) {
+      const std::size_t l = static_cast<std::size_t>(st.labels[i]);
+      ++sum[ku * d + l];
+      sum[ku * d + ku + l] += w ? w[i] : 1;
+      sum[ku * d + 2 * ku + l] += q_fixed[i];
+    }
+    st.acc = st.mine;
+    cm.sum(st.acc.data(), st.acc.size());
     return static_cast<double>(in) / kInertiaScale;
   };
-  auto update = [&](Comm& cm, State& st) {
+  // The centres from the job's sums; an empty cluster first takes the point farthest from its
+  // centre (lowest global index among equals), as kmeans() does; its owner sends it to every
+  // rank. Returns whether one did.
+  auto update = [&](Comm& cm, State& st, km::ElkanAssign& ea) {
     std::vector<float>& cen = st.c;
     std::vector<float>& mind = st.mind;
     std::vector<std::int32_t>& labels = st.labels;
-    std::vector<i128>& acc = st.acc;
-    std::fill(acc.begin(), acc.end(), 0);
-    i128* sum = acc.data();
+    i128* sum = st.acc.data();
     i128* count = sum + ku * d;
     i128* mass = count + ku;
-    add_fixed_point_sums(n_local, d, x, w, labels.data(), k, scale, maxabs, maxw, sum);
-    for (std::size_t i = 0; i < n_local; ++i) {
-      ++count[labels[i]];
-      mass[labels[i]] += w ? w[i] : 1;
-    }
-    cm.sum(acc.data(), acc.size());
-    // An empty cluster takes the point farthest from its centre (lowest global index among
-    // equals), as kmeans() does; its owner sends it to every rank.
+    bool reseeded = false;
     for (std::size_t l = 0; l < ku; ++l) {
       if (count[l] > 0) continue;
+      if (!reseeded) ea.own_distances(cen.data(), labels.data(), mind.data());
+      reseeded = true;
       std::size_t far = 0;
       for (std::size_t i = 1; i < n_local; ++i)
         if (mind[i] > mind[far]) far = i;
@@ -257,8 +300,11 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
         std::copy(x + li * d, x + li * d + d, row.begin());
         row[d] = static_cast<float>(labels[li]);
         row[d + 1] = w ? static_cast<float>(w[li]) : 1.0f;
+        move_point(st.mine, li, static_cast<std::size_t>(labels[li]), -1);
+        move_point(st.mine, li, l, 1);
         labels[li] = static_cast<std::int32_t>(l);
         mind[li] = 0;
+        ea.forget(li);
       }
       cm.bcast(row.data(), row.size() * 4, own);
       const std::size_t old = static_cast<std::size_t>(row[d]);
@@ -278,6 +324,7 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
       const double m = static_cast<double>(mass[l]);
       for (std::size_t j = 0; j < d; ++j) cen[l * d + j] = static_cast<float>(static_cast<double>(sum[l * d + j]) / scale / m);
     }
+    return reseeded;
   };
 
   // k-means++ on the gathered sample: each rank computes the candidates' distances of a contiguous
@@ -342,19 +389,31 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
       for (int run = 0; run < runs; ++run) seed_run(run);
     }
   }
-  // Lloyd from a restart's seeds in st.c: its inertia and iterations.
-  auto lloyd = [&](Comm& cm, State& st) {
-    double inertia = assign(cm, st);
+  // Lloyd from a restart's seeds in st.c: its inertia and iterations. The assignments keep Elkan's
+  // bounds (km::ElkanAssign, as kmeans()); the sums move with the points that change cluster, and
+  // one collective per iteration gathers them with the count of such points.
+  auto lloyd = [&](Comm& cm, State& st, km::ElkanAssign& ea) {
+    double inertia = first_assign(cm, st, ea);
     int it = 0;
     for (; it < p.max_iter; ++it) {
+      st.old = st.c;
+      const bool reseeded = update(cm, st, ea);
       st.prev = st.labels;
-      update(cm, st);
-      const double next = assign(cm, st);
-      i128 changed = st.prev != st.labels ? 1 : 0;
-      cm.sum(&changed, 1);
+      ea.reassign(st.old.data(), st.c.data(), st.labels.data());
+      i128 moved = 0;
+      for (std::size_t i = 0; i < n_local; ++i) {
+        if (st.labels[i] == st.prev[i]) continue;
+        ++moved;
+        move_point(st.mine, i, static_cast<std::size_t>(st.prev[i]), -1);
+        move_point(st.mine, i, static_cast<std::size_t>(st.labels[i]), 1);
+      }
+      st.mine.back() = moved;
+      st.acc = st.mine;
+      cm.sum(st.acc.data(), st.acc.size());
+      const double next = inertia_of(st);
       const double change = std::abs(inertia - next) / std::max(next, 1e-30);
       inertia = next;
-      if (changed == 0 || change < p.tol) {
+      if ((st.acc.back() == 0 && !reseeded) || change < p.tol) {
         ++it;
         break;
       }
@@ -382,10 +441,11 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
       Comm solo;
       Best& mine = bests[static_cast<std::size_t>(omp_get_thread_num())];
       State st = make_state();
+      km::ElkanAssign ea(n_local, d, ku, x, xn.data());
 #pragma omp for schedule(dynamic, 1) reduction(+ : iterations_total)
       for (int run = 0; run < runs; ++run) {
         seeds_of(run, st.c);
-        const auto [inertia, it] = lloyd(solo, st);
+        const auto [inertia, it] = lloyd(solo, st, ea);
         iterations_total += it;
         if (inertia < mine.inertia || (inertia == mine.inertia && run < mine.run)) {
           mine.inertia = inertia;
@@ -404,6 +464,7 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
     best.centroids = win->st.c;
     best.labels = win->st.labels;
   } else {
+    km::ElkanAssign ea(n_local, d, ku, x, xn.data());
     for (int run = 0; run < runs; ++run) {
       if (ranks == 1) {
         seeds_of(run, c);
@@ -414,7 +475,7 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
         km::row_norms(sample, d, xs.data(), xsn.data());
         km::seed_kmeanspp(sample, d, xs.data(), xsn.data(), weighted ? ws.data() : nullptr, k, rng, c.data(), &share);
       }
-      const auto [inertia, it] = lloyd(comm, main_state);
+      const auto [inertia, it] = lloyd(comm, main_state, ea);
       iterations_total += it;
       if (inertia < best.inertia) {
         best.inertia = inertia;
