@@ -178,13 +178,13 @@ TEST(KMeans, BoundedLloydGivesTheFullAssignmentsResult) {
     omp_set_num_threads(2);
     const km::LloydRun ref = km::lloyd_reference(cs.n, cs.d, x.data(), xn.data(), wp, cs.k, 60, 1e-7, cr.data(), lr.data());
     for (int t : {1, 2, 3, 0}) {
-      // 0: two threads without the bounds (too many for the limit): every assignment a full one.
+      // 0: two threads without the bounds: every assignment a full one.
       SCOPED_TRACE("threads " + std::to_string(t));
       omp_set_num_threads(t ? t : 2);
       std::vector<float> cb = seeds;
       std::vector<std::int32_t> lb(cs.n);
       const km::LloydRun got = km::lloyd(cs.n, cs.d, x.data(), xn.data(), wp, cs.k, 60, 1e-7, cb.data(), lb.data(),
-                                         t ? km::ElkanAssign::kAuto : 0);
+                                         t != 0);
       EXPECT_EQ(lb, lr);
       EXPECT_EQ(got.iterations, ref.iterations);
       EXPECT_NEAR(got.inertia, ref.inertia, 1e-5 * ref.inertia);

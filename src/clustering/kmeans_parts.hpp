@@ -1,6 +1,7 @@
 #pragma once
 // The pieces of kmeans() that the distributed global stage (temporal/global_kmeans) runs too, so
 // that its seeding and assignments are those of kmeans() bit for bit.
+#include <algorithm>
 #include <cstddef>
 #include <cstdint>
 #include <functional>
@@ -40,20 +41,21 @@ double assign(std::size_t n, std::size_t d, const float* x, const float* xn, con
 
 /// Elkan's bounds for Lloyd's assignments of n points x (norms xn) to k centres, kept between
 /// iterations: an upper bound on each point's distance to its own centre, a lower bound to every
-/// other, both on true distances and widened by the rounding of the computed ones (every
-/// assignment a full one where the n k bounds would take more than max_bounds floats; by default
-/// more than the points themselves and 64 MB). A
-/// point's result depends only on it and the centres, not on the other points or the threads.
+/// other, both on true distances and widened by the rounding of the computed ones. Without
+/// `use_bounds` every assignment is a full one. A point's result depends only on it, the centres
+/// and the sequence of full / bounded assignments, not on the other points or the threads.
 class ElkanAssign {
  public:
-  ElkanAssign(std::size_t n, std::size_t d, std::size_t k, const float* x, const float* xn,
-              std::size_t max_bounds = kAuto);
-  static constexpr std::size_t kAuto = ~std::size_t{0};
+  ElkanAssign(std::size_t n, std::size_t d, std::size_t k, const float* x, const float* xn, bool use_bounds);
+  /// The default choice: the n k bounds where they take no more than the points, or 64 MB.
+  static bool worth_bounds(std::size_t n, std::size_t d, std::size_t k);
   /// Every point against every centre c: labels, squared distances mind; the bounds set. Returns
   /// the inertia (weights w may be null) summed as assign() does.
   double full(const float* c, const float* w, std::int32_t* labels, float* mind);
-  /// The centres moved from old to c: the labels of the points nearer to another centre now.
-  void reassign(const float* old, const float* c, std::int32_t* labels);
+  /// The centres moved from old to c: the labels of the points nearer to another centre now, by
+  /// the bounds, or by a full assignment where `full` (or without bounds). Returns the distances
+  /// the bounds left to compute (0 for a full one).
+  std::size_t reassign(const float* old, const float* c, std::int32_t* labels, bool full);
   /// Every point's squared distance to its own centre in c.
   void own_distances(const float* c, const std::int32_t* labels, float* mind) const;
   /// Point i was moved to another centre by hand: its bounds no longer hold.
@@ -66,6 +68,31 @@ class ElkanAssign {
   std::vector<float> cn_, shift_, half_dist_, upper_, lower_, mind_;
 };
 
+/// When the bounds stop paying (points near many centres: on uniform noise every point is), the
+/// next assignments are full ones — 1, 2, 4, ... of them after each bounded one that computed
+/// more than n k / 8 distances — so the worst case stays near the full assignments' cost.
+class BoundsBackoff {
+ public:
+  /// Whether the next assignment is to be a full one.
+  bool full_next() const { return wait_ > 0; }
+  /// After an assignment: whether it was full, and the distances a bounded one computed.
+  void after(bool was_full, std::size_t computed, std::size_t n, std::size_t k) {
+    if (was_full) {
+      if (wait_ > 0) --wait_;
+      return;
+    }
+    if (computed * 8 > n * k) {
+      wait_ = backoff_;
+      backoff_ = std::min(backoff_ * 2, 1 << 20);
+    } else {
+      backoff_ = 1;
+    }
+  }
+
+ private:
+  int wait_ = 0, backoff_ = 1;
+};
+
 /// One restart's Lloyd iterations from the centres in c (k x d; on return the centres of the last
 /// assignment, labels its labels), stopping when no label changes, the relative inertia change
 /// falls below tol or after max_iter updates.
@@ -73,11 +100,11 @@ struct LloydRun {
   double inertia;  ///< of the returned labels to the returned centres
   int iterations;
 };
-/// With Elkan's bounds (lloyd.cpp): a point is compared only with the centres its bounds cannot
-/// rule out (lloyd_reference where the n k bounds would outweigh the points). A point's result
-/// does not depend on the thread count.
+/// With Elkan's bounds (lloyd.cpp, where ElkanAssign::worth_bounds and use_bounds): a point is
+/// compared only with the centres its bounds cannot rule out. A point's result does not depend
+/// on the thread count.
 LloydRun lloyd(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k, int max_iter,
-               double tol, float* c, std::int32_t* labels, std::size_t max_bounds = ElkanAssign::kAuto);
+               double tol, float* c, std::int32_t* labels, bool use_bounds = true);
 /// Every point compared with every centre in every iteration: what lloyd() is tested against.
 LloydRun lloyd_reference(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k, int max_iter,
                          double tol, float* c, std::int32_t* labels);

@@ -151,18 +151,17 @@ double ElkanAssign::full(const float* c, const float* w, std::int32_t* labels, f
   return inertia;
 }
 
-ElkanAssign::ElkanAssign(std::size_t n, std::size_t d, std::size_t k, const float* x, const float* xn,
-                         std::size_t max_bounds)
-    : n_(n), d_(d), k_(k), x_(x), xn_(xn), cn_(k) {
-  // By default the bounds only where they take no more than the points themselves, or 64 MB.
-  if (n * k > (max_bounds == kAuto ? std::max(n * d, std::size_t{1} << 24) : max_bounds)) {
-    mind_.resize(n);
-    return;
-  }
+ElkanAssign::ElkanAssign(std::size_t n, std::size_t d, std::size_t k, const float* x, const float* xn, bool use_bounds)
+    : n_(n), d_(d), k_(k), x_(x), xn_(xn), cn_(k), mind_(n) {
+  if (!use_bounds) return;
   shift_.resize(k);
   half_dist_.resize(k * k);
   upper_.resize(n);
   lower_.resize(n * k);
+}
+
+bool ElkanAssign::worth_bounds(std::size_t n, std::size_t d, std::size_t k) {
+  return n * k <= std::max(n * d, std::size_t{1} << 24);
 }
 
 void ElkanAssign::own_distances(const float* c, const std::int32_t* labels, float* mind) const {
@@ -175,10 +174,10 @@ void ElkanAssign::own_distances(const float* c, const std::int32_t* labels, floa
   }
 }
 
-void ElkanAssign::reassign(const float* old, const float* c, std::int32_t* labels) {
-  if (lower_.empty()) {
-    assign(n_, d_, x_, xn_, nullptr, static_cast<int>(k_), c, labels, mind_.data());
-    return;
+std::size_t ElkanAssign::reassign(const float* old, const float* c, std::int32_t* labels, bool full_assignment) {
+  if (full_assignment || lower_.empty()) {
+    full(c, nullptr, labels, mind_.data());
+    return 0;
   }
   const std::size_t d = d_, k = k_;
   row_norms(k, d, c, cn_.data());
@@ -195,7 +194,8 @@ void ElkanAssign::reassign(const float* old, const float* c, std::int32_t* label
   const float* cn = cn_.data();
   const float* shift = shift_.data();
   const float* half_dist = half_dist_.data();
-#pragma omp parallel for schedule(dynamic, 256)
+  std::size_t computed = 0;
+#pragma omp parallel for schedule(dynamic, 256) reduction(+ : computed)
   for (long long ii = 0; ii < static_cast<long long>(n_); ++ii) {
     const std::size_t i = static_cast<std::size_t>(ii);
     const float* xi = x_ + i * d;
@@ -210,6 +210,7 @@ void ElkanAssign::reassign(const float* old, const float* c, std::int32_t* label
     }
     // The bound has grown past the others': the distance itself, then the centres it cannot rule out.
     float ra = own_distance(d, xi, xn_[i], c + a * d, cn[a]);
+    ++computed;
     u = std::sqrt(ra + ei) * kGrow;
     if (u <= settle) {
       upper_[i] = u;
@@ -218,6 +219,7 @@ void ElkanAssign::reassign(const float* old, const float* c, std::int32_t* label
     for (std::size_t j = 0; j < k; ++j) {
       if (j == a || u <= lo[j] || u <= half_dist[a * k + j]) continue;
       const float rj = own_distance(d, xi, xn_[i], c + j * d, cn[j]);
+      ++computed;
       lo[j] = std::sqrt(std::max(0.0f, rj - ei)) * kShrink;
       if (rj < ra) {
         lo[a] = std::sqrt(std::max(0.0f, ra - ei)) * kShrink;
@@ -229,6 +231,7 @@ void ElkanAssign::reassign(const float* old, const float* c, std::int32_t* label
     upper_[i] = u;
     labels[i] = static_cast<std::int32_t>(a);
   }
+  return computed;
 }
 
 void ElkanAssign::forget(std::size_t i) {
@@ -236,9 +239,10 @@ void ElkanAssign::forget(std::size_t i) {
 }
 
 LloydRun lloyd(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k_, int max_iter,
-               double tol, float* c, std::int32_t* labels, std::size_t max_bounds) {
+               double tol, float* c, std::int32_t* labels, bool use_bounds) {
   const std::size_t k = static_cast<std::size_t>(k_);
-  ElkanAssign bounds(n, d, k, x, xn, max_bounds);
+  ElkanAssign bounds(n, d, k, x, xn, use_bounds && ElkanAssign::worth_bounds(n, d, k));
+  BoundsBackoff backoff;
   std::vector<float> mind(n), old(k * d);
   double inertia = bounds.full(c, w, labels, mind.data());
   auto wt = [w](std::size_t i) { return w ? static_cast<double>(w[i]) : 1.0; };
@@ -280,7 +284,8 @@ LloydRun lloyd(std::size_t n, std::size_t d, const float* x, const float* xn, co
       for (std::size_t j = 0; j < d; ++j) c[l * d + j] = static_cast<float>(s[j] / sums.m[l]);
     }
     prev.assign(labels, labels + n);
-    bounds.reassign(old.data(), c, labels);
+    const bool full = backoff.full_next();
+    backoff.after(full, bounds.reassign(old.data(), c, labels, full), n, k);
     std::size_t moved = 0;
     for (std::size_t i = 0; i < n; ++i) {
       if (labels[i] == prev[i]) continue;

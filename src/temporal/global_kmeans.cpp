@@ -195,8 +195,9 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
   best.inertia = std::numeric_limits<double>::infinity();
   // One restart's state: centres, each point's label and distance, the sums of the job (acc) and of
   // this rank's points (mine), each laid out as sums (k d), counts, masses, the members' w |x|^2
-  // (k each, on the inertia's grid) and the points that changed cluster (1).
-  const std::size_t acc_size = ku * d + 3 * ku + 1;
+  // (k each, on the inertia's grid), the points that changed cluster and the distances the bounds
+  // left to compute (1 each).
+  const std::size_t acc_size = ku * d + 3 * ku + 2;
   struct State {
     std::vector<float> c, mind, old;
     std::vector<std::int32_t> labels, prev;
@@ -251,12 +252,8 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
     }
     return std::max(0.0, in);
   };
-  // The first assignment: every point against every centre, the rank's sums from scratch.
-  auto first_assign = [&](Comm& cm, State& st, km::ElkanAssign& ea) {
-    ea.full(st.c.data(), weighted ? wf.data() : nullptr, st.labels.data(), st.mind.data());
-    i128 in = 0;
-    for (std::size_t i = 0; i < n_local; ++i) in += fixed((w ? static_cast<double>(w[i]) : 1.0) * st.mind[i], kInertiaScale);
-    cm.sum(&in, 1);
+  // The rank's sums from scratch (the same integers as moving points one by one).
+  auto rank_sums = [&](State& st) {
     std::fill(st.mine.begin(), st.mine.end(), 0);
     i128* sum = st.mine.data();
     add_fixed_point_sums(n_local, d, x, w, st.labels.data(), k, scale, maxabs, maxw, sum);
@@ -266,6 +263,14 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
       sum[ku * d + ku + l] += w ? w[i] : 1;
       sum[ku * d + 2 * ku + l] += q_fixed[i];
     }
+  };
+  // The first assignment: every point against every centre.
+  auto first_assign = [&](Comm& cm, State& st, km::ElkanAssign& ea) {
+    ea.full(st.c.data(), weighted ? wf.data() : nullptr, st.labels.data(), st.mind.data());
+    i128 in = 0;
+    for (std::size_t i = 0; i < n_local; ++i) in += fixed((w ? static_cast<double>(w[i]) : 1.0) * st.mind[i], kInertiaScale);
+    cm.sum(&in, 1);
+    rank_sums(st);
     st.acc = st.mine;
     cm.sum(st.acc.data(), st.acc.size());
     return static_cast<double>(in) / kInertiaScale;
@@ -390,30 +395,42 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
     }
   }
   // Lloyd from a restart's seeds in st.c: its inertia and iterations. The assignments keep Elkan's
-  // bounds (km::ElkanAssign, as kmeans()); the sums move with the points that change cluster, and
-  // one collective per iteration gathers them with the count of such points.
+  // bounds (km::ElkanAssign, as kmeans()) where the job's bounds take at most 64 MB — the choice
+  // made on the job's n, so that every rank makes it alike and a point's labels do not depend on
+  // the ranks; the sums move with the points that change cluster, and one collective per
+  // iteration gathers them with the counts of such points and of the distances computed.
+  const bool use_bounds = n * ku <= (std::size_t{1} << 24);
   auto lloyd = [&](Comm& cm, State& st, km::ElkanAssign& ea) {
     double inertia = first_assign(cm, st, ea);
+    km::BoundsBackoff backoff;  // judged on the job's counts: every rank takes the same turns
     int it = 0;
     for (; it < p.max_iter; ++it) {
       st.old = st.c;
       const bool reseeded = update(cm, st, ea);
       st.prev = st.labels;
-      ea.reassign(st.old.data(), st.c.data(), st.labels.data());
-      i128 moved = 0;
-      for (std::size_t i = 0; i < n_local; ++i) {
-        if (st.labels[i] == st.prev[i]) continue;
-        ++moved;
-        move_point(st.mine, i, static_cast<std::size_t>(st.prev[i]), -1);
-        move_point(st.mine, i, static_cast<std::size_t>(st.labels[i]), 1);
+      const bool full = backoff.full_next();
+      const std::size_t computed = ea.reassign(st.old.data(), st.c.data(), st.labels.data(), full);
+      std::size_t moved = 0;
+      for (std::size_t i = 0; i < n_local; ++i) moved += st.labels[i] != st.prev[i];
+      // One by one a point costs ~4x its share of add_fixed_point_sums' vectorised pass.
+      if (moved * 8 > n_local) {
+        rank_sums(st);
+      } else {
+        for (std::size_t i = 0; i < n_local; ++i) {
+          if (st.labels[i] == st.prev[i]) continue;
+          move_point(st.mine, i, static_cast<std::size_t>(st.prev[i]), -1);
+          move_point(st.mine, i, static_cast<std::size_t>(st.labels[i]), 1);
+        }
       }
-      st.mine.back() = moved;
+      st.mine[acc_size - 2] = static_cast<i128>(moved);
+      st.mine[acc_size - 1] = static_cast<i128>(computed);
       st.acc = st.mine;
       cm.sum(st.acc.data(), st.acc.size());
+      backoff.after(full, static_cast<std::size_t>(st.acc[acc_size - 1]), n, ku);
       const double next = inertia_of(st);
       const double change = std::abs(inertia - next) / std::max(next, 1e-30);
       inertia = next;
-      if ((st.acc.back() == 0 && !reseeded) || change < p.tol) {
+      if ((st.acc[acc_size - 2] == 0 && !reseeded) || change < p.tol) {
         ++it;
         break;
       }
@@ -441,7 +458,7 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
       Comm solo;
       Best& mine = bests[static_cast<std::size_t>(omp_get_thread_num())];
       State st = make_state();
-      km::ElkanAssign ea(n_local, d, ku, x, xn.data());
+      km::ElkanAssign ea(n_local, d, ku, x, xn.data(), use_bounds);
 #pragma omp for schedule(dynamic, 1) reduction(+ : iterations_total)
       for (int run = 0; run < runs; ++run) {
         seeds_of(run, st.c);
@@ -464,7 +481,7 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
     best.centroids = win->st.c;
     best.labels = win->st.labels;
   } else {
-    km::ElkanAssign ea(n_local, d, ku, x, xn.data());
+    km::ElkanAssign ea(n_local, d, ku, x, xn.data(), use_bounds);
     for (int run = 0; run < runs; ++run) {
       if (ranks == 1) {
         seeds_of(run, c);

@@ -14,8 +14,9 @@ int Shard::producer(std::size_t i) const {
 // own work with MobileNetV2 at window 100 (0.30; 0.31 at window 40); with the colour backbone
 // 0.78 s against 24.0 s (0.03: its texture features cost more, its descriptors are short). A
 // DINOv2 ViT-B frame costs ~16x a MobileNetV2 one and its 768-d descriptors ~1.7x the k-means
-// work: ~0.03.
-double local_clustering_share(const std::string& backbone) { return backbone == "mobilenetv2" ? 0.30 : 0.03; }
+// work: ~0.03. Lloyd with Elkan's bounds then took the local k-means from 2.58 to 1.66 s on those
+// 160 frames (the same labels): 0.19 and 0.02.
+double local_clustering_share(const std::string& backbone) { return backbone == "mobilenetv2" ? 0.19 : 0.02; }
 
 // Equal cost rather than equal frames: with 160 frames in windows of 100 on 2 ranks, blocks of 80
 // left rank 1 idle for ~1.2 s while rank 0 clustered the longer window; this split gives rank 0
