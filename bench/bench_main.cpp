@@ -359,20 +359,25 @@ void bench_cli(const fs::path& tmp, const std::string& cli, const std::string& m
     // Alternating with the same command on 4 KB pages: the launcher (tools/launcher.c) puts
     // malloc's memory on transparent huge pages unless GLIBC_TUNABLES says otherwise.
     const std::string small_pages = "GLIBC_TUNABLES=glibc.malloc.hugetlb=0";
-    double best = 1e300, best_small = 1e300;
-    for (int round = 0; round < (quick ? 1 : 5); ++round)
+    double best = 1e300, best_small = 1e300, sum = 0;
+    const int rounds = quick ? 1 : 5;
+    for (int round = 0; round < rounds; ++round)
       for (const bool small : {false, true}) {
         const double t = segment_seconds(cli, {"segment", list, "-o", (tmp / "camvid40").string(), "--backbone", "mobilenetv2", "--weights", mnv2,
                                                "--threads", std::to_string(nt), "-q"}, 1, small ? small_pages : "");
         double& b = small ? best_small : best;
         b = t < 0 || b < 0 ? -1 : std::min(b, t);
+        if (!small) sum = t < 0 || sum < 0 ? -1 : sum + t;
       }
-    row("segment CLI, mobilenetv2, " + std::to_string(paths.size()) + " CamVid 0016E5 frames 480x360, whole command" + (quick ? "" : ", best of 5"),
-        best > 0 ? fmt("%.2f frames/s", paths.size() / best) + fmt(" (%.2f s)", best) : std::string("failed"), "target >= 20 frames/s");
-    row("  same, " + small_pages + " (4 KB pages)",
+    // The target is the mean: a user runs the command once.
+    const double mean = sum > 0 ? sum / rounds : -1;
+    row("segment CLI, mobilenetv2, " + std::to_string(paths.size()) + " CamVid 0016E5 frames 480x360, whole command" + (quick ? "" : ", mean of 5"),
+        mean > 0 ? fmt("%.2f frames/s", paths.size() / mean) + fmt(" (%.2f s", mean) + fmt("; best %.2f s)", best) : std::string("failed"),
+        "target >= 20 frames/s");
+    row("  same, " + small_pages + " (4 KB pages), best against best",
         best_small > 0 ? fmt("%.2f frames/s", paths.size() / best_small) + fmt(" (%.2f s)", best_small) : std::string("failed"),
         best > 0 && best_small > 0 ? fmt("huge pages %.2fx faster", best_small / best) : std::string(""));
-    g_out["pipeline"]["mobilenetv2 CLI camvid40"] = {{"fps", best > 0 ? paths.size() / best : -1.0}, {"seconds", best},
+    g_out["pipeline"]["mobilenetv2 CLI camvid40"] = {{"fps", mean > 0 ? paths.size() / mean : -1.0}, {"seconds", mean}, {"seconds_best", best},
                                                       {"seconds_4k_pages", best_small}};
   }
 }
