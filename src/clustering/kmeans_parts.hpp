@@ -15,6 +15,8 @@ double uniform01(std::mt19937_64& rng);
 /// global stage must draw the same sample as kmeans() to give its labels.
 inline std::size_t seeding_sample(std::size_t n, std::size_t k) { return n < 4096 || n < 30 * k ? n : (30 * k > 4096 ? 30 * k : 4096); }
 void row_norms(std::size_t n, std::size_t d, const float* x, float* out);
+/// The same in double (the inertia's sums of squared norms).
+void row_norms_double(std::size_t n, std::size_t d, const float* x, double* out);
 /// dist[i * m + j] = x_i . c_j for rows points and a few centres m (k-means++ candidates): the
 /// AVX-512 blocked kernel where the CPU has it and d % 16 == 0 (every learned backbone's D), else
 /// small_dots_reference; both give the same bits.

@@ -104,6 +104,24 @@ __attribute__((target_clones("avx512f", "avx2", "default"))) float lower_and_set
 
 }  // namespace
 
+// 8 double lanes (cloned for AVX2 / AVX-512), rows side by side on the threads.
+__attribute__((target_clones("avx512f", "avx2", "default"))) static double sum_squares(std::size_t d, const float* r) {
+  constexpr std::size_t L = 8;
+  double acc[L] = {};
+  std::size_t j = 0;
+  for (; j + L <= d; j += L)
+    for (std::size_t l = 0; l < L; ++l) acc[l] += static_cast<double>(r[j + l]) * r[j + l];
+  double s = 0;
+  for (; j < d; ++j) s += static_cast<double>(r[j]) * r[j];
+  for (std::size_t l = 0; l < L; ++l) s += acc[l];
+  return s;
+}
+
+void row_norms_double(std::size_t n, std::size_t d, const float* x, double* out) {
+#pragma omp parallel for schedule(static) if (n * d >= (std::size_t{1} << 20))
+  for (long long i = 0; i < static_cast<long long>(n); ++i) out[i] = sum_squares(d, x + static_cast<std::size_t>(i) * d);
+}
+
 // As assign() (blocks of kBlock points times all centres, each block on one thread), keeping every
 // row's bounds.
 double ElkanAssign::full(const float* c, const float* w, std::int32_t* labels, float* mind) {
@@ -248,11 +266,7 @@ LloydRun lloyd(std::size_t n, std::size_t d, const float* x, const float* xn, co
   auto wt = [w](std::size_t i) { return w ? static_cast<double>(w[i]) : 1.0; };
   // The squared norms in double for the sums' Q: the inertia is a difference of such sums.
   std::vector<double> xq(n);
-  for (std::size_t i = 0; i < n; ++i) {
-    double s = 0;
-    for (std::size_t j = 0; j < d; ++j) s += static_cast<double>(x[i * d + j]) * x[i * d + j];
-    xq[i] = s;
-  }
+  row_norms_double(n, d, x, xq.data());
   Sums sums(k, d);
   for (std::size_t i = 0; i < n; ++i) sums.add(static_cast<std::size_t>(labels[i]), x + i * d, xq[i], wt(i), 1.0);
   std::vector<std::int32_t> prev;

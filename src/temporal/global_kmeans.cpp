@@ -221,10 +221,10 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
   // Each point's w |x|^2 on the inertia's grid: the inertia of a clustering is
   // sum over clusters of Q - 2 c.S + M |c|^2, from sums every rank holds the same.
   std::vector<i128> q_fixed(n_local);
-  for (std::size_t i = 0; i < n_local; ++i) {
-    double q = 0;
-    for (std::size_t j = 0; j < d; ++j) q += static_cast<double>(x[i * d + j]) * x[i * d + j];
-    q_fixed[i] = fixed((w ? static_cast<double>(w[i]) : 1.0) * q, kInertiaScale);
+  {
+    std::vector<double> q(n_local);
+    km::row_norms_double(n_local, d, x, q.data());
+    for (std::size_t i = 0; i < n_local; ++i) q_fixed[i] = fixed((w ? static_cast<double>(w[i]) : 1.0) * q[i], kInertiaScale);
   }
   // Point i joins (sign 1) or leaves (-1) cluster l in a rank's sums: the same integers as adding
   // all members up (add_fixed_point_sums).
