@@ -48,11 +48,25 @@ struct Sums {
   std::vector<long long> count;
 };
 
+// One dot product in 4 x 16 float lanes (cloned for AVX2 / AVX-512): four independent chains of
+// fused multiply-adds instead of small_dots()'s one, whose latency bound these single products
+// (its order, needed for the k-means++ bits, does not matter here: the bounds allow for any).
+__attribute__((target_clones("avx512f", "avx2", "default"))) float dot(std::size_t d, const float* a, const float* b) {
+  constexpr std::size_t L = 64;
+  float acc[L] = {};
+  std::size_t j = 0;
+  for (; j + L <= d; j += L)
+    for (std::size_t l = 0; l < L; ++l) acc[l] += a[j + l] * b[j + l];
+  for (std::size_t h = L / 2; h >= 1; h /= 2)  // a tree, not 64 dependent scalar adds
+    for (std::size_t l = 0; l < h; ++l) acc[l] += acc[l + h];
+  float s = acc[0];
+  for (; j < d; ++j) s += a[j] * b[j];
+  return s;
+}
+
 // Squared distance of point i to centre l, as the products would give it up to rel_err(d).
 inline float own_distance(std::size_t d, const float* xi, float xni, const float* cl, float cnl) {
-  float dot;
-  small_dots(1, d, xi, 1, cl, &dot);
-  return std::max(0.0f, xni + cnl - 2.0f * dot);
+  return std::max(0.0f, xni + cnl - 2.0f * dot(d, xi, cl));
 }
 
 // |a - b|^2 in 16 float lanes (cloned for AVX2 / AVX-512): the centres' shifts and gaps each
