@@ -85,4 +85,42 @@ inline void add_norms(std::size_t rows, std::size_t m, const float* xn, const fl
 }
 
 
+// One parallel loop over blocks of points, each on one thread with a single-threaded product and
+// the argmin while the block's distances are in cache: no fork/join per block, and labels that do
+// not depend on the thread count. on_row(i, row) sees point i's k squared distances. Returns the
+// (weighted) inertia, the blocks' sums added in order.
+template <class OnRow>
+double assign_rows(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, std::size_t k,
+                   const float* c, const float* cn, std::int32_t* labels, float* mind, OnRow on_row) {
+  const long long blocks = static_cast<long long>((n + kBlock - 1) / kBlock);
+  std::vector<double> block_inertia(static_cast<std::size_t>(blocks), 0.0);
+  const BlockProducts products(n, d, k, c);
+#pragma omp parallel
+  {
+    std::vector<float> dist(products.max_rows() * k), pad;
+    std::vector<std::uint8_t> scratch;
+#pragma omp for schedule(dynamic, 1)
+    for (long long bi = 0; bi < blocks; ++bi) {
+      const std::size_t b = static_cast<std::size_t>(bi) * kBlock, rows = std::min(kBlock, n - b);
+      products.run(rows, x + b * d, dist.data(), scratch, pad);
+      add_norms(rows, k, xn + b, cn, dist.data());
+      double in = 0;
+      for (std::size_t i = 0; i < rows; ++i) {
+        const float* r = dist.data() + i * k;
+        std::size_t best = 0;
+        for (std::size_t j = 1; j < k; ++j)
+          if (r[j] < r[best]) best = j;
+        labels[b + i] = static_cast<std::int32_t>(best);
+        mind[b + i] = r[best];
+        in += w ? static_cast<double>(w[b + i]) * r[best] : r[best];
+        on_row(b + i, r);
+      }
+      block_inertia[static_cast<std::size_t>(bi)] = in;
+    }
+  }
+  double inertia = 0;
+  for (double v : block_inertia) inertia += v;
+  return inertia;
+}
+
 }  // namespace frontier_seg::km

@@ -127,42 +127,11 @@ void seed_kmeanspp(std::size_t n, std::size_t d, const float* x, const float* xn
   (void)pot;
 }
 
-// One parallel loop over blocks of points, each on one thread with a single-threaded sgemm
-// (OpenBLAS does not fork inside a parallel region) and the argmin while the block's distances
-// are in cache: no fork/join per block, and labels that do not depend on the thread count.
 double assign(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k, const float* c,
               std::int32_t* labels, float* mind) {
   std::vector<float> cn(static_cast<std::size_t>(k));
   row_norms(static_cast<std::size_t>(k), d, c, cn.data());
-  const std::size_t ku = static_cast<std::size_t>(k);
-  const long long blocks = static_cast<long long>((n + kBlock - 1) / kBlock);
-  std::vector<double> block_inertia(static_cast<std::size_t>(blocks), 0.0);
-  const BlockProducts products(n, d, ku, c);
-#pragma omp parallel
-  {
-    std::vector<float> dist(products.max_rows() * ku), pad;
-    std::vector<std::uint8_t> scratch;
-#pragma omp for schedule(dynamic, 1)
-    for (long long bi = 0; bi < blocks; ++bi) {
-      const std::size_t b = static_cast<std::size_t>(bi) * kBlock, rows = std::min(kBlock, n - b);
-      products.run(rows, x + b * d, dist.data(), scratch, pad);
-      add_norms(rows, ku, xn + b, cn.data(), dist.data());
-      double in = 0;
-      for (std::size_t i = 0; i < rows; ++i) {
-        const float* r = dist.data() + i * ku;
-        std::size_t best = 0;
-        for (std::size_t j = 1; j < ku; ++j)
-          if (r[j] < r[best]) best = j;
-        labels[b + i] = static_cast<std::int32_t>(best);
-        mind[b + i] = r[best];
-        in += w ? static_cast<double>(w[b + i]) * r[best] : r[best];
-      }
-      block_inertia[static_cast<std::size_t>(bi)] = in;
-    }
-  }
-  double inertia = 0;
-  for (double v : block_inertia) inertia += v;
-  return inertia;
+  return assign_rows(n, d, x, xn, w, static_cast<std::size_t>(k), c, cn.data(), labels, mind, [](std::size_t, const float*) {});
 }
 
 }  // namespace km

@@ -136,51 +136,17 @@ void row_norms_double(std::size_t n, std::size_t d, const float* x, double* out)
   for (long long i = 0; i < static_cast<long long>(n); ++i) out[i] = sum_squares(d, x + static_cast<std::size_t>(i) * d);
 }
 
-// As assign() (blocks of kBlock points times all centres, each block on one thread), keeping every
-// row's bounds.
+// As assign(), setting every point's bounds from its row.
 double ElkanAssign::full(const float* c, const float* w, std::int32_t* labels, float* mind) {
-  if (lower_.empty()) return assign(n_, d_, x_, xn_, w, static_cast<int>(k_), c, labels, mind);
-  const std::size_t m = n_, d = d_, k = k_;
-  const float* x = x_;
-  const float* xn = xn_;
-  row_norms(k, d, c, cn_.data());
-  const float* cn = cn_.data();
-  const float cmax = *std::max_element(cn, cn + k);
-  const long long blocks = static_cast<long long>((m + kBlock - 1) / kBlock);
-  std::vector<double> block_inertia(static_cast<std::size_t>(blocks), 0.0);
-  const BlockProducts products(m, d, k, c);
-#pragma omp parallel
-  {
-    std::vector<float> dist(products.max_rows() * k), pad;
-    std::vector<std::uint8_t> scratch;
-#pragma omp for schedule(dynamic, 1)
-    for (long long bi = 0; bi < blocks; ++bi) {
-      const std::size_t b0 = static_cast<std::size_t>(bi) * kBlock, rows = std::min(kBlock, m - b0);
-      const float* xb = x + b0 * d;
-      const float* xnb = xn + b0;
-      products.run(rows, xb, dist.data(), scratch, pad);
-      add_norms(rows, k, xnb, cn, dist.data());
-      double in = 0;
-      for (std::size_t i = 0; i < rows; ++i) {
-        const std::size_t p = b0 + i;
-        const float* r = dist.data() + i * k;
-        std::size_t best = 0;
-        for (std::size_t j = 1; j < k; ++j)
-          if (r[j] < r[best]) best = j;
-        const double e = rel_err(d) * (static_cast<double>(xnb[i]) + cmax);
-        labels[p] = static_cast<std::int32_t>(best);
-        mind[p] = r[best];
-        upper_[p] = static_cast<float>(std::sqrt(r[best] + e)) * kGrow;
-        float* lo = lower_.data() + p * k;
-        for (std::size_t j = 0; j < k; ++j) lo[j] = static_cast<float>(std::sqrt(std::max(0.0, r[j] - e))) * kShrink;
-        in += w ? static_cast<double>(w[p]) * r[best] : r[best];
-      }
-      block_inertia[static_cast<std::size_t>(bi)] = in;
-    }
-  }
-  double inertia = 0;
-  for (double v : block_inertia) inertia += v;
-  return inertia;
+  row_norms(k_, d_, c, cn_.data());
+  if (lower_.empty()) return assign_rows(n_, d_, x_, xn_, w, k_, c, cn_.data(), labels, mind, [](std::size_t, const float*) {});
+  const double cmax = *std::max_element(cn_.begin(), cn_.end()), rel = rel_err(d_);
+  return assign_rows(n_, d_, x_, xn_, w, k_, c, cn_.data(), labels, mind, [&](std::size_t i, const float* r) {
+    const double e = rel * (static_cast<double>(xn_[i]) + cmax);
+    upper_[i] = static_cast<float>(std::sqrt(r[labels[i]] + e)) * kGrow;
+    float* lo = lower_.data() + i * k_;
+    for (std::size_t j = 0; j < k_; ++j) lo[j] = static_cast<float>(std::sqrt(std::max(0.0, r[j] - e))) * kShrink;
+  });
 }
 
 ElkanAssign::ElkanAssign(std::size_t n, std::size_t d, std::size_t k, const float* x, const float* xn, bool use_bounds)
