@@ -141,6 +141,9 @@ TEST(KMeans, AssignNearestAgreesWithBruteForce) {
 // from the same seeds: the same labels, iterations and centres (the bounds only skip comparisons
 // they prove useless), inertia to rounding — on unit-normalised descriptors as the pipeline's, in
 // the backbones' dimensions, weighted and not, with an empty cluster to re-seed, on 1-3 threads.
+// (These points have no near tie: two centres within the products' rounding of a point, which the
+// two loops, summing in other orders, may break differently — about one point in 27000 per
+// iteration in a real CamVid window.)
 TEST(KMeans, BoundedLloydGivesTheFullAssignmentsResult) {
   struct Case {
     std::size_t n, d;

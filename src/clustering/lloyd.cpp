@@ -4,9 +4,11 @@
 // On a 40-frame CamVid window (n 10888, d 448, K 100, 83 iterations over 3 restarts) the full
 // assignments took 0.31 s and the centroid updates 0.09 s, while from the fourth iteration on
 // fewer than 5 % of the points changed cluster; with the bounds, 0.9 distance per point and
-// iteration instead of 100 (and one to the own centre on half of them), 0.19 s in all, the same
-// labels. The distances the bounds skip are not all cheap: high-dimensional centres sit at similar
-// distances, so the own centre's distance is recomputed for ~55 % of the points.
+// iteration instead of 100 (and one to the own centre on half of them), 0.19 s in all. The
+// distances the bounds leave are not few: high-dimensional centres sit at similar distances, so
+// the own centre's distance is recomputed for ~55 % of the points. The labels are the full
+// assignments' but at near ties (two centres within rounding: the dots here sum in another order
+// than the matrix products), about one point in 27000 per iteration on CamVid 0016E5.
 #include <algorithm>
 #include <cmath>
 #include <limits>
