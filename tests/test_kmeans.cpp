@@ -151,8 +151,11 @@ TEST(KMeans, BoundedLloydGivesTheFullAssignmentsResult) {
     bool weighted, empty;
   };
   const int before = omp_get_max_threads();
+  // (d 14, K 30: the colour backbone's shape, where the bounds would outweigh the points: every
+  // assignment a full one.)
   for (const Case cs : {Case{3000, 448, 100, false, false}, Case{2500, 448, 50, true, false}, Case{1200, 14, 30, true, false},
-                        Case{800, 768, 20, false, true}, Case{5000, 40, 64, true, true}, Case{300, 33, 1, false, false}}) {
+                        Case{800, 768, 20, false, true}, Case{5000, 72, 64, true, true}, Case{1500, 24, 12, true, false},
+                        Case{300, 33, 1, false, false}}) {
     SCOPED_TRACE("n " + std::to_string(cs.n) + " d " + std::to_string(cs.d) + " k " + std::to_string(cs.k));
     // Points around 12 directions, unit length: many near ties between centres, as in real windows.
     std::vector<float> dirs = fst::random_floats(12 * cs.d, static_cast<unsigned>(cs.d + cs.n), -1, 1);

@@ -49,7 +49,7 @@ double assign(std::size_t n, std::size_t d, const float* x, const float* xn, con
 class ElkanAssign {
  public:
   ElkanAssign(std::size_t n, std::size_t d, std::size_t k, const float* x, const float* xn, bool use_bounds);
-  /// The default choice: the n k bounds where they take no more than the points, or 64 MB.
+  /// The default choice: the n k bounds where they take no more than the points (k <= d).
   static bool worth_bounds(std::size_t n, std::size_t d, std::size_t k);
   /// Every point against every centre c: labels, squared distances mind; the bounds set. Returns
   /// the inertia (weights w may be null) summed as assign() does.

@@ -152,7 +152,7 @@ double ElkanAssign::full(const float* c, const float* w, std::int32_t* labels, f
 }
 
 ElkanAssign::ElkanAssign(std::size_t n, std::size_t d, std::size_t k, const float* x, const float* xn, bool use_bounds)
-    : n_(n), d_(d), k_(k), x_(x), xn_(xn), cn_(k), mind_(n) {
+    : n_(n), d_(d), k_(k), x_(x), xn_(xn), cn_(k) {
   if (!use_bounds) return;
   shift_.resize(k);
   half_dist_.resize(k * k);
@@ -160,9 +160,9 @@ ElkanAssign::ElkanAssign(std::size_t n, std::size_t d, std::size_t k, const floa
   lower_.resize(n * k);
 }
 
-bool ElkanAssign::worth_bounds(std::size_t n, std::size_t d, std::size_t k) {
-  return n * k <= std::max(n * d, std::size_t{1} << 24);
-}
+// No more bounds than the points take: with the colour backbone's 14 dimensions and K 100 they were
+// 7x the descriptors (peak RSS of a 1000-frame run 51 -> 87 MiB), for a k-means that is cheap anyway.
+bool ElkanAssign::worth_bounds(std::size_t, std::size_t d, std::size_t k) { return k <= d; }
 
 void ElkanAssign::own_distances(const float* c, const std::int32_t* labels, float* mind) const {
   std::vector<float> cn(k_);
@@ -176,6 +176,7 @@ void ElkanAssign::own_distances(const float* c, const std::int32_t* labels, floa
 
 std::size_t ElkanAssign::reassign(const float* old, const float* c, std::int32_t* labels, bool full_assignment) {
   if (full_assignment || lower_.empty()) {
+    mind_.resize(n_);  // scratch for the distances, only where a full assignment runs
     full(c, nullptr, labels, mind_.data());
     return 0;
   }

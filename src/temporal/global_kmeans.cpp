@@ -395,11 +395,12 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
     }
   }
   // Lloyd from a restart's seeds in st.c: its inertia and iterations. The assignments keep Elkan's
-  // bounds (km::ElkanAssign, as kmeans()) where the job's bounds take at most 64 MB — the choice
-  // made on the job's n, so that every rank makes it alike and a point's labels do not depend on
-  // the ranks; the sums move with the points that change cluster, and one collective per
-  // iteration gathers them with the counts of such points and of the distances computed.
-  const bool use_bounds = n * ku <= (std::size_t{1} << 24);
+  // bounds (km::ElkanAssign, as kmeans()) where they take no more than the points and the job's
+  // at most 64 MB (each thread running restarts keeps its own) — the choice made on the job's n,
+  // so that every rank makes it alike and a point's labels do not depend on the ranks; the sums
+  // move with the points that change cluster, and one collective per iteration gathers them with
+  // the counts of such points and of the distances computed.
+  const bool use_bounds = km::ElkanAssign::worth_bounds(n, d, ku) && n * ku <= (std::size_t{1} << 24);
   auto lloyd = [&](Comm& cm, State& st, km::ElkanAssign& ea) {
     double inertia = first_assign(cm, st, ea);
     km::BoundsBackoff backoff;  // judged on the job's counts: every rank takes the same turns
