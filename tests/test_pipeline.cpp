@@ -34,6 +34,12 @@ std::vector<LabelMap> segment(const std::vector<cv::Mat>& frames, const Pipeline
   return out;
 }
 
+// Frame by frame, the same label pixels.
+void expect_same_labels(const std::vector<LabelMap>& a, const std::vector<LabelMap>& b) {
+  ASSERT_EQ(a.size(), b.size());
+  for (std::size_t i = 0; i < a.size(); ++i) EXPECT_EQ(a[i].labels, b[i].labels) << "frame " << i;
+}
+
 }  // namespace
 
 TEST(Segmenter, LabelsInRangeAtOriginalSizeWithMixedSizes) {
@@ -66,7 +72,7 @@ TEST(Segmenter, DeterministicUnderSeed) {
   PipelineParams p = small_params();
   auto a = segment(frames, p, t / "c1");
   auto b = segment(frames, p, t / "c2");
-  for (std::size_t i = 0; i < a.size(); ++i) EXPECT_EQ(a[i].labels, b[i].labels) << "frame " << i;
+  expect_same_labels(a, b);
   p.seed = 99;
   auto c = segment(frames, p, t / "c3");
   bool differ = false;
@@ -83,9 +89,7 @@ TEST(Segmenter, StageOverlapGivesTheSameLabels) {
   p.overlap_stages = 0;
   auto serial = segment(frames, p, t / "c1");
   p.overlap_stages = 1;
-  auto overlapped = segment(frames, p, t / "c2");
-  ASSERT_EQ(serial.size(), overlapped.size());
-  for (std::size_t i = 0; i < serial.size(); ++i) EXPECT_EQ(serial[i].labels, overlapped[i].labels) << "frame " << i;
+  expect_same_labels(serial, segment(frames, p, t / "c2"));
   p.overlap_stages = 2;
   EXPECT_THROW(validate(p), Error);
 }
@@ -109,8 +113,9 @@ TEST(Segmenter, PipelinedPoolingSurvivesAThreadChangeMidRun) {
   }
   s.finish();
   set_threads(2);
-  ASSERT_EQ(s.frames(), serial.size());
-  for (std::size_t i = 0; i < serial.size(); ++i) EXPECT_EQ(s.labels(i).labels, serial[i].labels) << "frame " << i;
+  std::vector<LabelMap> got;
+  for (std::size_t i = 0; i < s.frames(); ++i) got.push_back(s.labels(i));
+  expect_same_labels(serial, got);
 }
 
 TEST(Segmenter, ThreadCountDoesNotChangeTheLabels) {
@@ -120,9 +125,7 @@ TEST(Segmenter, ThreadCountDoesNotChangeTheLabels) {
   set_threads(1);
   auto one = segment(frames, p, t / "c1");
   set_threads(2);
-  auto two = segment(frames, p, t / "c2");
-  ASSERT_EQ(one.size(), two.size());
-  for (std::size_t i = 0; i < one.size(); ++i) EXPECT_EQ(one[i].labels, two[i].labels) << "frame " << i;
+  expect_same_labels(one, segment(frames, p, t / "c2"));
 }
 
 TEST(StageWorker, RunsJobsInOrderAndRethrows) {

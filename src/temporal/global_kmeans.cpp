@@ -188,9 +188,8 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
   if (w)
     for (std::size_t i = 0; i < n_local; ++i) maxw = std::max(maxw, static_cast<double>(w[i]));
 
-  std::vector<float> xn(n_local), wf;
+  std::vector<float> xn(n_local);
   km::row_norms(n_local, d, x, xn.data());
-  if (w) wf.assign(w, w + n_local);
   std::mt19937_64 master(p.seed);
   best.inertia = std::numeric_limits<double>::infinity();
   // One restart's state: centres, each point's label and distance, the sums of the job (acc) and of
@@ -266,7 +265,8 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
   };
   // The first assignment: every point against every centre.
   auto first_assign = [&](Comm& cm, State& st, km::ElkanAssign& ea) {
-    ea.full(st.c.data(), weighted ? wf.data() : nullptr, st.labels.data(), st.mind.data());
+    // Its double inertia unused: the exact one from the distances below.
+    ea.full(st.c.data(), nullptr, st.labels.data(), st.mind.data());
     i128 in = 0;
     for (std::size_t i = 0; i < n_local; ++i) in += fixed((w ? static_cast<double>(w[i]) : 1.0) * st.mind[i], kInertiaScale);
     cm.sum(&in, 1);
