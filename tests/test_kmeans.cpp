@@ -292,6 +292,39 @@ TEST(GlobalKMeans, RestartsSideBySideGiveTheResultOfAnyThreadCount) {
   }
 }
 
+TEST(KMeans, SeedingInLockstepGivesEachRestartsOwnSeeds) {
+  // seed_side_by_side() (the restarts in lockstep, one pass over the points per step for all of
+  // them, a group of restarts per thread) against one seed_kmeanspp() per restart: the same bits,
+  // weighted or not, for thread counts that do and do not divide the restarts, K = 1 too. d = 48
+  // takes the blocked AVX-512 products where the CPU has them, d = 20 the portable ones.
+  std::mt19937_64 g(11);
+  for (std::size_t d : {std::size_t(48), std::size_t(20)})
+    for (int k : {1, 7, 30})
+      for (bool weighted : {false, true}) {
+        const std::size_t n = 700;
+        std::vector<float> x = fst::random_floats(n * d, static_cast<unsigned>(d + static_cast<std::size_t>(k)), -1, 1), xn(n), w(n);
+        for (float& v : w) v = static_cast<float>(1 + g() % 5000);
+        km::row_norms(n, d, x.data(), xn.data());
+        std::vector<std::uint64_t> seeds(5);
+        for (auto& s : seeds) s = g();
+        const float* wp = weighted ? w.data() : nullptr;
+        const std::size_t per = static_cast<std::size_t>(k) * d;
+        std::vector<float> one(seeds.size() * per);
+        for (std::size_t r = 0; r < seeds.size(); ++r) {
+          std::mt19937_64 rng(seeds[r]);
+          km::seed_kmeanspp(n, d, x.data(), xn.data(), wp, k, rng, one.data() + r * per);
+        }
+        const int before = omp_get_max_threads();
+        for (int t : {1, 2, 3}) {
+          omp_set_num_threads(t);
+          std::vector<float> many(seeds.size() * per, -1.0f);
+          km::seed_side_by_side(n, d, x.data(), xn.data(), wp, k, seeds, many.data());
+          EXPECT_EQ(many, one) << "d " << d << " k " << k << " weighted " << weighted << " threads " << t;
+        }
+        omp_set_num_threads(before);
+      }
+}
+
 TEST(GlobalKMeans, FixedPointSumsAreExactOnEveryPath) {
   // The split 64-bit sums (and their fallback for large weights) against one 128-bit
   // multiply-add per entry.

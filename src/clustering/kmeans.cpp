@@ -47,84 +47,168 @@ namespace km {
 // repacked the whole n x d sample for every new centre, which cost more than the products.
 void few_distances(std::size_t n, std::size_t d, const float* x, const float* xn, std::size_t m, const float* c,
                    const float* cn, float* dist) {
+  few_distances_many(n, d, x, xn, 1, &m, &c, &cn, &dist);
+}
+
+// Each row block's products for every restart before the next block: the block stays in L1/L2
+// while the restarts' candidates pass it, and the same small_dots() calls on the same blocks give
+// each restart the bits few_distances() gives it alone.
+void few_distances_many(std::size_t n, std::size_t d, const float* x, const float* xn, std::size_t runs, const std::size_t* m,
+                        const float* const* c, const float* const* cn, float* const* dist) {
   constexpr long long kRows = 256;
   const long long chunks = (static_cast<long long>(n) + kRows - 1) / kRows;
 #pragma omp parallel for schedule(static)
   for (long long b = 0; b < chunks; ++b) {
     const std::size_t i0 = static_cast<std::size_t>(b * kRows), rows = std::min<std::size_t>(kRows, n - i0);
-    float* out = dist + i0 * m;
-    small_dots(rows, d, x + i0 * d, m, c, out);
-    for (std::size_t i = 0; i < rows; ++i)
-      for (std::size_t j = 0; j < m; ++j) out[i * m + j] = std::max(0.0f, xn[i0 + i] + cn[j] - 2.0f * out[i * m + j]);
+    for (std::size_t r = 0; r < runs; ++r) {
+      float* out = dist[r] + i0 * m[r];
+      small_dots(rows, d, x + i0 * d, m[r], c[r], out);
+      for (std::size_t i = 0; i < rows; ++i)
+        for (std::size_t j = 0; j < m[r]; ++j) out[i * m[r] + j] = std::max(0.0f, xn[i0 + i] + cn[r][j] - 2.0f * out[i * m[r] + j]);
+    }
   }
 }
 
-// Greedy k-means++ (as scikit-learn): each new centre is the best of 2 + log(k) candidates drawn
-// proportionally to D^2, judged by the potential it leaves.
-void seed_kmeanspp(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k,
-                   std::mt19937_64& rng, float* centroids, const DistanceFn* distances) {
-  auto dist_to = [&](std::size_t m, const float* c, const float* cn, float* out) {
-    if (distances)
-      (*distances)(m, c, cn, out);
-    else
-      few_distances(n, d, x, xn, m, c, cn, out);
-  };
-  // With weights a point counts w times: drawn with probability w * D^2, potential sum(w * D^2).
-  auto wt = [w](std::size_t i) { return w ? static_cast<double>(w[i]) : 1.0; };
-  const int trials = 2 + static_cast<int>(std::log(static_cast<double>(k)));
-  std::vector<float> closest(n);
-  std::vector<float> cand_dist(n * static_cast<std::size_t>(trials));
-  std::vector<float> cand(static_cast<std::size_t>(trials) * d), cand_n(static_cast<std::size_t>(trials));
-  std::size_t first = static_cast<std::size_t>(uniform01(rng) * n);
-  if (w) {
-    std::vector<double> cw(n);
-    double a = 0;
-    for (std::size_t i = 0; i < n; ++i) cw[i] = (a += wt(i));
-    first = static_cast<std::size_t>(std::upper_bound(cw.begin(), cw.end(), uniform01(rng) * a) - cw.begin());
-  }
-  if (first >= n) first = n - 1;
-  std::copy(x + first * d, x + first * d + d, centroids);
-  float cn0 = xn[first];
-  dist_to(1, centroids, &cn0, closest.data());
-  double pot = 0;
-  for (std::size_t i = 0; i < n; ++i) pot += wt(i) * closest[i];
-  std::vector<double> cum(n);
-  for (int c = 1; c < k; ++c) {
+namespace {
+
+// One restart of greedy k-means++ (as scikit-learn): each new centre is the best of 2 + log(k)
+// candidates drawn proportionally to D^2, judged by the potential it leaves. Driven from outside
+// so that several restarts can share each pass over the points: draw() names the candidates
+// (cand, cand_n: `m` of them), take() reads their distances (n x m) and keeps the best.
+class PlusPlus {
+ public:
+  PlusPlus(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k, std::mt19937_64& rng,
+           float* centroids)
+      : n_(n), d_(d), x_(x), xn_(xn), w_(w), k_(k), rng_(rng), out_(centroids),
+        trials_(2 + static_cast<int>(std::log(static_cast<double>(k)))), closest_(n), cum_(n),
+        cand_dist(n * static_cast<std::size_t>(trials_)), cand(static_cast<std::size_t>(trials_) * d),
+        cand_n(static_cast<std::size_t>(trials_)) {}
+  bool done() const { return c_ >= k_; }
+  void draw() {
+    if (c_ == 0) {
+      // With weights a point counts w times: drawn with probability w * D^2, potential sum(w * D^2).
+      std::size_t first = static_cast<std::size_t>(uniform01(rng_) * n_);
+      if (w_) {
+        double a = 0;
+        for (std::size_t i = 0; i < n_; ++i) cum_[i] = (a += wt(i));
+        first = static_cast<std::size_t>(std::upper_bound(cum_.begin(), cum_.end(), uniform01(rng_) * a) - cum_.begin());
+      }
+      if (first >= n_) first = n_ - 1;
+      put(0, first);
+      m = 1;
+      return;
+    }
     double acc = 0;
-    for (std::size_t i = 0; i < n; ++i) cum[i] = (acc += wt(i) * closest[i]);
-    std::vector<std::size_t> ids(static_cast<std::size_t>(trials));
-    for (int t = 0; t < trials; ++t) {
+    for (std::size_t i = 0; i < n_; ++i) cum_[i] = (acc += wt(i) * closest_[i]);
+    for (int t = 0; t < trials_; ++t) {
       std::size_t id;
       if (acc <= 0) {
-        id = static_cast<std::size_t>(uniform01(rng) * n);
+        id = static_cast<std::size_t>(uniform01(rng_) * n_);
       } else {
-        double r = uniform01(rng) * acc;
-        id = static_cast<std::size_t>(std::upper_bound(cum.begin(), cum.end(), r) - cum.begin());
+        const double r = uniform01(rng_) * acc;
+        id = static_cast<std::size_t>(std::upper_bound(cum_.begin(), cum_.end(), r) - cum_.begin());
       }
-      if (id >= n) id = n - 1;
-      ids[static_cast<std::size_t>(t)] = id;
-      std::copy(x + id * d, x + id * d + d, cand.data() + static_cast<std::size_t>(t) * d);
-      cand_n[static_cast<std::size_t>(t)] = xn[id];
+      if (id >= n_) id = n_ - 1;
+      put(static_cast<std::size_t>(t), id);
     }
-    dist_to(static_cast<std::size_t>(trials), cand.data(), cand_n.data(), cand_dist.data());
-    int best = 0;
+    m = static_cast<std::size_t>(trials_);
+  }
+  void take() {
+    if (c_ == 0) {
+      std::copy(cand_dist.begin(), cand_dist.begin() + static_cast<std::ptrdiff_t>(n_), closest_.begin());
+      std::copy(cand.begin(), cand.begin() + static_cast<std::ptrdiff_t>(d_), out_);
+      ++c_;
+      return;
+    }
+    const std::size_t tr = static_cast<std::size_t>(trials_);
+    std::size_t best = 0;
     double best_pot = std::numeric_limits<double>::infinity();
-    for (int t = 0; t < trials; ++t) {
+    for (std::size_t t = 0; t < tr; ++t) {
       double p = 0;
-      for (std::size_t i = 0; i < n; ++i)
-        p += wt(i) * std::min(closest[i], cand_dist[i * static_cast<std::size_t>(trials) + static_cast<std::size_t>(t)]);
+      for (std::size_t i = 0; i < n_; ++i) p += wt(i) * std::min(closest_[i], cand_dist[i * tr + t]);
       if (p < best_pot) {
         best_pot = p;
         best = t;
       }
     }
-    for (std::size_t i = 0; i < n; ++i)
-      closest[i] = std::min(closest[i], cand_dist[i * static_cast<std::size_t>(trials) + static_cast<std::size_t>(best)]);
-    pot = best_pot;
-    std::copy(cand.data() + static_cast<std::size_t>(best) * d, cand.data() + static_cast<std::size_t>(best + 1) * d,
-              centroids + static_cast<std::size_t>(c) * d);
+    for (std::size_t i = 0; i < n_; ++i) closest_[i] = std::min(closest_[i], cand_dist[i * tr + best]);
+    std::copy(cand.begin() + static_cast<std::ptrdiff_t>(best * d_), cand.begin() + static_cast<std::ptrdiff_t>((best + 1) * d_),
+              out_ + static_cast<std::size_t>(c_) * d_);
+    ++c_;
   }
-  (void)pot;
+
+ private:
+  double wt(std::size_t i) const { return w_ ? static_cast<double>(w_[i]) : 1.0; }
+  void put(std::size_t t, std::size_t id) {
+    std::copy(x_ + id * d_, x_ + id * d_ + d_, cand.begin() + static_cast<std::ptrdiff_t>(t * d_));
+    cand_n[t] = xn_[id];
+  }
+  std::size_t n_, d_;
+  const float *x_, *xn_, *w_;
+  int k_;
+  std::mt19937_64& rng_;
+  float* out_;
+  int trials_, c_ = 0;
+  std::vector<float> closest_;
+  std::vector<double> cum_;
+
+ public:
+  std::vector<float> cand_dist, cand, cand_n;  // the candidates drawn and their distances
+  std::size_t m = 0;                           // how many were drawn
+};
+
+}  // namespace
+
+void seed_kmeanspp(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k,
+                   std::mt19937_64& rng, float* centroids, const DistanceFn* distances) {
+  PlusPlus pp(n, d, x, xn, w, k, rng, centroids);
+  while (!pp.done()) {
+    pp.draw();
+    if (distances)
+      (*distances)(pp.m, pp.cand.data(), pp.cand_n.data(), pp.cand_dist.data());
+    else
+      few_distances(n, d, x, xn, pp.m, pp.cand.data(), pp.cand_n.data(), pp.cand_dist.data());
+    pp.take();
+  }
+}
+
+void seed_kmeanspp_many(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k,
+                        std::size_t runs, std::mt19937_64* rngs, float* const* centroids) {
+  std::vector<PlusPlus> pp;
+  pp.reserve(runs);
+  for (std::size_t r = 0; r < runs; ++r) pp.emplace_back(n, d, x, xn, w, k, rngs[r], centroids[r]);
+  std::vector<std::size_t> m(runs);
+  std::vector<const float*> c(runs), cn(runs);
+  std::vector<float*> out(runs);
+  // Every restart takes k steps, so they stay in lockstep.
+  for (int step = 0; step < k; ++step) {
+    for (std::size_t r = 0; r < runs; ++r) {
+      pp[r].draw();
+      m[r] = pp[r].m;
+      c[r] = pp[r].cand.data();
+      cn[r] = pp[r].cand_n.data();
+      out[r] = pp[r].cand_dist.data();
+    }
+    few_distances_many(n, d, x, xn, runs, m.data(), c.data(), cn.data(), out.data());
+    for (PlusPlus& p : pp) p.take();
+  }
+}
+
+void seed_side_by_side(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k,
+                       const std::vector<std::uint64_t>& run_seed, float* seeds) {
+  const int runs = static_cast<int>(run_seed.size());
+  const int groups = omp_get_max_threads() > 1 && !omp_in_parallel() ? std::min(runs, omp_get_max_threads()) : 1;
+  std::vector<std::mt19937_64> rngs;
+  std::vector<float*> out;
+  for (int r = 0; r < runs; ++r) {
+    rngs.emplace_back(run_seed[static_cast<std::size_t>(r)]);
+    out.push_back(seeds + static_cast<std::size_t>(r) * static_cast<std::size_t>(k) * d);
+  }
+#pragma omp parallel for schedule(static, 1) if (groups > 1)
+  for (int g = 0; g < groups; ++g) {
+    const int lo = runs * g / groups, hi = runs * (g + 1) / groups;
+    seed_kmeanspp_many(n, d, x, xn, w, k, static_cast<std::size_t>(hi - lo), rngs.data() + lo, out.data() + lo);
+  }
 }
 
 double assign(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k, const float* c,
@@ -286,7 +370,9 @@ KMeansResult kmeans(std::size_t n, std::size_t d, const float* x, const KMeansPa
       seed_kmeanspp(n, d, x, xn.data(), weights, k, rng, out);
     }
   };
-  if (runs > 1 && omp_get_max_threads() > 1 && !omp_in_parallel()) {
+  if (sample >= n && runs > 1) {
+    km::seed_side_by_side(n, d, x, xn.data(), weights, k, run_seed, seeds.data());
+  } else if (runs > 1 && omp_get_max_threads() > 1 && !omp_in_parallel()) {
 #pragma omp parallel for schedule(dynamic, 1)
     for (int run = 0; run < runs; ++run) seed_run(run);
   } else {

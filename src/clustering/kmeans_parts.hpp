@@ -30,12 +30,31 @@ void small_dots_avx512(std::size_t rows, std::size_t d, const float* x, std::siz
 /// result depends only on that row and the centres.
 void few_distances(std::size_t n, std::size_t d, const float* x, const float* xn, std::size_t m, const float* c, const float* cn,
                    float* dist);
+/// few_distances() for several restarts' candidates at once (restart r: m[r] centres c[r], their
+/// norms cn[r], into dist[r]): each block of points read once for all; the same bits as one call each.
+void few_distances_many(std::size_t n, std::size_t d, const float* x, const float* xn, std::size_t runs, const std::size_t* m,
+                        const float* const* c, const float* const* cn, float* const* dist);
 /// Computes few_distances() of all n seeding points to m centres (c, their norms cn) into dist.
 using DistanceFn = std::function<void(std::size_t m, const float* c, const float* cn, float* dist)>;
 /// Greedy k-means++ on n points (weights w may be null). `distances`: how the points' distances
 /// to the candidates are computed (null: few_distances here).
 void seed_kmeanspp(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k, std::mt19937_64& rng,
                    float* centroids, const DistanceFn* distances = nullptr);
+/// seed_kmeanspp() (few_distances) for `runs` restarts over the same points, rngs[r] and
+/// centroids[r] each restart's: the same centres as one call each, with one pass over the points
+/// per step for all of them.
+void seed_kmeanspp_many(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k,
+                        std::size_t runs, std::mt19937_64* rngs, float* const* centroids);
+/// Every restart's k-means++ seeds (restart r from run_seed[r], into seeds + r k d) on all n
+/// points: the restarts in lockstep (seed_kmeanspp_many), a contiguous group of them per thread.
+/// The seeds of one seed_kmeanspp() call each, whatever the thread count. Where the sample is every
+/// point (a short sequence's global stage: 20 restarts over the same ~2000 segments; an online
+/// window's local stage), each restart read them from memory once per centre on its own: 20
+/// restarts, n 1800, d 448, K 50, weighted: 69 -> 48 ms on 2 threads, 124 -> 88 ms on 1 (the rest
+/// is each restart's serial potentials, in double and in order: their bits pick the centres);
+/// the 40-frame MobileNetV2 command 1.875 -> 1.812 s (8 alternating pairs).
+void seed_side_by_side(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k,
+                       const std::vector<std::uint64_t>& run_seed, float* seeds);
 /// Nearest centre of every point (labels, squared distance mind); returns the (weighted) inertia.
 /// A point's result depends only on it and the centres, not on the other points or the threads.
 double assign(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k, const float* c,

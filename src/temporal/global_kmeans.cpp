@@ -387,7 +387,12 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
       km::seed_kmeanspp(sample, d, rows.data(), rn.data(), weighted ? rw.data() : nullptr, k, rng,
                         seeds.data() + static_cast<std::size_t>(run) * ku * d, nullptr);
     };
-    if (runs > 1 && omp_get_max_threads() > 1 && !omp_in_parallel()) {
+    if (sample >= n && runs > 1) {
+      // Every point is the sample (draw_sample leaves the rng alone): the restarts in lockstep.
+      std::vector<float> wf;
+      if (weighted) wf.assign(w, w + n);
+      km::seed_side_by_side(n, d, x, xn.data(), weighted ? wf.data() : nullptr, k, run_seed, seeds.data());
+    } else if (runs > 1 && omp_get_max_threads() > 1 && !omp_in_parallel()) {
 #pragma omp parallel for schedule(dynamic, 1)
       for (int run = 0; run < runs; ++run) seed_run(run);
     } else {
