@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 
 #include <fstream>
+#include <random>
+#include <set>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/videoio.hpp>
@@ -11,6 +13,7 @@
 #include "frontier_seg/error.hpp"
 #include "frontier_seg/online.hpp"
 #include "io/image_convert.hpp"
+#include "temporal/online_bank.hpp"
 #include "test_util.hpp"
 
 using namespace frontier_seg;
@@ -148,6 +151,64 @@ TEST(Online, TerrainThatAppearsLaterGetsItsOwnClusters) {
   }
 }
 
+TEST(OnlineBank, AFullBankMergesItsClosestPairsForNewTerrainAndRetiresTheirIds) {
+  // K = 4 in 2-D: two close pairs of tight blobs fill the bank; two far blobs that come later
+  // must get new ids (4, 5) by merging each close pair into one id, and the merged-away ids must
+  // never be handed out again. The same windows once more change nothing (no churn); with
+  // merges 0 the far blobs can only join old ids.
+  const float centres[6][2] = {{0, 0}, {1, 0}, {10, 0}, {11, 0}, {0, 30}, {30, 30}};
+  std::mt19937 g(5);
+  std::normal_distribution<float> noise(0.f, 0.05f);
+  auto window = [&](std::initializer_list<int> blobs, std::vector<float>& x, std::vector<std::uint32_t>& px, std::vector<int>& blob) {
+    x.clear();
+    px.clear();
+    blob.clear();
+    for (int b : blobs)
+      for (int i = 0; i < 12; ++i) {
+        x.push_back(centres[b][0] + noise(g));
+        x.push_back(centres[b][1] + noise(g));
+        px.push_back(100);
+        blob.push_back(b);
+      }
+  };
+  for (int merges : {4, 0}) {
+    SCOPED_TRACE("merges " + std::to_string(merges));
+    OnlineParams op;
+    op.initial_fraction = 1.0f;
+    op.merges = merges;
+    op.novelty = 25;  // tight 2-D blobs: 7 sigma, so that only the far blobs are new terrain
+    OnlineBank bank(4, 2, op, 3);
+    std::vector<float> x;
+    std::vector<std::uint32_t> px;
+    std::vector<int> blob;
+    window({0, 1, 2, 3}, x, px, blob);
+    bank.absorb(px.size(), x.data(), px.data());
+    bank.absorb(px.size(), x.data(), px.data());
+    const std::vector<std::int32_t> before = bank.label(px.size(), x.data());
+    EXPECT_EQ(bank.clusters(), 4);
+    EXPECT_EQ(bank.ids_issued(), 4);
+    window({0, 1, 2, 3, 4, 5}, x, px, blob);
+    bank.absorb(px.size(), x.data(), px.data());
+    const std::vector<std::int32_t> after = bank.label(px.size(), x.data());
+    EXPECT_LE(bank.clusters(), 4);
+    std::set<std::int32_t> far, near;
+    for (std::size_t i = 0; i < after.size(); ++i) (blob[i] >= 4 ? far : near).insert(after[i]);
+    if (merges == 0) {
+      EXPECT_EQ(bank.ids_issued(), 4);
+      for (auto id : far) EXPECT_LT(id, 4);
+      continue;
+    }
+    EXPECT_EQ(bank.ids_issued(), 6);
+    EXPECT_EQ(far, (std::set<std::int32_t>{4, 5}));
+    EXPECT_EQ(near.size(), 2u) << "each close pair under one id";
+    for (auto id : near) EXPECT_TRUE(std::find(before.begin(), before.end(), id) != before.end()) << "a kept id is an old one";
+    // Again: nothing new, so no merge and no new id; the retired ids stay retired.
+    for (int again = 0; again < 3; ++again) bank.absorb(px.size(), x.data(), px.data());
+    EXPECT_EQ(bank.ids_issued(), 6);
+    EXPECT_EQ(bank.label(px.size(), x.data()), after);
+  }
+}
+
 TEST(Online, RejectsBadParameters) {
   auto bb = make_backbone(BackboneOptions{});
   PipelineParams p = online_params();
@@ -156,6 +217,9 @@ TEST(Online, RejectsBadParameters) {
   EXPECT_THROW(OnlineSegmenter(p, *bb, op), Error);
   op = OnlineParams{};
   op.commit_delay = -1;
+  EXPECT_THROW(OnlineSegmenter(p, *bb, op), Error);
+  op = OnlineParams{};
+  op.merges = -1;
   EXPECT_THROW(OnlineSegmenter(p, *bb, op), Error);
   op = OnlineParams{};
   op.update = "lloyd";

@@ -24,7 +24,7 @@ struct EmittedFrame {
 /// (superpixels, features, k-means with k_local, merge); then a bank of at most k_global
 /// centroids that persists across windows takes the window's merged segments in: segments far
 /// from every centroid open new ones by k-means over the novel segments while fewer than k_global
-/// exist, and each segment moves its nearest centroid (OnlineParams::update: the running mean of
+/// exist (in a full bank after its closest pairs merged, retiring ids), and each segment moves its nearest centroid (OnlineParams::update: the running mean of
 /// every segment it took in, or Lloyd refits over a bounded reservoir of recent segments; both
 /// warm, so every id keeps its cluster); commit_delay windows later the window's segments take
 /// their nearest centroid and its frames are emitted, final. Latency: 1 + commit_delay windows.
@@ -43,6 +43,8 @@ class OnlineSegmenter {
   std::vector<EmittedFrame> flush();
   /// Centroids in the bank now (<= k_global).
   int clusters() const;
+  /// Ids handed out so far (> clusters() once merges retired some; OnlineParams::merges).
+  int ids_issued() const;
   /// Bytes held by the bank and the current window's buffers (bounded; for monitoring).
   std::size_t state_bytes() const;
   const StageTimes& times() const;

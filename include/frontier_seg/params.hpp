@@ -113,6 +113,14 @@ struct OnlineParams {
   /// `commit_delay` windows have been taken in, so terrain that starts at its end is already
   /// clustered. Latency: 1 + commit_delay windows.
   int commit_delay = 1;
+  /// When a window brings new terrain (segments beyond the novelty threshold) and the bank has
+  /// no room for it, up to this many pairs of its clusters that cost least to merge (Ward's
+  /// criterion, pixel-weighted) become one each, the heavier one's id kept and the other retired,
+  /// and the new terrain gets new ids: at most K alive, more than K over a long stream (the
+  /// largest label is run.json's online.ids_issued - 1). 0: a full bank takes no new terrain. 4
+  /// against 0 (quality benchmark, 3 seeds, --window 10): the 7 visible sets 35.50 vs 34.23, the
+  /// concatenated streams camvid-all 38.3 vs 35.7 and ycor-all 33.1 vs 31.2.
+  int merges = 4;
   /// How the bank's centroids follow the stream: "mean" (each centroid the running mean of every
   /// segment it took in) or "reservoir" (`refit_iterations` Lloyd iterations over the most recent
   /// `reservoir` segments every window).

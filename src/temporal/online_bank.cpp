@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "frontier_seg/kmeans.hpp"
 
@@ -51,21 +52,60 @@ void OnlineBank::absorb(std::size_t m, const float* x, const std::uint32_t* pixe
     // The first window opens the bank with a share of K; the rest waits for terrain to come.
     const int k = std::max(1, std::min<int>(static_cast<int>(std::lround(p_.initial_fraction * K_)), static_cast<int>(m)));
     centroids_ = cluster_rows(win.x, win.w, d_, k, wseed).centroids;
-  } else if (clusters() < K_ && threshold_ > 0) {
+    for (int q = 0; q < clusters(); ++q) {
+      ids_.push_back(next_id_++);
+      born_.push_back(windows_);
+    }
+  } else if ((clusters() < K_ || p_.merges > 0) && threshold_ > 0) {
     std::vector<std::int32_t> lab(m);
     std::vector<float> dist(m);
     assign_nearest(m, d_, win.x.data(), clusters(), centroids_.data(), lab.data(), dist.data());
     std::vector<float> nx, nw;
+    dist_novel_.clear();
     for (std::size_t i = 0; i < m; ++i)
       if (dist[i] > threshold_) {
         nx.insert(nx.end(), win.x.begin() + static_cast<std::ptrdiff_t>(i * d_), win.x.begin() + static_cast<std::ptrdiff_t>((i + 1) * d_));
         nw.push_back(win.w[i]);
+        dist_novel_.push_back(dist[i]);
       }
     // A few novel fragments are noise; new terrain shows up as several segments.
     if (nw.size() >= 3) {
-      const int k = std::min<int>(K_ - clusters(), std::max<int>(1, static_cast<int>(nw.size()) / 8));
-      const KMeansResult km = cluster_rows(nx, nw, d_, k, wseed);
-      centroids_.insert(centroids_.end(), km.centroids.begin(), km.centroids.end());
+      const int want = std::max<int>(1, static_cast<int>(nw.size()) / 8);
+      const int room = K_ - clusters();
+      const int merges = p_.update == "mean" ? p_.merges : 0;
+      // Ids are 16-bit labels: none past 65535.
+      const int k = static_cast<int>(std::min<std::int64_t>(std::min(want, room + merges), kMaxIds - next_id_));
+      if (k > 0) {
+        KMeansResult km = cluster_rows(nx, nw, d_, k, wseed);
+        if (km.k > room) {
+          // A full bank makes room by merging its closest pairs, each only while it costs less
+          // than the new cluster it makes room for gains: the pixel-weighted squared distance the
+          // merge adds per window (at its clusters' pixels per window so far) against what one
+          // more centroid takes off this window's novel segments (the k-means of j against j - 1
+          // clusters of them; 0 clusters: their distance to the bank). So a scene seen again and
+          // again, whose outliers come back every window, does not trade its clusters for them.
+          std::vector<double> cost{novel_cost(nw, dist_novel_, nullptr)};
+          for (int j = 1; j <= km.k; ++j) {
+            const KMeansResult kj = j == km.k ? km : cluster_rows(nx, nw, d_, j, wseed);
+            std::vector<float> dj(nw.size());
+            assign_nearest(nw.size(), d_, nx.data(), kj.k, kj.centroids.data(), lab.data(), dj.data());
+            cost.push_back(novel_cost(nw, dist_novel_, dj.data()));
+          }
+          int made = room;
+          while (made < km.k) {
+            int a = -1, b = -1;
+            if (!(cheapest_merge(a, b) < cost[static_cast<std::size_t>(made)] - cost[static_cast<std::size_t>(made) + 1])) break;
+            merge(a, b);
+            ++made;
+          }
+          if (made < km.k) km = made > 0 ? cluster_rows(nx, nw, d_, made, wseed) : KMeansResult{};
+        }
+        centroids_.insert(centroids_.end(), km.centroids.begin(), km.centroids.end());
+        for (int q = 0; q < km.k; ++q) {
+          ids_.push_back(next_id_++);
+          born_.push_back(windows_);
+        }
+      }
     }
   }
   if (p_.update == "mean") {
@@ -84,7 +124,64 @@ void OnlineBank::absorb(std::size_t m, const float* x, const std::uint32_t* pixe
 std::vector<std::int32_t> OnlineBank::label(std::size_t m, const float* x) const {
   std::vector<std::int32_t> lab(m);
   if (m > 0) assign_nearest(m, d_, x, clusters(), centroids_.data(), lab.data(), nullptr);
+  for (auto& l : lab) l = ids_[static_cast<std::size_t>(l)];
   return lab;
+}
+
+// Ward's criterion per window: merging a and b adds r_a r_b / (r_a + r_b) |c_a - c_b|^2 of
+// pixel-weighted squared distance, r being a centroid's pixels per window since it opened. O(K^2 d)
+// (50 x 50 x 448: ~0.5 M multiply-adds). Returns the cheapest pair's cost (infinity: fewer than 2).
+double OnlineBank::cheapest_merge(int& ba, int& bb) const {
+  const int k = clusters();
+  double best = std::numeric_limits<double>::infinity();
+  auto rate = [&](int c) {
+    const double m = static_cast<std::size_t>(c) < mass_.size() ? mass_[static_cast<std::size_t>(c)] : 0.0;
+    return m / static_cast<double>(windows_ - born_[static_cast<std::size_t>(c)] + 1);
+  };
+  for (int a = 0; a < k; ++a)
+    for (int b = a + 1; b < k; ++b) {
+      double dd = 0;
+      for (std::size_t j = 0; j < d_; ++j) {
+        const double t = static_cast<double>(centroids_[static_cast<std::size_t>(a) * d_ + j]) - centroids_[static_cast<std::size_t>(b) * d_ + j];
+        dd += t * t;
+      }
+      const double ra = rate(a), rb = rate(b);
+      const double cost = ra + rb > 0 ? ra * rb / (ra + rb) * dd : 0.0;
+      if (cost < best) {
+        best = cost;
+        ba = a;
+        bb = b;
+      }
+    }
+  return best;
+}
+
+// a and b become one centroid at their pixel-weighted mean under the heavier one's id; the other
+// id is retired: frames already emitted keep it, no later frame gets it.
+void OnlineBank::merge(int a, int b) {
+  mass_.resize(static_cast<std::size_t>(clusters()), 0.0);
+  if (mass_[static_cast<std::size_t>(b)] > mass_[static_cast<std::size_t>(a)]) std::swap(a, b);
+  const double ma = mass_[static_cast<std::size_t>(a)], mb = mass_[static_cast<std::size_t>(b)];
+  if (ma + mb > 0)
+    for (std::size_t j = 0; j < d_; ++j) {
+      float& ca = centroids_[static_cast<std::size_t>(a) * d_ + j];
+      ca = static_cast<float>((ma * ca + mb * centroids_[static_cast<std::size_t>(b) * d_ + j]) / (ma + mb));
+    }
+  mass_[static_cast<std::size_t>(a)] = ma + mb;
+  born_[static_cast<std::size_t>(a)] = std::min(born_[static_cast<std::size_t>(a)], born_[static_cast<std::size_t>(b)]);
+  centroids_.erase(centroids_.begin() + static_cast<std::ptrdiff_t>(static_cast<std::size_t>(b) * d_),
+                   centroids_.begin() + static_cast<std::ptrdiff_t>(static_cast<std::size_t>(b + 1) * d_));
+  mass_.erase(mass_.begin() + b);
+  ids_.erase(ids_.begin() + b);
+  born_.erase(born_.begin() + b);
+}
+
+// The novel segments' pixel-weighted squared distance to the bank (their nearest centroid), or to
+// the bank with new centroids at distances `to_new` from them.
+double OnlineBank::novel_cost(const std::vector<float>& w, const std::vector<float>& dist, const float* to_new) {
+  double c = 0;
+  for (std::size_t i = 0; i < w.size(); ++i) c += static_cast<double>(w[i]) * (to_new ? std::min(dist[i], to_new[i]) : dist[i]);
+  return c;
 }
 
 // Each centroid the pixel-weighted mean of every segment it has taken in (MacQueen's online

@@ -3,7 +3,8 @@
 // their meaning. Each window's merged segments move the centroids: by a running mean of every
 // segment a centroid took in ("mean", the default), or by Lloyd iterations over a bounded reservoir
 // of recent segments ("reservoir"); segments far from every centroid open new ones while fewer
-// than K exist.
+// than K exist, and in a full bank once its closest pairs have merged (OnlineParams::merges): at
+// most K ids are alive at a time, and a merged-away id is never handed out again.
 #include <cstddef>
 #include <cstdint>
 #include <deque>
@@ -28,11 +29,21 @@ class OnlineBank {
   /// Each of m segments' nearest centroid: its cluster id.
   std::vector<std::int32_t> label(std::size_t m, const float* x) const;
   int clusters() const { return static_cast<int>(centroids_.size() / d_); }
+  /// Ids handed out so far (ids retired by merges included): the largest label + 1.
+  int ids_issued() const { return next_id_; }
   /// Bytes held (bank and reservoir): bounded by K and OnlineParams::reservoir.
   std::size_t bytes() const;
 
  private:
   void refit();
+  double cheapest_merge(int& a, int& b) const;
+  void merge(int a, int b);
+  static double novel_cost(const std::vector<float>& w, const std::vector<float>& dist, const float* to_new);
+  static constexpr std::int64_t kMaxIds = 65536;  // ids are written as 16-bit labels
+  std::vector<std::int32_t> ids_;                  // each centroid's id
+  std::vector<std::uint64_t> born_;                // the window each centroid opened in
+  std::vector<float> dist_novel_;                  // this window's novel segments' distances
+  std::int32_t next_id_ = 0;
   void running_mean(const std::vector<float>& x, const std::vector<float>& w);
   int K_;
   std::size_t d_;

@@ -644,8 +644,9 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   if (online) {
     const OnlineParams& op = job.online_params;
     run["online"] = {{"update", op.update}, {"reservoir", op.reservoir}, {"refit_iterations", op.refit_iterations}, {"novelty", op.novelty},
-                     {"initial_fraction", op.initial_fraction}, {"commit_delay", op.commit_delay}, {"window", job.params.window},
-                     {"latency_frames", (1 + op.commit_delay) * job.params.window}};
+                     {"initial_fraction", op.initial_fraction}, {"commit_delay", op.commit_delay}, {"merges", op.merges},
+                     {"window", job.params.window}, {"latency_frames", (1 + op.commit_delay) * job.params.window},
+                     {"ids_issued", online->ids_issued()}};
   }
   if (!job.video.empty()) run["video"] = rank_job.video;
   if (!job.output_bag.empty()) run["output_bag"] = rank_job.output_bag;

@@ -667,6 +667,7 @@ OnlineSegmenter::OnlineSegmenter(const PipelineParams& params, Backbone& backbon
   if (!(online.initial_fraction > 0 && online.initial_fraction <= 1))
     throw Error(ErrorKind::InvalidArgument, "", "online initial fraction must be in (0, 1]");
   if (online.commit_delay < 0) throw Error(ErrorKind::InvalidArgument, "", "online commit delay must be >= 0 windows");
+  if (online.merges < 0) throw Error(ErrorKind::InvalidArgument, "", "online merges per window must be >= 0");
   if (online.update != "mean" && online.update != "reservoir")
     throw Error(ErrorKind::InvalidArgument, "", "online update must be mean or reservoir, got '" + online.update + "'");
   impl_ = std::make_unique<Impl>(params, backbone, online, std::move(cb));
@@ -684,6 +685,7 @@ std::vector<EmittedFrame> OnlineSegmenter::flush() {
 }
 
 int OnlineSegmenter::clusters() const { return impl_->bank ? impl_->bank->clusters() : 0; }
+int OnlineSegmenter::ids_issued() const { return impl_->bank ? impl_->bank->ids_issued() : 0; }
 
 std::size_t OnlineSegmenter::state_bytes() const {
   const Segmenter::Impl& si = *impl_->seg.impl_;
