@@ -118,8 +118,10 @@ struct OnlineParams {
   /// criterion, pixel-weighted) become one each, the heavier one's id kept and the other retired,
   /// and the new terrain gets new ids: at most K alive, more than K over a long stream (the
   /// largest label is run.json's online.ids_issued - 1). 0: a full bank takes no new terrain. 4
-  /// against 0 (quality benchmark, 3 seeds, --window 10): the 7 visible sets 35.50 vs 34.23, the
-  /// concatenated streams camvid-all 38.3 vs 35.7 and ycor-all 33.1 vs 31.2.
+  /// against 0 (quality benchmark, 3 seeds, --window 10): the 7 visible sets 35.60 vs 34.23, the
+  /// concatenated streams camvid-all 38.8 vs 35.7 and ycor-all 34.3 vs 31.2, with 55-101 ids
+  /// issued; on the 7 sets that is what 65 ids without merges give (K 65: 35.61), on the streams
+  /// +2.6 / +2.3 over it.
   int merges = 4;
   /// How the bank's centroids follow the stream: "mean" (each centroid the running mean of every
   /// segment it took in) or "reservoir" (`refit_iterations` Lloyd iterations over the most recent
