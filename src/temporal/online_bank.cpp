@@ -60,13 +60,12 @@ void OnlineBank::absorb(std::size_t m, const float* x, const std::uint32_t* pixe
     std::vector<std::int32_t> lab(m);
     std::vector<float> dist(m);
     assign_nearest(m, d_, win.x.data(), clusters(), centroids_.data(), lab.data(), dist.data());
-    std::vector<float> nx, nw;
-    dist_novel_.clear();
+    std::vector<float> nx, nw, nd;  // the novel segments, their pixels and distances to the bank
     for (std::size_t i = 0; i < m; ++i)
       if (dist[i] > threshold_) {
         nx.insert(nx.end(), win.x.begin() + static_cast<std::ptrdiff_t>(i * d_), win.x.begin() + static_cast<std::ptrdiff_t>((i + 1) * d_));
         nw.push_back(win.w[i]);
-        dist_novel_.push_back(dist[i]);
+        nd.push_back(dist[i]);
       }
     // A few novel fragments are noise; new terrain shows up as several segments.
     if (nw.size() >= 3) {
@@ -84,17 +83,24 @@ void OnlineBank::absorb(std::size_t m, const float* x, const std::uint32_t* pixe
           // more centroid takes off this window's novel segments (the k-means of j against j - 1
           // clusters of them; 0 clusters: their distance to the bank). So a scene seen again and
           // again, whose outliers come back every window, does not trade its clusters for them.
-          std::vector<double> cost{novel_cost(nw, dist_novel_, nullptr)};
-          for (int j = 1; j <= km.k; ++j) {
-            const KMeansResult kj = j == km.k ? km : cluster_rows(nx, nw, d_, j, wseed);
-            std::vector<float> dj(nw.size());
-            assign_nearest(nw.size(), d_, nx.data(), kj.k, kj.centroids.data(), lab.data(), dj.data());
-            cost.push_back(novel_cost(nw, dist_novel_, dj.data()));
-          }
+          std::vector<double> cost(static_cast<std::size_t>(km.k) + 1, -1.0);  // by number of new clusters
+          auto cost_with = [&](int j) {
+            double& c = cost[static_cast<std::size_t>(j)];
+            if (c < 0) {
+              std::vector<float> dj;
+              if (j > 0) {
+                const KMeansResult kj = j == km.k ? km : cluster_rows(nx, nw, d_, j, wseed);
+                dj.resize(nw.size());
+                assign_nearest(nw.size(), d_, nx.data(), kj.k, kj.centroids.data(), lab.data(), dj.data());
+              }
+              c = novel_cost(nw, nd, j > 0 ? dj.data() : nullptr);
+            }
+            return c;
+          };
           int made = room;
           while (made < km.k) {
             int a = -1, b = -1;
-            if (!(cheapest_merge(a, b) < cost[static_cast<std::size_t>(made)] - cost[static_cast<std::size_t>(made) + 1])) break;
+            if (!(cheapest_merge(a, b) < cost_with(made) - cost_with(made + 1))) break;
             merge(a, b);
             ++made;
           }

@@ -42,7 +42,6 @@ class OnlineBank {
   static constexpr std::int64_t kMaxIds = 65536;  // ids are written as 16-bit labels
   std::vector<std::int32_t> ids_;                  // each centroid's id
   std::vector<std::uint64_t> born_;                // the window each centroid opened in
-  std::vector<float> dist_novel_;                  // this window's novel segments' distances
   std::int32_t next_id_ = 0;
   void running_mean(const std::vector<float>& x, const std::vector<float>& w);
   int K_;
