@@ -26,7 +26,7 @@ PipelineParams online_params() { return fst::small_params(3, 12, 8); }
 std::vector<cv::Mat> frames(const fst::TempDir& t, int n) { return fst::demo_frames(t / "demo", n, 9); }
 
 std::vector<EmittedFrame> run_all(const std::vector<cv::Mat>& f, const PipelineParams& p, std::vector<std::size_t>* state = nullptr,
-                                  std::vector<std::size_t>* emitted_at = nullptr, const OnlineParams& op = {}) {
+                                  std::vector<std::size_t>* emitted_at = nullptr, const OnlineParams& op = {}, int* ids = nullptr) {
   auto bb = make_backbone(BackboneOptions{});
   OnlineSegmenter os(p, *bb, op);
   std::vector<EmittedFrame> all;
@@ -42,6 +42,7 @@ std::vector<EmittedFrame> run_all(const std::vector<cv::Mat>& f, const PipelineP
     if (emitted_at) emitted_at->push_back(f.size());
     all.push_back(std::move(e));
   }
+  if (ids) *ids = os.ids_issued();
   return all;
 }
 
@@ -54,8 +55,10 @@ TEST(Online, EachFrameEmittedOnceInOrderAfterItsCommitDelay) {
     OnlineParams op;
     op.commit_delay = delay;
     std::vector<std::size_t> at;
-    auto out = run_all(f, online_params(), nullptr, &at, op);
+    int ids = 0;
+    auto out = run_all(f, online_params(), nullptr, &at, op, &ids);
     ASSERT_EQ(out.size(), 11u);
+    ASSERT_GE(ids, 1);
     const std::size_t window = static_cast<std::size_t>(online_params().window);
     for (std::size_t i = 0; i < out.size(); ++i) {
       EXPECT_EQ(out[i].index, i);
@@ -64,7 +67,7 @@ TEST(Online, EachFrameEmittedOnceInOrderAfterItsCommitDelay) {
       const std::size_t ready = std::min<std::size_t>(f.size(), (i / window + 1 + static_cast<std::size_t>(delay)) * window);
       EXPECT_EQ(at[i], ready == f.size() ? f.size() : ready - 1) << "frame " << i << ", delay " << delay;
       EXPECT_EQ(out[i].labels.width, 160);
-      for (auto l : out[i].labels.labels) ASSERT_LT(l, 8);
+      for (auto l : out[i].labels.labels) ASSERT_LT(l, ids);  // ids retired by merges included: may pass K
     }
   }
 }
