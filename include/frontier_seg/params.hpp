@@ -117,7 +117,8 @@ struct OnlineParams {
   /// no room for it, up to this many pairs of its clusters that cost least to merge (Ward's
   /// criterion, pixel-weighted) become one each, the heavier one's id kept and the other retired,
   /// and the new terrain gets new ids: at most K alive, more than K over a long stream (the
-  /// largest label is run.json's online.ids_issued - 1). 0: a full bank takes no new terrain. 4
+  /// largest label is run.json's online.ids_issued - 1). With update "mean" only (the masses
+  /// weigh the merges). 0: a full bank takes no new terrain. 4
   /// against 0 (quality benchmark, 3 seeds, --window 10): the 7 visible sets 35.60 vs 34.23, the
   /// concatenated streams camvid-all 38.8 vs 35.7 and ycor-all 34.3 vs 31.2, with 55-101 ids
   /// issued; on the 7 sets that is what 65 ids without merges give (K 65: 35.61), on the streams

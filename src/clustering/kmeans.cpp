@@ -178,16 +178,18 @@ void seed_kmeanspp_many(std::size_t n, std::size_t d, const float* x, const floa
   pp.reserve(runs);
   for (std::size_t r = 0; r < runs; ++r) pp.emplace_back(n, d, x, xn, w, k, rngs[r], centroids[r]);
   std::vector<std::size_t> m(runs);
-  std::vector<const float*> c(runs), cn(runs);
-  std::vector<float*> out(runs);
+  std::vector<const float*> c, cn;
+  std::vector<float*> out;
+  for (PlusPlus& p : pp) {  // each restart's buffers stay where they are
+    c.push_back(p.cand.data());
+    cn.push_back(p.cand_n.data());
+    out.push_back(p.cand_dist.data());
+  }
   // Every restart takes k steps, so they stay in lockstep.
   for (int step = 0; step < k; ++step) {
     for (std::size_t r = 0; r < runs; ++r) {
       pp[r].draw();
       m[r] = pp[r].m;
-      c[r] = pp[r].cand.data();
-      cn[r] = pp[r].cand_n.data();
-      out[r] = pp[r].cand_dist.data();
     }
     few_distances_many(n, d, x, xn, runs, m.data(), c.data(), cn.data(), out.data());
     for (PlusPlus& p : pp) p.take();

@@ -51,11 +51,7 @@ void OnlineBank::absorb(std::size_t m, const float* x, const std::uint32_t* pixe
   if (centroids_.empty()) {
     // The first window opens the bank with a share of K; the rest waits for terrain to come.
     const int k = std::max(1, std::min<int>(static_cast<int>(std::lround(p_.initial_fraction * K_)), static_cast<int>(m)));
-    centroids_ = cluster_rows(win.x, win.w, d_, k, wseed).centroids;
-    for (int q = 0; q < clusters(); ++q) {
-      ids_.push_back(next_id_++);
-      born_.push_back(windows_);
-    }
+    add_centroids(cluster_rows(win.x, win.w, d_, k, wseed).centroids);
   } else if ((clusters() < K_ || p_.merges > 0) && threshold_ > 0) {
     std::vector<std::int32_t> lab(m);
     std::vector<float> dist(m);
@@ -74,44 +70,7 @@ void OnlineBank::absorb(std::size_t m, const float* x, const std::uint32_t* pixe
       const int merges = p_.update == "mean" ? p_.merges : 0;
       // Ids are 16-bit labels: none past 65535.
       const int k = static_cast<int>(std::min<std::int64_t>(std::min(want, room + merges), kMaxIds - next_id_));
-      if (k > 0) {
-        KMeansResult km = cluster_rows(nx, nw, d_, k, wseed);
-        if (km.k > room) {
-          // A full bank makes room by merging its closest pairs, each only while it costs less
-          // than the new cluster it makes room for gains: the pixel-weighted squared distance the
-          // merge adds per window (at its clusters' pixels per window so far) against what one
-          // more centroid takes off this window's novel segments (the k-means of j against j - 1
-          // clusters of them; 0 clusters: their distance to the bank). So a scene seen again and
-          // again, whose outliers come back every window, does not trade its clusters for them.
-          std::vector<double> cost(static_cast<std::size_t>(km.k) + 1, -1.0);  // by number of new clusters
-          auto cost_with = [&](int j) {
-            double& c = cost[static_cast<std::size_t>(j)];
-            if (c < 0) {
-              std::vector<float> dj;
-              if (j > 0) {
-                const KMeansResult kj = j == km.k ? km : cluster_rows(nx, nw, d_, j, wseed);
-                dj.resize(nw.size());
-                assign_nearest(nw.size(), d_, nx.data(), kj.k, kj.centroids.data(), lab.data(), dj.data());
-              }
-              c = novel_cost(nw, nd, j > 0 ? dj.data() : nullptr);
-            }
-            return c;
-          };
-          int made = room;
-          while (made < km.k) {
-            int a = -1, b = -1;
-            if (!(cheapest_merge(a, b) < cost_with(made) - cost_with(made + 1))) break;
-            merge(a, b);
-            ++made;
-          }
-          if (made < km.k) km = made > 0 ? cluster_rows(nx, nw, d_, made, wseed) : KMeansResult{};
-        }
-        centroids_.insert(centroids_.end(), km.centroids.begin(), km.centroids.end());
-        for (int q = 0; q < km.k; ++q) {
-          ids_.push_back(next_id_++);
-          born_.push_back(windows_);
-        }
-      }
+      if (k > 0) add_centroids(make_room(cluster_rows(nx, nw, d_, k, wseed), room, nx, nw, nd, wseed).centroids);
     }
   }
   if (p_.update == "mean") {
@@ -132,6 +91,55 @@ std::vector<std::int32_t> OnlineBank::label(std::size_t m, const float* x) const
   if (m > 0) assign_nearest(m, d_, x, clusters(), centroids_.data(), lab.data(), nullptr);
   for (auto& l : lab) l = ids_[static_cast<std::size_t>(l)];
   return lab;
+}
+
+// New centroids (rows of c) join the bank, each under a new id.
+void OnlineBank::add_centroids(const std::vector<float>& c) {
+  centroids_.insert(centroids_.end(), c.begin(), c.end());
+  for (std::size_t q = 0; q < c.size() / d_; ++q) {
+    ids_.push_back(next_id_++);
+    born_.push_back(windows_);
+  }
+}
+
+// `km`: the k-means of the novel segments (x, w; nd their distances to the bank) into more clusters
+// than the bank has `room` for. A full bank makes room by merging its closest pairs, each only
+// while it costs less than the new cluster it makes room for gains: the pixel-weighted squared
+// distance the merge adds per window (at its clusters' pixels per window so far) against what one
+// more centroid takes off this window's novel segments (the k-means of j against j - 1 clusters of
+// them, each segment at the nearer of the bank and the new centroids; 0 clusters: the bank). So a
+// scene seen again and again, whose outliers come back every window, does not trade its clusters
+// for them. Returns the new clusters that fit after the merges.
+KMeansResult OnlineBank::make_room(KMeansResult km, int room, const std::vector<float>& x, const std::vector<float>& w,
+                                   const std::vector<float>& nd, std::uint64_t seed) {
+  if (km.k <= room) return km;
+  const int k = km.k;
+  std::vector<KMeansResult> by_k(static_cast<std::size_t>(k) + 1);  // the k-means of j clusters, as needed
+  by_k[static_cast<std::size_t>(k)] = std::move(km);
+  std::vector<double> cost(static_cast<std::size_t>(k) + 1, -1.0);
+  std::vector<std::int32_t> lab(w.size());
+  std::vector<float> dj(w.size());
+  auto result = [&](int j) -> KMeansResult& {
+    KMeansResult& r = by_k[static_cast<std::size_t>(j)];
+    if (r.k == 0 && j > 0) r = cluster_rows(x, w, d_, j, seed);
+    return r;
+  };
+  auto cost_with = [&](int j) {
+    double& c = cost[static_cast<std::size_t>(j)];
+    if (c < 0) {
+      if (j > 0) assign_nearest(w.size(), d_, x.data(), result(j).k, result(j).centroids.data(), lab.data(), dj.data());
+      c = novel_cost(w, nd, j > 0 ? dj.data() : nullptr);
+    }
+    return c;
+  };
+  int made = room;
+  while (made < k) {
+    int a = -1, b = -1;
+    if (!(cheapest_merge(a, b) < cost_with(made) - cost_with(made + 1))) break;
+    merge(a, b);
+    ++made;
+  }
+  return made > 0 ? std::move(result(made)) : KMeansResult{};
 }
 
 // Ward's criterion per window: merging a and b adds r_a r_b / (r_a + r_b) |c_a - c_b|^2 of

@@ -10,6 +10,7 @@
 #include <deque>
 #include <vector>
 
+#include "frontier_seg/kmeans.hpp"
 #include "frontier_seg/online.hpp"
 
 namespace frontier_seg {
@@ -36,6 +37,9 @@ class OnlineBank {
 
  private:
   void refit();
+  void add_centroids(const std::vector<float>& c);
+  KMeansResult make_room(KMeansResult km, int room, const std::vector<float>& x, const std::vector<float>& w,
+                         const std::vector<float>& nd, std::uint64_t seed);
   double cheapest_merge(int& a, int& b) const;
   void merge(int a, int b);
   static double novel_cost(const std::vector<float>& w, const std::vector<float>& dist, const float* to_new);
