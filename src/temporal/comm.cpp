@@ -71,6 +71,35 @@ class MpiComm : public Comm {
       off += bytes[r];
     }
   }
+  void gather_in_place(void* buf, const std::vector<std::size_t>& bytes, int root) override {
+    std::size_t total = 0, off = 0;
+    for (std::size_t r = 0; r < bytes.size(); ++r) {
+      if (static_cast<int>(r) < rank_) off += bytes[r];
+      total += bytes[r];
+    }
+    if (rank_ != root) sent_bytes += bytes[static_cast<std::size_t>(rank_)];
+    if (total <= static_cast<std::size_t>(INT_MAX)) {
+      std::vector<int> counts(bytes.size()), offs(bytes.size(), 0);
+      for (std::size_t r = 0; r < bytes.size(); ++r) {
+        counts[r] = static_cast<int>(bytes[r]);
+        if (r) offs[r] = offs[r - 1] + counts[r - 1];
+      }
+      if (rank_ == root)
+        MPI_Gatherv(MPI_IN_PLACE, 0, MPI_BYTE, buf, counts.data(), offs.data(), MPI_BYTE, root, MPI_COMM_WORLD);
+      else
+        MPI_Gatherv(static_cast<char*>(buf) + off, counts[static_cast<std::size_t>(rank_)], MPI_BYTE, nullptr, nullptr, nullptr, MPI_BYTE,
+                    root, MPI_COMM_WORLD);
+      return;
+    }
+    // Past MPI's int counts: each rank's part by broadcast, in pieces (every rank receives it).
+    off = 0;
+    for (std::size_t r = 0; r < bytes.size(); ++r) {
+      in_pieces(bytes[r], 1, [&](std::size_t o, int c) {
+        MPI_Bcast(static_cast<char*>(buf) + off + o, c, MPI_BYTE, static_cast<int>(r), MPI_COMM_WORLD);
+      });
+      off += bytes[r];
+    }
+  }
   void max(double* v, std::size_t n) override {
     MPI_Allreduce(MPI_IN_PLACE, v, static_cast<int>(n), MPI_DOUBLE, MPI_MAX, MPI_COMM_WORLD);
     sent_bytes += n * 8;

@@ -21,6 +21,8 @@ class Comm {
   /// In place: rank r's `bytes[r]` bytes, at offset bytes[0] + ... + bytes[r-1] of `buf`, are
   /// filled in by rank r; afterwards every rank holds all of them.
   virtual void allgather_in_place(void* buf, const std::vector<std::size_t>& bytes) { (void)buf, (void)bytes; }
+  /// The same onto rank `root` alone: the other ranks' buffers are left as they were.
+  virtual void gather_in_place(void* buf, const std::vector<std::size_t>& bytes, int root) { (void)buf, (void)bytes, (void)root; }
   virtual void max(double* v, std::size_t n) { (void)v, (void)n; }
   /// Every rank's string, in rank order.
   virtual std::vector<std::string> allgather(const std::string& s) { return {s}; }

@@ -47,9 +47,9 @@ struct Shard {
 };
 
 // The rows kmeans() seeds on (a partial Fisher-Yates sample of the global indices, or all),
-// gathered onto every rank: each owner packs its rows (and weights) in sample order, the packs
-// are gathered in rank order and every rank puts each row back in its sample position.
-void gather_sample(Shard& s, const std::vector<std::size_t>& idx, std::vector<float>& xs, std::vector<float>& ws) {
+// gathered onto rank `root`: each owner packs its rows (and weights) in sample order, the packs
+// are gathered in rank order and the root puts each row back in its sample position.
+void gather_sample(Shard& s, const std::vector<std::size_t>& idx, int root, std::vector<float>& xs, std::vector<float>& ws) {
   const std::size_t m = idx.size(), row = s.d + 1, ranks = s.counts.size();
   std::vector<std::vector<std::size_t>> pos(ranks);  // sample positions held by each rank
   for (std::size_t i = 0; i < m; ++i) pos[static_cast<std::size_t>(s.owner(idx[i]))].push_back(i);
@@ -66,7 +66,8 @@ void gather_sample(Shard& s, const std::vector<std::size_t>& idx, std::vector<fl
     std::copy(s.x + li * s.d, s.x + (li + 1) * s.d, dst);
     dst[s.d] = s.w ? static_cast<float>(s.w[li]) : 1.0f;
   }
-  s.comm.allgather_in_place(packed.data(), bytes);
+  s.comm.gather_in_place(packed.data(), bytes, root);
+  if (s.comm.rank() != root) return;
   xs.resize(m * s.d);
   ws.resize(m);
   for (std::size_t r = 0; r < ranks; ++r)
@@ -216,7 +217,6 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
   State main_state = make_state();
   std::vector<float>& c = main_state.c;
   const std::size_t sample = km::seeding_sample(n, ku);
-  std::vector<float> xs, xsn, ws;
   // Each point's w |x|^2 on the inertia's grid: the inertia of a clustering is
   // sum over clusters of Q - 2 c.S + M |c|^2, from sums every rank holds the same.
   std::vector<i128> q_fixed(n_local);
@@ -332,18 +332,6 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
     return reseeded;
   };
 
-  // k-means++ on the gathered sample: each rank computes the candidates' distances of a contiguous
-  // share of its rows and the shares are gathered, exactly (a row's distances do not depend
-  // on the other rows), so every rank draws the same centres for 1/N of the distance work.
-  auto share_lo = [&](int r) { return sample * static_cast<std::size_t>(r) / static_cast<std::size_t>(ranks); };
-  const std::size_t lo = share_lo(comm.rank()), hi = share_lo(comm.rank() + 1);
-  std::vector<std::size_t> share_rows(static_cast<std::size_t>(ranks)), share_bytes(share_rows.size());
-  for (int r = 0; r < ranks; ++r) share_rows[static_cast<std::size_t>(r)] = share_lo(r + 1) - share_lo(r);
-  const km::DistanceFn share = [&](std::size_t m, const float* cc, const float* ccn, float* out) {
-    km::few_distances(hi - lo, d, xs.data() + lo * d, xsn.data() + lo, m, cc, ccn, out + lo * m);
-    for (std::size_t r = 0; r < share_rows.size(); ++r) share_bytes[r] = share_rows[r] * m * sizeof(float);
-    comm.allgather_in_place(out, share_bytes);
-  };
   const std::uint64_t sent0 = comm.sent_bytes;
   int iterations_total = 0;
   const int runs = std::max(1, p.n_init);
@@ -372,20 +360,25 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
   };
   // One rank: every restart's seeding first, side by side, as kmeans() does (there: why); no
   // collective is involved, so any thread may run it. The sample rows are the rank's own.
-  std::vector<float> seeds;
+  std::vector<float> seeds(static_cast<std::size_t>(runs) * ku * d);
+  // A restart's k-means++ on its sample (rows, their weights), as kmeans() seeds: rng continues
+  // from the sample's draw.
+  auto seed_on = [&](int run, std::mt19937_64& rng, const std::vector<float>& rows, const std::vector<float>& rw) {
+    std::vector<float> rn(sample);
+    km::row_norms(sample, d, rows.data(), rn.data());
+    km::seed_kmeanspp(sample, d, rows.data(), rn.data(), weighted ? rw.data() : nullptr, k, rng,
+                      seeds.data() + static_cast<std::size_t>(run) * ku * d, nullptr);
+  };
   if (ranks == 1) {
-    seeds.resize(static_cast<std::size_t>(runs) * ku * d);
     auto seed_run = [&](int run) {
       std::mt19937_64 rng(run_seed[static_cast<std::size_t>(run)]);
       const std::vector<std::size_t> idx = draw_sample(rng);
-      std::vector<float> rows(sample * d), rw(sample), rn(sample);
+      std::vector<float> rows(sample * d), rw(sample);
       for (std::size_t i = 0; i < sample; ++i) {
         std::copy(x + idx[i] * d, x + idx[i] * d + d, rows.begin() + static_cast<std::ptrdiff_t>(i * d));
         rw[i] = w ? static_cast<float>(w[idx[i]]) : 1.0f;
       }
-      km::row_norms(sample, d, rows.data(), rn.data());
-      km::seed_kmeanspp(sample, d, rows.data(), rn.data(), weighted ? rw.data() : nullptr, k, rng,
-                        seeds.data() + static_cast<std::size_t>(run) * ku * d, nullptr);
+      seed_on(run, rng, rows, rw);
     };
     if (sample >= n && runs > 1) {
       // Every point is the sample (draw_sample leaves the rng alone): the restarts in lockstep.
@@ -397,6 +390,30 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
       for (int run = 0; run < runs; ++run) seed_run(run);
     } else {
       for (int run = 0; run < runs; ++run) seed_run(run);
+    }
+  } else {
+    // Several ranks: restart r is seeded whole on rank r mod N — its sample gathered there alone,
+    // kmeans()'s seeding run without a collective per centre — N restarts at a time, and each
+    // round's seeds gathered onto every rank. With the sample gathered onto every rank and each
+    // centre's candidate distances shared out (an all-gather per centre, 50 per restart): 160
+    // CamVid frames, 2 ranks, 20 restarts: gather 0.06-0.08 s and seeding 0.22 s of a 0.73 s
+    // global stage. A rank holds one restart's sample at a time.
+    std::vector<std::size_t> seed_bytes(static_cast<std::size_t>(ranks));
+    for (int first = 0; first < runs; first += ranks) {
+      std::vector<float> rows, rw;
+      std::mt19937_64 rng;
+      int mine = -1;
+      for (int q = 0; q < ranks && first + q < runs; ++q) {
+        std::mt19937_64 r(run_seed[static_cast<std::size_t>(first + q)]);
+        gather_sample(s, draw_sample(r), q, rows, rw);
+        if (comm.rank() == q) {
+          mine = first + q;
+          rng = r;
+        }
+      }
+      if (mine >= 0) seed_on(mine, rng, rows, rw);
+      for (int q = 0; q < ranks; ++q) seed_bytes[static_cast<std::size_t>(q)] = first + q < runs ? ku * d * sizeof(float) : 0;
+      comm.allgather_in_place(seeds.data() + static_cast<std::size_t>(first) * ku * d, seed_bytes);
     }
   }
   // Lloyd from a restart's seeds in st.c: its inertia and iterations. The assignments keep Elkan's
@@ -489,15 +506,7 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
   } else {
     km::ElkanAssign ea(n_local, d, ku, x, xn.data(), use_bounds);
     for (int run = 0; run < runs; ++run) {
-      if (ranks == 1) {
-        seeds_of(run, c);
-      } else {
-        std::mt19937_64 rng(run_seed[static_cast<std::size_t>(run)]);
-        gather_sample(s, draw_sample(rng), xs, ws);
-        xsn.resize(sample);
-        km::row_norms(sample, d, xs.data(), xsn.data());
-        km::seed_kmeanspp(sample, d, xs.data(), xsn.data(), weighted ? ws.data() : nullptr, k, rng, c.data(), &share);
-      }
+      seeds_of(run, c);
       const auto [inertia, it] = lloyd(comm, main_state, ea);
       iterations_total += it;
       if (inertia < best.inertia) {
