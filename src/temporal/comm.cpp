@@ -51,54 +51,20 @@ class MpiComm : public Comm {
   // elsewhere) moved and reduced all of them, 7.3 MB per restart; with 20 restarts on 6400
   // segments that made 2 ranks slower than one (1.59 vs 1.12 s for the global stage).
   void allgather_in_place(void* buf, const std::vector<std::size_t>& bytes) override {
-    std::size_t total = 0;
-    for (std::size_t b : bytes) total += b;
     sent_bytes += bytes[static_cast<std::size_t>(rank_)];
-    if (total <= static_cast<std::size_t>(INT_MAX)) {
-      std::vector<int> counts(bytes.size()), offs(bytes.size(), 0);
-      for (std::size_t r = 0; r < bytes.size(); ++r) {
-        counts[r] = static_cast<int>(bytes[r]);
-        if (r) offs[r] = offs[r - 1] + counts[r - 1];
-      }
-      MPI_Allgatherv(MPI_IN_PLACE, 0, MPI_BYTE, buf, counts.data(), offs.data(), MPI_BYTE, MPI_COMM_WORLD);
-      return;
-    }
-    std::size_t off = 0;  // past MPI's int counts: each rank's part by broadcast, in pieces
-    for (std::size_t r = 0; r < bytes.size(); ++r) {
-      in_pieces(bytes[r], 1, [&](std::size_t o, int c) {
-        MPI_Bcast(static_cast<char*>(buf) + off + o, c, MPI_BYTE, static_cast<int>(r), MPI_COMM_WORLD);
-      });
-      off += bytes[r];
-    }
+    std::vector<int> counts, offs;
+    if (!int_counts(bytes, counts, offs)) return bcast_parts(buf, bytes);
+    MPI_Allgatherv(MPI_IN_PLACE, 0, MPI_BYTE, buf, counts.data(), offs.data(), MPI_BYTE, MPI_COMM_WORLD);
   }
   void gather_in_place(void* buf, const std::vector<std::size_t>& bytes, int root) override {
-    std::size_t total = 0, off = 0;
-    for (std::size_t r = 0; r < bytes.size(); ++r) {
-      if (static_cast<int>(r) < rank_) off += bytes[r];
-      total += bytes[r];
-    }
     if (rank_ != root) sent_bytes += bytes[static_cast<std::size_t>(rank_)];
-    if (total <= static_cast<std::size_t>(INT_MAX)) {
-      std::vector<int> counts(bytes.size()), offs(bytes.size(), 0);
-      for (std::size_t r = 0; r < bytes.size(); ++r) {
-        counts[r] = static_cast<int>(bytes[r]);
-        if (r) offs[r] = offs[r - 1] + counts[r - 1];
-      }
-      if (rank_ == root)
-        MPI_Gatherv(MPI_IN_PLACE, 0, MPI_BYTE, buf, counts.data(), offs.data(), MPI_BYTE, root, MPI_COMM_WORLD);
-      else
-        MPI_Gatherv(static_cast<char*>(buf) + off, counts[static_cast<std::size_t>(rank_)], MPI_BYTE, nullptr, nullptr, nullptr, MPI_BYTE,
-                    root, MPI_COMM_WORLD);
-      return;
-    }
-    // Past MPI's int counts: each rank's part by broadcast, in pieces (every rank receives it).
-    off = 0;
-    for (std::size_t r = 0; r < bytes.size(); ++r) {
-      in_pieces(bytes[r], 1, [&](std::size_t o, int c) {
-        MPI_Bcast(static_cast<char*>(buf) + off + o, c, MPI_BYTE, static_cast<int>(r), MPI_COMM_WORLD);
-      });
-      off += bytes[r];
-    }
+    std::vector<int> counts, offs;
+    if (!int_counts(bytes, counts, offs)) return bcast_parts(buf, bytes);
+    const std::size_t me = static_cast<std::size_t>(rank_);
+    if (rank_ == root)
+      MPI_Gatherv(MPI_IN_PLACE, 0, MPI_BYTE, buf, counts.data(), offs.data(), MPI_BYTE, root, MPI_COMM_WORLD);
+    else
+      MPI_Gatherv(static_cast<char*>(buf) + offs[me], counts[me], MPI_BYTE, nullptr, nullptr, nullptr, MPI_BYTE, root, MPI_COMM_WORLD);
   }
   void max(double* v, std::size_t n) override {
     MPI_Allreduce(MPI_IN_PLACE, v, static_cast<int>(n), MPI_DOUBLE, MPI_MAX, MPI_COMM_WORLD);
@@ -125,6 +91,29 @@ class MpiComm : public Comm {
   void barrier() override { MPI_Barrier(MPI_COMM_WORLD); }
 
  private:
+  // Each rank's bytes and offset as MPI's int counts; false when the whole does not fit an int.
+  static bool int_counts(const std::vector<std::size_t>& bytes, std::vector<int>& counts, std::vector<int>& offs) {
+    std::size_t total = 0;
+    for (std::size_t b : bytes) total += b;
+    if (total > static_cast<std::size_t>(INT_MAX)) return false;
+    counts.assign(bytes.size(), 0);
+    offs.assign(bytes.size(), 0);
+    for (std::size_t r = 0; r < bytes.size(); ++r) {
+      counts[r] = static_cast<int>(bytes[r]);
+      if (r) offs[r] = offs[r - 1] + counts[r - 1];
+    }
+    return true;
+  }
+  // Past MPI's int counts: each rank's part by broadcast, in pieces (every rank receives all).
+  static void bcast_parts(void* buf, const std::vector<std::size_t>& bytes) {
+    std::size_t off = 0;
+    for (std::size_t r = 0; r < bytes.size(); ++r) {
+      in_pieces(bytes[r], 1, [&](std::size_t o, int c) {
+        MPI_Bcast(static_cast<char*>(buf) + off + o, c, MPI_BYTE, static_cast<int>(r), MPI_COMM_WORLD);
+      });
+      off += bytes[r];
+    }
+  }
   int rank_ = 0, size_ = 1;
   MPI_Datatype i128_;
   MPI_Op sum_op_;
