@@ -160,14 +160,11 @@ class PlusPlus {
 }  // namespace
 
 void seed_kmeanspp(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k,
-                   std::mt19937_64& rng, float* centroids, const DistanceFn* distances) {
+                   std::mt19937_64& rng, float* centroids) {
   PlusPlus pp(n, d, x, xn, w, k, rng, centroids);
   while (!pp.done()) {
     pp.draw();
-    if (distances)
-      (*distances)(pp.m, pp.cand.data(), pp.cand_n.data(), pp.cand_dist.data());
-    else
-      few_distances(n, d, x, xn, pp.m, pp.cand.data(), pp.cand_n.data(), pp.cand_dist.data());
+    few_distances(n, d, x, xn, pp.m, pp.cand.data(), pp.cand_n.data(), pp.cand_dist.data());
     pp.take();
   }
 }

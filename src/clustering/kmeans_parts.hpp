@@ -4,7 +4,6 @@
 #include <algorithm>
 #include <cstddef>
 #include <cstdint>
-#include <functional>
 #include <random>
 #include <vector>
 
@@ -34,12 +33,9 @@ void few_distances(std::size_t n, std::size_t d, const float* x, const float* xn
 /// norms cn[r], into dist[r]): each block of points read once for all; the same bits as one call each.
 void few_distances_many(std::size_t n, std::size_t d, const float* x, const float* xn, std::size_t runs, const std::size_t* m,
                         const float* const* c, const float* const* cn, float* const* dist);
-/// Computes few_distances() of all n seeding points to m centres (c, their norms cn) into dist.
-using DistanceFn = std::function<void(std::size_t m, const float* c, const float* cn, float* dist)>;
-/// Greedy k-means++ on n points (weights w may be null). `distances`: how the points' distances
-/// to the candidates are computed (null: few_distances here).
+/// Greedy k-means++ on n points (weights w may be null).
 void seed_kmeanspp(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k, std::mt19937_64& rng,
-                   float* centroids, const DistanceFn* distances = nullptr);
+                   float* centroids);
 /// seed_kmeanspp() (few_distances) for `runs` restarts over the same points, rngs[r] and
 /// centroids[r] each restart's: the same centres as one call each, with one pass over the points
 /// per step for all of them.

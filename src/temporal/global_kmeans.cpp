@@ -358,8 +358,7 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
     }
     return idx;
   };
-  // One rank: every restart's seeding first, side by side, as kmeans() does (there: why); no
-  // collective is involved, so any thread may run it. The sample rows are the rank's own.
+  // Every restart's seeds first (restart r at seeds[r k d]).
   std::vector<float> seeds(static_cast<std::size_t>(runs) * ku * d);
   // A restart's k-means++ on its sample (rows, their weights), as kmeans() seeds: rng continues
   // from the sample's draw.
@@ -367,9 +366,11 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
     std::vector<float> rn(sample);
     km::row_norms(sample, d, rows.data(), rn.data());
     km::seed_kmeanspp(sample, d, rows.data(), rn.data(), weighted ? rw.data() : nullptr, k, rng,
-                      seeds.data() + static_cast<std::size_t>(run) * ku * d, nullptr);
+                      seeds.data() + static_cast<std::size_t>(run) * ku * d);
   };
   if (ranks == 1) {
+    // One rank: the restarts' seedings side by side, as kmeans() does (there: why); no collective
+    // is involved, so any thread may run it. The sample rows are the rank's own.
     auto seed_run = [&](int run) {
       std::mt19937_64 rng(run_seed[static_cast<std::size_t>(run)]);
       const std::vector<std::size_t> idx = draw_sample(rng);
@@ -394,10 +395,10 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
   } else {
     // Several ranks: restart r is seeded whole on rank r mod N — its sample gathered there alone,
     // kmeans()'s seeding run without a collective per centre — N restarts at a time, and each
-    // round's seeds gathered onto every rank. With the sample gathered onto every rank and each
-    // centre's candidate distances shared out (an all-gather per centre, 50 per restart): 160
-    // CamVid frames, 2 ranks, 20 restarts: gather 0.06-0.08 s and seeding 0.22 s of a 0.73 s
-    // global stage. A rank holds one restart's sample at a time.
+    // round's seeds gathered onto every rank; a rank holds one restart's sample at a time. 160
+    // CamVid frames, 2 ranks, 20 restarts: the global stage 0.80 -> 0.73 s (4 alternating pairs)
+    // against every rank gathering every sample and sharing out each centre's candidate distances
+    // (an all-gather per centre; its gathers took 0.06-0.08 s and its seeding 0.22 s).
     std::vector<std::size_t> seed_bytes(static_cast<std::size_t>(ranks));
     for (int first = 0; first < runs; first += ranks) {
       std::vector<float> rows, rw;
