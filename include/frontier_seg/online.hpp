@@ -24,9 +24,10 @@ struct EmittedFrame {
 /// (superpixels, features, k-means with k_local, merge); then a bank of at most k_global
 /// centroids that persists across windows takes the window's merged segments in: segments far
 /// from every centroid open new ones by k-means over the novel segments while fewer than k_global
-/// exist (in a full bank after its closest pairs merged, retiring ids), and each segment moves its nearest centroid (OnlineParams::update: the running mean of
-/// every segment it took in, or Lloyd refits over a bounded reservoir of recent segments; both
-/// warm, so every id keeps its cluster); commit_delay windows later the window's segments take
+/// exist (in a full bank after its closest pairs merged, retiring ids), and each segment moves its
+/// nearest centroid (OnlineParams::update: the running mean of every segment it took in, or Lloyd
+/// refits over a bounded reservoir of recent segments; both warm, so every id keeps its cluster);
+/// commit_delay windows later the window's segments take
 /// their nearest centroid and its frames are emitted, final. Latency: 1 + commit_delay windows.
 /// Deterministic for a given seed. Not thread-safe.
 class OnlineSegmenter {

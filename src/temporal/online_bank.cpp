@@ -99,6 +99,7 @@ void OnlineBank::add_centroids(const std::vector<float>& c) {
   for (std::size_t q = 0; q < c.size() / d_; ++q) {
     ids_.push_back(next_id_++);
     born_.push_back(windows_);
+    mass_.push_back(0.0);  // until it takes segments in
   }
 }
 
@@ -149,8 +150,7 @@ double OnlineBank::cheapest_merge(int& ba, int& bb) const {
   const int k = clusters();
   double best = std::numeric_limits<double>::infinity();
   auto rate = [&](int c) {
-    const double m = static_cast<std::size_t>(c) < mass_.size() ? mass_[static_cast<std::size_t>(c)] : 0.0;
-    return m / static_cast<double>(windows_ - born_[static_cast<std::size_t>(c)] + 1);
+    return mass_[static_cast<std::size_t>(c)] / static_cast<double>(windows_ - born_[static_cast<std::size_t>(c)] + 1);
   };
   for (int a = 0; a < k; ++a)
     for (int b = a + 1; b < k; ++b) {
@@ -173,7 +173,6 @@ double OnlineBank::cheapest_merge(int& ba, int& bb) const {
 // a and b become one centroid at their pixel-weighted mean under the heavier one's id; the other
 // id is retired: frames already emitted keep it, no later frame gets it.
 void OnlineBank::merge(int a, int b) {
-  mass_.resize(static_cast<std::size_t>(clusters()), 0.0);
   if (mass_[static_cast<std::size_t>(b)] > mass_[static_cast<std::size_t>(a)]) std::swap(a, b);
   const double ma = mass_[static_cast<std::size_t>(a)], mb = mass_[static_cast<std::size_t>(b)];
   if (ma + mb > 0)
@@ -206,7 +205,6 @@ double OnlineBank::novel_cost(const std::vector<float>& w, const std::vector<flo
 void OnlineBank::running_mean(const std::vector<float>& x, const std::vector<float>& w) {
   const std::size_t n = w.size();
   const int k = clusters();
-  mass_.resize(static_cast<std::size_t>(k), 0.0);  // new centroids start with no mass
   std::vector<std::int32_t> lab(n);
   std::vector<float> dist(n);
   assign_nearest(n, d_, x.data(), k, centroids_.data(), lab.data(), dist.data());

@@ -62,7 +62,7 @@ class OnlineBank {
   std::deque<Window> reservoir_;
   std::size_t reservoir_rows_ = 0;
   double threshold_ = 0;       // squared distance beyond which a segment is novel (learned)
-  std::vector<double> mass_;  // "mean": each centroid's pixels so far
+  std::vector<double> mass_;  // each centroid's pixels so far (taken in by "mean"), one per centroid
   double spread_sum_ = 0, spread_mass_ = 0;  // "mean": pixel-weighted squared distances to the centroid joined
 };
 
