@@ -6,7 +6,10 @@
 
 #include <algorithm>
 #include <fstream>
+#include <cstdio>
 #include <iterator>
+
+#include <unistd.h>
 
 #include <opencv2/imgcodecs.hpp>
 
@@ -51,11 +54,29 @@ bool check_file(const std::string& path, ImageRead mode) {
   const cv::Mat want_mem = b.empty() ? cv::Mat() : cv::imdecode(b, flag);
   EXPECT_TRUE(same(got, want)) << path << " mode " << flag << ": ours " << describe(got) << ", imread " << describe(want);
   // A truncated JPEG: ours decodes memory as imread decodes the file (image_codec.hpp).
-  const bool truncated_jpeg = fs::path(path).filename() == "bad_truncated.jpg" && mode == ImageRead::color;
+  const bool truncated_jpeg = fs::path(path).filename() == "bad_truncated.jpg";
   if (truncated_jpeg) EXPECT_TRUE(same(got_mem, want)) << path;
   else EXPECT_TRUE(same(got_mem, want_mem)) << path << " mode " << flag << ": ours " << describe(got_mem) << ", imdecode " << describe(want_mem);
   cv::Mat native;
-  return codec_detail::decode_native(b.data(), b.size(), mode, native);
+  return codec_detail::decode_native(b.data(), b.size(), mode, native) == codec_detail::Native::decoded;
+}
+
+// What a call writes to stderr (fd 2, where libpng's and libjpeg's default handlers print).
+template <class F>
+std::string stderr_of(F&& f) {
+  std::fflush(stderr);
+  const int saved = dup(2);
+  FILE* tmp = std::tmpfile();
+  dup2(fileno(tmp), 2);
+  f();
+  std::fflush(stderr);
+  dup2(saved, 2);
+  close(saved);
+  std::rewind(tmp);
+  std::string out;
+  for (int ch; (ch = std::fgetc(tmp)) != EOF;) out += static_cast<char>(ch);
+  std::fclose(tmp);
+  return out;
 }
 
 }  // namespace
@@ -71,9 +92,9 @@ TEST(ImageCodec, EveryFixtureDecodesAsOpenCvDoes) {
     for (const ImageRead mode : {ImageRead::color, ImageRead::unchanged}) {
       const bool took = check_file(f, mode);
       native += took;
-      // The fast path must carry what the tool reads: PNG in both modes, JPEG in colour.
+      // The fast path must carry what the tool reads: PNG and JPEG in both modes.
       const bool png = name.rfind("png_", 0) == 0 && name.find("exif") == std::string::npos;
-      const bool jpeg = name.rfind("jpg_", 0) == 0 && name != "jpg_cmyk.jpg" && mode == ImageRead::color;
+      const bool jpeg = name.rfind("jpg_", 0) == 0 && name != "jpg_cmyk.jpg";
       if (png || jpeg) {
         EXPECT_TRUE(took) << name << " was left to OpenCV";
       }
@@ -83,6 +104,32 @@ TEST(ImageCodec, EveryFixtureDecodesAsOpenCvDoes) {
     }
   }
   EXPECT_GE(native, 25);
+}
+
+TEST(ImageCodec, DamagedFilesDecodeAsImreadDoesWithoutPrinting) {
+  // imread on these prints libpng's / libjpeg's messages; the library must not (the caller names
+  // the file and the problem). Which of them decode at all is imread's answer (check_file above).
+  int damaged = 0;
+  for (const auto& e : fs::directory_iterator(fixtures())) {
+    const std::string name = e.path().filename().string();
+    if (name.rfind("bad_", 0) != 0) continue;
+    ++damaged;
+    const std::vector<std::uint8_t> b = bytes_of(e.path().string());
+    for (const ImageRead mode : {ImageRead::color, ImageRead::unchanged}) {
+      const std::string printed = stderr_of([&] {
+        read_image(e.path().string(), mode);
+        decode_image(b.data(), b.size(), mode);
+      });
+      EXPECT_EQ(printed, "") << name;
+    }
+    for (const ImageRead mode : {ImageRead::color, ImageRead::unchanged}) {
+      cv::Mat m;
+      const codec_detail::Native got = codec_detail::decode_native(b.data(), b.size(), mode, m);
+      if (name == "bad_truncated.jpg" || name == "bad_zeroed_scan.jpg") EXPECT_EQ(got, codec_detail::Native::decoded) << name;
+      else EXPECT_EQ(got, codec_detail::Native::failed) << name;
+    }
+  }
+  EXPECT_EQ(damaged, 6);
 }
 
 TEST(ImageCodec, ExifOrientationTurnsTheImageAsImreadDoes) {

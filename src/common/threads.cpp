@@ -21,7 +21,10 @@ int set_threads(int threads) {
   omp_set_num_threads(n);
   no_dynamic_teams();
   // OpenCV runs its parallel_for on top of our OpenMP/BLAS work only in stages that use neither.
-  cv::setNumThreads(n);
+  // Capped at the cores: Debian's OpenCV runs on TBB, which prints a warning to stderr for more
+  // workers than cores (the library never prints).
+  const int cores = static_cast<int>(std::thread::hardware_concurrency());
+  cv::setNumThreads(cores > 0 ? std::min(n, cores) : n);
   g_threads = n;
   return n;
 }

@@ -19,6 +19,8 @@ namespace frontier_seg {
 
 namespace {
 
+using codec_detail::Native;
+
 static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__, "16-bit PNG samples are swapped for a little-endian host");
 
 // imread's own limits (CV_IO_MAX_IMAGE_WIDTH / _HEIGHT / _PIXELS): a larger header goes to OpenCV,
@@ -36,14 +38,15 @@ void png_fail(png_structp png, png_const_charp) { png_longjmp(png, 1); }
 void png_quiet(png_structp, png_const_charp) {}
 
 // The transforms of OpenCV 4.6's PngDecoder for the Mat type imread picks.
-bool decode_png(const std::uint8_t* data, std::size_t size, ImageRead mode, cv::Mat& out) {
+Native decode_png(const std::uint8_t* data, std::size_t size, ImageRead mode, cv::Mat& out) {
   png_structp png = png_create_read_struct(PNG_LIBPNG_VER_STRING, nullptr, png_fail, png_quiet);
-  if (!png) return false;
+  if (!png) return Native::declined;
   png_infop info = png_create_info_struct(png), end = png_create_info_struct(png);
   PngMemory src{data, size, 0};
   cv::Mat img;
   std::vector<png_bytep> rows;
   volatile bool ok = false;  // set after the last call that may longjmp
+  volatile bool failed = false;
   if (info && end && setjmp(png_jmpbuf(png)) == 0) {
     png_set_read_fn(png, &src, png_read_memory);
     png_read_info(png, info);
@@ -87,10 +90,12 @@ bool decode_png(const std::uint8_t* data, std::size_t size, ImageRead mode, cv::
         ok = true;
       }
     }
+  } else {
+    failed = info && end;  // libpng's error, jumped back to the setjmp
   }
   png_destroy_read_struct(&png, info ? &info : nullptr, end ? &end : nullptr);
   if (ok) out = img;
-  return ok;
+  return ok ? Native::decoded : failed ? Native::failed : Native::declined;
 }
 
 struct PngSink {
@@ -205,11 +210,10 @@ void orient(cv::Mat& img, int o) {
   }
 }
 
-// OpenCV 4.6's JpegDecoder for IMREAD_COLOR: libjpeg's defaults (islow DCT, fancy upsampling)
-// straight into BGR. CMYK / YCCK, Motion-JPEG without Huffman tables (OpenCV loads its own) and
-// the unchanged mode go to OpenCV.
-bool decode_jpeg(const std::uint8_t* data, std::size_t size, ImageRead mode, cv::Mat& out) {
-  if (mode != ImageRead::color) return false;
+// OpenCV 4.6's JpegDecoder: libjpeg's defaults (islow DCT, fancy upsampling) straight into BGR;
+// unchanged, a one-component file stays grey and no EXIF orientation applies (imread's rule).
+// CMYK / YCCK and Motion-JPEG without Huffman tables (OpenCV loads its own) go to OpenCV.
+Native decode_jpeg(const std::uint8_t* data, std::size_t size, ImageRead mode, cv::Mat& out) {
   jpeg_decompress_struct c;
   JpegError err;
   c.err = jpeg_std_error(&err.mgr);
@@ -218,18 +222,20 @@ bool decode_jpeg(const std::uint8_t* data, std::size_t size, ImageRead mode, cv:
   cv::Mat img;
   int orientation = 1;
   volatile bool ok = false;  // set after the last call that may longjmp
+  volatile bool failed = false;
   jpeg_create_decompress(&c);
   if (setjmp(err.jump) == 0) {
     jpeg_mem_src(&c, data, static_cast<unsigned long>(size));
     jpeg_save_markers(&c, JPEG_APP0 + 1, 0xffff);
     jpeg_read_header(&c, TRUE);
     const bool mjpeg = !c.ac_huff_tbl_ptrs[0] && !c.ac_huff_tbl_ptrs[1] && !c.dc_huff_tbl_ptrs[0] && !c.dc_huff_tbl_ptrs[1];
-    orientation = exif_orientation(c);
+    if (mode == ImageRead::color) orientation = exif_orientation(c);
     if (c.num_components != 4 && !mjpeg && orientation != 0 && size_ok(c.image_width, c.image_height)) {
-      c.out_color_space = JCS_EXT_BGR;
-      c.out_color_components = 3;
+      const bool gray = mode == ImageRead::unchanged && c.num_components == 1;
+      c.out_color_space = gray ? JCS_GRAYSCALE : JCS_EXT_BGR;
+      c.out_color_components = gray ? 1 : 3;
       jpeg_start_decompress(&c);
-      img.create(static_cast<int>(c.output_height), static_cast<int>(c.output_width), CV_8UC3);
+      img.create(static_cast<int>(c.output_height), static_cast<int>(c.output_width), gray ? CV_8UC1 : CV_8UC3);
       while (c.output_scanline < c.output_height) {
         JSAMPROW row = img.ptr<JSAMPLE>(static_cast<int>(c.output_scanline));
         jpeg_read_scanlines(&c, &row, 1);
@@ -237,12 +243,14 @@ bool decode_jpeg(const std::uint8_t* data, std::size_t size, ImageRead mode, cv:
       jpeg_finish_decompress(&c);
       ok = true;
     }
+  } else {
+    failed = true;  // libjpeg's error, jumped back to the setjmp
   }
   jpeg_destroy_decompress(&c);
-  if (!ok) return false;
+  if (!ok) return failed ? Native::failed : Native::declined;
   orient(img, orientation);
   out = img;
-  return true;
+  return Native::decoded;
 }
 
 // OpenCV 4.6's JpegEncoder with only a quality given (default 95): libjpeg's defaults, baseline
@@ -298,10 +306,10 @@ std::string lower(std::string s) {
 
 namespace codec_detail {
 
-bool decode_native(const std::uint8_t* data, std::size_t size, ImageRead mode, cv::Mat& out) {
+Native decode_native(const std::uint8_t* data, std::size_t size, ImageRead mode, cv::Mat& out) {
   if (is_png(data, size)) return decode_png(data, size, mode, out);
   if (is_jpeg(data, size)) return decode_jpeg(data, size, mode, out);
-  return false;
+  return Native::declined;
 }
 
 bool encode_native(const std::string& ext, const cv::Mat& image, std::vector<std::uint8_t>& out, const std::vector<int>& params) {
@@ -317,8 +325,9 @@ bool encode_native(const std::string& ext, const cv::Mat& image, std::vector<std
 cv::Mat decode_image(const std::uint8_t* data, std::size_t size, ImageRead mode) {
   cv::Mat img;
   if (size == 0) return img;
-  if (codec_detail::decode_native(data, size, mode, img)) return img;
-  // Other formats, and what the native path leaves (or cannot decode): OpenCV decides.
+  const codec_detail::Native got = codec_detail::decode_native(data, size, mode, img);
+  if (got != codec_detail::Native::declined) return img;
+  // Other formats, and the variants the native path leaves: OpenCV decides.
   return opencv_module("decoding an image that is not a plain PNG / JPEG").imdecode(data, size, opencv_flags(mode));
 }
 
@@ -331,7 +340,8 @@ cv::Mat read_image(const std::string& path, ImageRead mode) {
   }
   cv::Mat img;
   const auto* data = reinterpret_cast<const std::uint8_t*>(bytes.data());
-  if (!bytes.empty() && codec_detail::decode_native(data, bytes.size(), mode, img)) return img;
+  if (bytes.empty()) return img;
+  if (codec_detail::decode_native(data, bytes.size(), mode, img) != codec_detail::Native::declined) return img;
   // imread itself, not imdecode of the bytes: the two differ on a truncated JPEG (OpenCV's memory
   // source suspends where its file source ends the data as libjpeg's does, which ours follows).
   return opencv_module("reading an image that is not a plain PNG / JPEG").imread(path, opencv_flags(mode));

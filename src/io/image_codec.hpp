@@ -28,9 +28,12 @@ cv::Mat decode_image(const std::uint8_t* data, std::size_t size, ImageRead mode)
 bool encode_image(const std::string& ext, const cv::Mat& image, std::vector<std::uint8_t>& out, const std::vector<int>& params = {});
 
 namespace codec_detail {
-/// The native decoders alone (tests): false where they do not take the file (not PNG / JPEG, or a
-/// variant left to OpenCV) or it does not decode.
-bool decode_native(const std::uint8_t* data, std::size_t size, ImageRead mode, cv::Mat& out);
+/// What the native decoders alone made of a file (tests): declined = not PNG / JPEG, or a variant
+/// left to OpenCV; failed = a PNG / JPEG that libpng / libjpeg refused. A failed file does not go to
+/// OpenCV: its decoder is the same library on the same bytes, and would only print the error
+/// (libpng's and libjpeg's default handlers write to stderr) before returning nothing.
+enum class Native { decoded, declined, failed };
+Native decode_native(const std::uint8_t* data, std::size_t size, ImageRead mode, cv::Mat& out);
 bool encode_native(const std::string& ext, const cv::Mat& image, std::vector<std::uint8_t>& out, const std::vector<int>& params);
 }  // namespace codec_detail
 

@@ -13,6 +13,15 @@ expect_fail 3 "2.png" -- "$FS" segment "$TMP/corrupt" -o "$TMP/o3" -q --size 128
 if "$FS" segment "$TMP/corrupt" -o "$TMP/o4" -q --skip-bad --size 128 --region-size 16 --k-local 10 --k-global 5 2>/dev/null; then
   grep -q "2.png" "$TMP/o4/run.json" && pass "--skip-bad records the bad frame" || fail "skipped frame not in run.json"
 else fail "--skip-bad run failed"; fi
+# Damaged PNG / JPEG (a real file cut short): skipped with our message alone — libpng's and
+# libjpeg's own handlers print to stderr, which the library must not let them do.
+mkdir -p "$TMP/cut" && cp "$frames/0000.png" "$TMP/cut/1.png" && head -c 600 "$frames/0001.png" > "$TMP/cut/2.png" && cp "$frames/0002.png" "$TMP/cut/4.png"
+printf '\xff\xd8\xff\xe0\x00\x10JFIF\x00\x01\x01\x00\x00\x01\x00\x01\x00\x00' > "$TMP/cut/3.jpg"
+err=$("$FS" segment "$TMP/cut" -o "$TMP/o4b" -q --skip-bad --size 128 --region-size 16 --k-local 10 --k-global 5 --threads 64 2>&1 >/dev/null)
+rc=$?
+if [[ $rc -eq 0 ]] && [[ $(grep -c . <<<"$err") -eq 2 ]] && ! grep -qv "^frontier-seg: warning: skipping $TMP/cut/[23]\.\(png\|jpg\): cannot decode image" <<<"$err"; then
+  pass "damaged PNG / JPEG skipped with our own message only: $err"
+else fail "damaged PNG / JPEG: exit $rc, stderr: $err"; fi
 echo "not a video" > "$TMP/clip.mp4"
 expect_fail 3 "cannot open as a video" -- "$FS" segment "$TMP/clip.mp4" -o "$TMP/o5" -q
 head -c 3000 /dev/urandom > "$TMP/trunc.avi"
