@@ -278,6 +278,7 @@ int run_main(int argc, char** argv) {
   c_stream->add_option("INPUT", st.input, "video file, folder, list file, bag or camera device")->required();
   c_stream->add_option("-o,--output", st.outdir, "output folder (labels as they are produced)")->required();
   add_pipeline_options(c_stream, st);
+  c_stream->add_flag("-q,--quiet", cli.quiet, "no live line, no summary (warnings and errors still print)");
 
   EvalJob ev;
   std::string ev_format = "auto", ev_mode = "both", ev_matching = "majority";
@@ -354,24 +355,35 @@ int run_main(int argc, char** argv) {
       auto start = std::chrono::steady_clock::now();
       std::size_t written = 0;
       double last_latency = 0;
+      bool live = false;  // the live line is on screen, unended
       st.on_frame_written = [&](std::size_t, double latency) {
         ++written;
         last_latency = latency;
+        if (cli.quiet) return;
         const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
         std::fprintf(stderr, "\rstream: %zu frames labelled, %.1f fps, latency %.2f s   ", written, written / std::max(el, 1e-9), latency);
         std::fflush(stderr);
+        live = true;
       };
       Cli quiet_cli;
       quiet_cli.quiet = true;
+      Callbacks cb = quiet_cli.callbacks();
+      cb.log = [&live, log = cb.log](LogLevel l, const std::string& m) {
+        if (l != LogLevel::Warning) return;
+        if (live) std::fprintf(stderr, "\n");  // a warning (a skipped frame) on a line of its own
+        live = false;
+        log(l, m);
+      };
       SegmentSummary s;
       try {
-        s = run_segment(st, quiet_cli.callbacks());
+        s = run_segment(st, cb);
       } catch (const Error&) {
-        if (written) std::fprintf(stderr, "\n");  // end the live line before the message
+        if (live) std::fprintf(stderr, "\n");  // end the live line before the message
         throw;
       }
-      std::fprintf(stderr, "\nfrontier-seg: %zu frames, %d clusters, %.1f s, last latency %.2f s -> %s\n", s.frames, s.clusters,
-                   s.seconds, last_latency, st.outdir.c_str());
+      if (!cli.quiet)
+        std::fprintf(stderr, "%sfrontier-seg: %zu frames, %d clusters, %.1f s, last latency %.2f s -> %s\n", live ? "\n" : "",
+                     s.frames, s.clusters, s.seconds, last_latency, st.outdir.c_str());
       return 0;
     }
     if (c_demo->parsed()) {

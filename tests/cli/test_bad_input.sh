@@ -22,6 +22,15 @@ rc=$?
 if [[ $rc -eq 0 ]] && [[ $(grep -c . <<<"$err") -eq 2 ]] && ! grep -qv "^frontier-seg: warning: skipping $TMP/cut/[23]\.\(png\|jpg\): cannot decode image" <<<"$err"; then
   pass "damaged PNG / JPEG skipped with our own message only: $err"
 else fail "damaged PNG / JPEG: exit $rc, stderr: $err"; fi
+# The same under `stream`: -q leaves only the warnings; the live line ends before each warning.
+err=$("$FS" stream "$TMP/cut" -o "$TMP/o4c" -q --skip-bad --size 128 --region-size 16 --k-local 10 --k-global 5 --window 1 2>&1 >/dev/null)
+if [[ $? -eq 0 ]] && [[ $(grep -c . <<<"$err") -eq 2 ]] && ! grep -qv "^frontier-seg: warning: skipping" <<<"$err"; then
+  pass "stream -q: the skipped frames' warnings only"
+else fail "stream -q stderr: $err"; fi
+err=$("$FS" stream "$TMP/cut" -o "$TMP/o4d" --skip-bad --size 128 --region-size 16 --k-local 10 --k-global 5 --window 1 2>&1 >/dev/null)
+if [[ $(grep -c "^frontier-seg: warning: skipping" <<<"$err") -eq 2 ]] && grep -q "^frontier-seg: 2 frames" <<<"$err"; then
+  pass "stream: warnings and the summary each on a line of their own"
+else fail "stream stderr: $err"; fi
 echo "not a video" > "$TMP/clip.mp4"
 expect_fail 3 "cannot open as a video" -- "$FS" segment "$TMP/clip.mp4" -o "$TMP/o5" -q
 head -c 3000 /dev/urandom > "$TMP/trunc.avi"
