@@ -352,7 +352,11 @@ int run_main(int argc, char** argv) {
       st.command_line = joined_args(argc, argv);
       st.online = true;
       // A live line: frames, throughput and the latency from reading a frame to its labels on disk.
+      // Into a log (stderr not a terminal: a service's journal, a file) a line of its own every
+      // 10 s instead: a day at 10 Hz would otherwise write ~900k carriage-return updates.
       auto start = std::chrono::steady_clock::now();
+      const bool tty = ::isatty(2) != 0;
+      double next_log = 10;
       std::size_t written = 0;
       double last_latency = 0;
       bool live = false;  // the live line is on screen, unended
@@ -361,9 +365,12 @@ int run_main(int argc, char** argv) {
         last_latency = latency;
         if (cli.quiet) return;
         const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-        std::fprintf(stderr, "\rstream: %zu frames labelled, %.1f fps, latency %.2f s   ", written, written / std::max(el, 1e-9), latency);
+        if (!tty && el < next_log) return;
+        std::fprintf(stderr, tty ? "\rstream: %zu frames labelled, %.1f fps, latency %.2f s   " : "stream: %zu frames labelled, %.1f fps, latency %.2f s\n",
+                     written, written / std::max(el, 1e-9), latency);
         std::fflush(stderr);
-        live = true;
+        live = tty;
+        next_log = el + 10;
       };
       Cli quiet_cli;
       quiet_cli.quiet = true;
