@@ -28,8 +28,8 @@ if [[ $? -eq 0 ]] && [[ $(grep -c . <<<"$err") -eq 2 ]] && ! grep -qv "^frontier
   pass "stream -q: the skipped frames' warnings only"
 else fail "stream -q stderr: $err"; fi
 err=$("$FS" stream "$TMP/cut" -o "$TMP/o4d" --skip-bad --size 128 --region-size 16 --k-local 10 --k-global 5 --window 1 2>&1 >/dev/null)
-if [[ $(grep -c "^frontier-seg: warning: skipping" <<<"$err") -eq 2 ]] && grep -q "^frontier-seg: 2 frames" <<<"$err"; then
-  pass "stream: warnings and the summary each on a line of their own"
+if [[ $(grep -c "^frontier-seg: warning: skipping" <<<"$err") -eq 2 ]] && grep -q "^frontier-seg: 2 frames" <<<"$err" && [[ "$err" != *$'\r'* ]]; then
+  pass "stream into a log: warnings and the summary each on a line of their own, no carriage returns"
 else fail "stream stderr: $err"; fi
 echo "not a video" > "$TMP/clip.mp4"
 expect_fail 3 "cannot open as a video" -- "$FS" segment "$TMP/clip.mp4" -o "$TMP/o5" -q
