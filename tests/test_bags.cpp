@@ -38,7 +38,7 @@ TEST(Bags, EveryEncodingDecodesToItsPicture) {
   // Quadrant centres, away from the edges where demosaicing mixes colours.
   const cv::Point centres[4] = {{w / 4, h / 4}, {3 * w / 4, h / 4}, {w / 4, 3 * h / 4}, {3 * w / 4, 3 * h / 4}};
   for (const char* enc : {"rgb8", "bgr8", "rgba8", "bgra8", "mono8", "mono16", "mono16be", "bayer_rggb8", "bayer_bggr8",
-                          "bayer_gbrg8", "bayer_grbg8"}) {
+                          "bayer_gbrg8", "bayer_grbg8", "yuv422", "yuv422_yuy2"}) {
     SCOPED_TRACE(enc);
     auto src = FrameSource::open(bag, 1, std::string("/enc/") + enc);
     cv::Mat bgr;
@@ -52,7 +52,13 @@ TEST(Bags, EveryEncodingDecodesToItsPicture) {
       const auto& rgb = blocks["quadrants_rgb"][q];
       const int r = rgb[0], g = rgb[1], b = rgb[2];
       const cv::Vec3b want = mono ? cv::Vec3b(g, g, g) : cv::Vec3b(b, g, r);
-      EXPECT_EQ(at(bgr, centres[q].x, centres[q].y), want) << "quadrant " << q;
+      const cv::Vec3b got = at(bgr, centres[q].x, centres[q].y);
+      if (std::string(enc).rfind("yuv", 0) == 0) {
+        // YUV rounds each colour through 8-bit Y, U and V: within 3 levels.
+        for (int ch = 0; ch < 3; ++ch) EXPECT_NEAR(got[ch], want[ch], 3) << "quadrant " << q << " channel " << ch;
+      } else {
+        EXPECT_EQ(got, want) << "quadrant " << q;
+      }
     }
     EXPECT_EQ(ref.frame_id, "blocks");
     EXPECT_EQ(ref.stamp_ns, 100LL * 1000000000LL);
@@ -309,4 +315,30 @@ TEST(Bags, CompressedImageStatingAHugeSizeIsRefusedBeforeDecoding) {
   m.data = junk.data();
   m.size = junk.size();
   EXPECT_THROW(to_bgr(m, "x"), Error);
+}
+
+TEST(Bags, YuvOfAnOddWidthIsRefusedNamingTheFrame) {
+  // Two pixels share four bytes (U Y V Y): an odd width has no layout; OpenCV would assert.
+  const std::vector<std::uint8_t> bytes(3 * 2 * 2, 128);
+  ImageMsg m;
+  m.kind = ImageKind::Raw;
+  m.encoding = "yuv422";
+  m.width = 3;
+  m.height = 2;
+  m.step = 6;
+  m.data = bytes.data();
+  m.size = bytes.size();
+  try {
+    to_bgr(m, "bag#/cam#0");
+    FAIL() << "odd width accepted";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.file(), "bag#/cam#0");
+    EXPECT_NE(std::string(e.what()).find("width 3 is odd"), std::string::npos) << e.what();
+  }
+  m.width = 2;
+  m.step = 4;
+  m.size = 8;
+  const cv::Mat bgr = to_bgr(m, "bag#/cam#0");  // Y 128, no colour: mid grey
+  ASSERT_EQ(bgr.size(), cv::Size(2, 2));
+  EXPECT_NEAR(bgr.at<cv::Vec3b>(1, 1)[1], 130, 2);
 }

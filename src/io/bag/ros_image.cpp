@@ -157,16 +157,20 @@ ImageMsg decode_cdr(ImageKind kind, const std::uint8_t* p, std::size_t n, const 
 namespace {
 
 struct EncodingInfo {
-  int channels, bytes, bayer_code;  // bayer_code: OpenCV demosaicing code, -1 if none
+  int channels, bytes, to_bgr;  // to_bgr: the OpenCV conversion (demosaicing, YUV), -1 if none
 };
 
 bool encoding_info(const std::string& e, EncodingInfo& out) {
-  // cv_bridge's mapping: OpenCV names a Bayer pattern by its second row, so ROS rggb is BayerBG.
+  // cv_bridge's mapping: OpenCV names a Bayer pattern by its second row, so ROS rggb is BayerBG;
+  // ROS's yuv422 is UYVY byte order, yuv422_yuy2 YUYV (ROS 2 also names them uyvy / yuyv), two
+  // bytes a pixel, BT.601 as OpenCV converts it.
   static const std::pair<const char*, EncodingInfo> table[] = {
       {"rgb8", {3, 1, -1}}, {"bgr8", {3, 1, -1}}, {"rgba8", {4, 1, -1}}, {"bgra8", {4, 1, -1}},
       {"mono8", {1, 1, -1}}, {"8UC1", {1, 1, -1}}, {"mono16", {1, 2, -1}}, {"16UC1", {1, 2, -1}},
       {"bayer_rggb8", {1, 1, cv::COLOR_BayerBG2BGR}}, {"bayer_bggr8", {1, 1, cv::COLOR_BayerRG2BGR}},
       {"bayer_gbrg8", {1, 1, cv::COLOR_BayerGR2BGR}}, {"bayer_grbg8", {1, 1, cv::COLOR_BayerGB2BGR}},
+      {"yuv422", {2, 1, cv::COLOR_YUV2BGR_UYVY}}, {"uyvy", {2, 1, cv::COLOR_YUV2BGR_UYVY}},
+      {"yuv422_yuy2", {2, 1, cv::COLOR_YUV2BGR_YUYV}}, {"yuyv", {2, 1, cv::COLOR_YUV2BGR_YUYV}},
   };
   for (const auto& t : table)
     if (e == t.first) {
@@ -196,9 +200,11 @@ cv::Mat to_bgr(const ImageMsg& m, const std::string& what) {
   EncodingInfo info{};
   if (!encoding_info(m.encoding, info))
     throw Error(ErrorKind::Input, what, "unknown image encoding '" + m.encoding +
-                                            "' (supported: rgb8 bgr8 rgba8 bgra8 mono8 mono16 bayer_rggb8 bayer_bggr8 bayer_gbrg8 bayer_grbg8)");
+                                            "' (supported: rgb8 bgr8 rgba8 bgra8 mono8 mono16 bayer_rggb8 bayer_bggr8 bayer_gbrg8 bayer_grbg8 yuv422 (uyvy) yuv422_yuy2 (yuyv))");
   if (m.width == 0 || m.height == 0 || m.width > kMaxSide || m.height > kMaxSide)
     throw Error(ErrorKind::Input, what, "image size " + std::to_string(m.width) + "x" + std::to_string(m.height) + " is empty or implausible");
+  if (info.channels == 2 && m.width % 2 != 0)
+    throw Error(ErrorKind::Input, what, "image width " + std::to_string(m.width) + " is odd: " + m.encoding + " carries two pixels in four bytes");
   const std::uint64_t row = std::uint64_t(m.width) * info.channels * info.bytes;
   if (m.step < row)
     throw Error(ErrorKind::Input, what, "image step " + std::to_string(m.step) + " is smaller than width " + std::to_string(m.width) +
@@ -221,7 +227,7 @@ cv::Mat to_bgr(const ImageMsg& m, const std::string& what) {
   const cv::Mat src(h, w, type, const_cast<std::uint8_t*>(base), step);
   cv::Mat bgr;
   const std::string& e = m.encoding;
-  if (info.bayer_code >= 0) cv::cvtColor(src, bgr, info.bayer_code);
+  if (info.to_bgr >= 0) cv::cvtColor(src, bgr, info.to_bgr);
   else if (e == "rgb8") cv::cvtColor(src, bgr, cv::COLOR_RGB2BGR);
   else if (e == "bgr8") bgr = src.clone();
   else if (e == "rgba8") cv::cvtColor(src, bgr, cv::COLOR_RGBA2BGR);
