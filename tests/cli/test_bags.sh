@@ -87,7 +87,8 @@ done
 "$FS" info --json "$fx/encodings.mcap" | $PY -c "
 import json,sys; t={x['name']:x for x in json.load(sys.stdin)['topics']}
 assert t['/enc/bayer_gbrg8']['first_image']=={'width':64,'height':48,'encoding':'bayer_gbrg8'}, t
-assert len(t)==11 and all(x['count']==1 for x in t.values())" && pass "info --json" || fail "info --json"
+assert len(t)==13 and all(x['count']==1 for x in t.values())
+assert t['/enc/yuv422']['first_image']=={'width':64,'height':48,'encoding':'yuv422'}, t" && pass "info --json" || fail "info --json"
 
 # --output-bag: read back by @mcap/core (indexed + streamed, CRCs), labels bit-equal to the PNGs.
 check_output_bag() {  # check_output_bag OUTDIR BAG STAMP0_NS STAMP_STEP_NS FRAME_ID
