@@ -176,6 +176,9 @@ EvalResult run_eval(const EvalJob& job) {
 
 EvalResult run_report(const std::string& outdir) {
   const std::string path = (fs::path(outdir) / "metrics.json").string();
+  std::error_code ec;
+  if (!fs::exists(path, ec))
+    throw Error(ErrorKind::Input, path, "missing: run 'frontier-seg eval --pred " + outdir + "' first (or 'eval --report')");
   nlohmann::json j = nlohmann::json::parse(read_file(path), nullptr, false);
   if (j.is_discarded() || !j.is_object() || !j.contains("eval") || !j["eval"].is_object())
     throw Error(ErrorKind::Input, path, "not a metrics.json written by 'frontier-seg eval' (run eval first)");

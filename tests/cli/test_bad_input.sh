@@ -85,4 +85,6 @@ open(sys.argv[2], "wb").write(png)
 PY
 done
 expect_fail 3 "is 2x2" -- "$FS" eval --pred "$TMP/d" --format ids --gt "$TMP/gtsmall"
+# report before eval: the message says what to run.
+expect_fail 3 "run 'frontier-seg eval --pred $TMP/o4' first" -- "$FS" report "$TMP/o4"
 finish
