@@ -6,10 +6,7 @@
 
 #include <algorithm>
 #include <fstream>
-#include <cstdio>
 #include <iterator>
-
-#include <unistd.h>
 
 #include <opencv2/imgcodecs.hpp>
 
@@ -61,24 +58,6 @@ bool check_file(const std::string& path, ImageRead mode) {
   return codec_detail::decode_native(b.data(), b.size(), mode, native) == codec_detail::Native::decoded;
 }
 
-// What a call writes to stderr (fd 2, where libpng's and libjpeg's default handlers print).
-template <class F>
-std::string stderr_of(F&& f) {
-  std::fflush(stderr);
-  const int saved = dup(2);
-  FILE* tmp = std::tmpfile();
-  dup2(fileno(tmp), 2);
-  f();
-  std::fflush(stderr);
-  dup2(saved, 2);
-  close(saved);
-  std::rewind(tmp);
-  std::string out;
-  for (int ch; (ch = std::fgetc(tmp)) != EOF;) out += static_cast<char>(ch);
-  std::fclose(tmp);
-  return out;
-}
-
 }  // namespace
 
 TEST(ImageCodec, EveryFixtureDecodesAsOpenCvDoes) {
@@ -116,11 +95,10 @@ TEST(ImageCodec, DamagedFilesDecodeAsImreadDoesWithoutPrinting) {
     ++damaged;
     const std::vector<std::uint8_t> b = bytes_of(e.path().string());
     for (const ImageRead mode : {ImageRead::color, ImageRead::unchanged}) {
-      const std::string printed = stderr_of([&] {
-        read_image(e.path().string(), mode);
-        decode_image(b.data(), b.size(), mode);
-      });
-      EXPECT_EQ(printed, "") << name;
+      testing::internal::CaptureStderr();  // fd 2, where libpng's and libjpeg's default handlers print
+      read_image(e.path().string(), mode);
+      decode_image(b.data(), b.size(), mode);
+      EXPECT_EQ(testing::internal::GetCapturedStderr(), "") << name;
     }
     for (const ImageRead mode : {ImageRead::color, ImageRead::unchanged}) {
       cv::Mat m;

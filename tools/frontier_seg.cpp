@@ -10,6 +10,7 @@
 #include <csignal>
 #include <cstdio>
 #include <filesystem>
+#include <functional>
 #include <iostream>
 #include <nlohmann/json.hpp>
 #include <opencv2/core/utils/logger.hpp>
@@ -48,11 +49,13 @@ void install_signal_handlers() {
 struct Cli {
   bool quiet = false;
   ProgressBar* bar = nullptr;
+  std::function<void()> end_line;  // ends a live status line of the caller's before a message
   Callbacks callbacks() {
     Callbacks cb;
     cb.log = [this](LogLevel l, const std::string& m) {
       if (l == LogLevel::Debug || (quiet && l == LogLevel::Info)) return;
       if (bar) bar->finish_line();
+      if (end_line) end_line();
       std::fprintf(stderr, "frontier-seg: %s%s\n", l == LogLevel::Warning ? "warning: " : "", m.c_str());
     };
     cb.progress = [this](const std::string& stage, std::size_t done, std::size_t total) {
@@ -374,23 +377,21 @@ int run_main(int argc, char** argv) {
       };
       Cli quiet_cli;
       quiet_cli.quiet = true;
-      Callbacks cb = quiet_cli.callbacks();
-      cb.log = [&live, log = cb.log](LogLevel l, const std::string& m) {
-        if (l != LogLevel::Warning) return;
-        if (live) std::fprintf(stderr, "\n");  // a warning (a skipped frame) on a line of its own
+      quiet_cli.end_line = [&live] {  // a warning (a skipped frame), the error, the summary: lines of their own
+        if (live) std::fprintf(stderr, "\n");
         live = false;
-        log(l, m);
       };
       SegmentSummary s;
       try {
-        s = run_segment(st, cb);
+        s = run_segment(st, quiet_cli.callbacks());
       } catch (const Error&) {
-        if (live) std::fprintf(stderr, "\n");  // end the live line before the message
+        quiet_cli.end_line();
         throw;
       }
+      quiet_cli.end_line();
       if (!cli.quiet)
-        std::fprintf(stderr, "%sfrontier-seg: %zu frames, %d clusters, %.1f s, last latency %.2f s -> %s\n", live ? "\n" : "",
-                     s.frames, s.clusters, s.seconds, last_latency, st.outdir.c_str());
+        std::fprintf(stderr, "frontier-seg: %zu frames, %d clusters, %.1f s, last latency %.2f s -> %s\n", s.frames, s.clusters,
+                     s.seconds, last_latency, st.outdir.c_str());
       return 0;
     }
     if (c_demo->parsed()) {
