@@ -205,3 +205,64 @@ TEST(GroundTruth, YcorRealFile) {
   EXPECT_EQ(count[6], 258281u);
   EXPECT_EQ(count[2] + count[3] + count[4] + count[5] + count[7], 0u);
 }
+
+// A copy of a dataset without its ontology file (classes.txt, RUGD_annotation-colormap.txt) takes
+// the release's ontology: the same classes, in the same order, as the shared data's own file
+// gives, and the same class of every pixel of a real annotation.
+TEST(GroundTruth, ReleaseOntologiesStandInForAMissingOntologyFile) {
+  FS_REQUIRE_SHARED("data");
+  struct Case {
+    GtFormat format;
+    std::string frame, annotation, ontology;  // relative to data/; the copy keeps the frame's layout
+  };
+  const std::string rellis = "rellis3d-example/data/Rellis_3D_image_example/";
+  std::string rellis_frame;
+  for (const auto& e : fs::directory_iterator(shared_path + "/" + rellis + "pylon_camera_node"))
+    if (rellis_frame.empty() || e.path().filename().string() < rellis_frame) rellis_frame = e.path().filename().string();
+  const std::string rellis_stem = fs::path(rellis_frame).stem().string();
+  const std::vector<Case> cases = {
+      {GtFormat::Ycor, "ycor-train/yamaha_v0/train/iid000000/rgb.jpg", "ycor-train/yamaha_v0/train/iid000000/labels.png",
+       "ycor-train/classes.txt"},
+      {GtFormat::Rugd, "rugd-sample/RUGD_sample-data/images/creek_00001.png", "rugd-sample/RUGD_sample-data/annotations/creek_00001.png",
+       "rugd-sample/RUGD_annotation-colormap.txt"},
+      {GtFormat::Rellis, rellis + "pylon_camera_node/" + rellis_frame, rellis + "pylon_camera_node_label_id/" + rellis_stem + ".png",
+       "rellis3d-example/classes.txt"}};
+  for (const Case& c : cases) {
+    SCOPED_TRACE(format_name(c.format));
+    if (!fs::exists(shared_path + "/" + c.frame)) GTEST_SKIP() << "skipped: " << c.frame << " not in the shared data";
+    fst::TempDir t;
+    for (const std::string& rel : {c.frame, c.annotation}) {
+      fs::create_directories(fs::path(t / rel).parent_path());
+      fs::copy_file(shared_path + "/" + rel, t / rel);
+    }
+    ASSERT_EQ(detect_gt_format(t / c.frame), c.format);
+    const std::string lab = find_ground_truth(c.format, t / c.frame, "", "");
+    ASSERT_EQ(lab, t / c.annotation);
+    const GroundTruth with(c.format, shared_path + "/" + c.ontology, -1, lab);
+    const GroundTruth without(c.format, "", -1, lab);
+    EXPECT_EQ(without.ontology().rfind("built-in ", 0), 0u) << without.ontology();
+    EXPECT_EQ(without.class_names(), with.class_names());
+    int w1 = 0, h1 = 0, w2 = 0, h2 = 0;
+    const std::vector<std::int32_t> a = with.read(lab, w1, h1), b = without.read(lab, w2, h2);
+    EXPECT_EQ(a, b);
+    std::size_t classed = 0;
+    for (auto v : b) classed += v >= 0;
+    EXPECT_GT(classed, b.size() / 2);
+  }
+}
+
+// Without classes.txt, only labels in YCOR's own palette are taken for YCOR's classes.
+TEST(GroundTruth, YcorWithoutOntologyNeedsTheReleasePalette) {
+  fst::TempDir t;
+  fs::create_directories(t / "y/iid000001");
+  cv::imwrite(t / "y/iid000001/rgb.jpg", cv::Mat(6, 5, CV_8UC3, cv::Scalar(1, 2, 3)));
+  const std::string lab = t / "y/iid000001/labels.png";
+  write_palette_png4(lab, 5, 6, std::vector<std::uint8_t>(30, 1));  // a palette of its own
+  try {
+    GroundTruth gt(GtFormat::Ycor, "", -1, lab);
+    FAIL() << "accepted labels whose palette is not YCOR's";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.file(), lab);
+    EXPECT_NE(e.problem().find("palette is not the YCOR release's; pass it with --colormap"), std::string::npos) << e.what();
+  }
+}

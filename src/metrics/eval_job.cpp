@@ -162,7 +162,7 @@ EvalResult run_eval(const EvalJob& job) {
   j["eval"] = {{"pred", fs::absolute(job.pred_dir).string()},
                {"gt", job.gt_dir.empty() ? "" : fs::absolute(job.gt_dir).string()},
                {"format", format_name(format)}, {"colormap", job.colormap.empty() ? "" : fs::absolute(job.colormap).string()},
-               {"void", job.void_id}, {"allow_missing", job.allow_missing}};
+               {"void", job.void_id}, {"allow_missing", job.allow_missing}, {"ontology", gt->ontology()}};
   res.json_path = job.out_json.empty() ? (fs::path(job.pred_dir) / "metrics.json").string() : job.out_json;
   const fs::path out_dir = fs::absolute(res.json_path).parent_path();
   ensure_writable_dir(out_dir.string());

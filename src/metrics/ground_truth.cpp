@@ -22,6 +22,54 @@ const int kCamVidRgb[][3] = {{128, 128, 128}, {128, 0, 0},   {192, 192, 128}, {1
                              {60, 40, 222},   {128, 128, 0}, {192, 128, 128}, {64, 64, 128},
                              {64, 0, 128},    {64, 64, 0},   {0, 128, 192}};
 
+// The ontologies of YCOR and RELLIS-3D are fixed by their releases; a copy of the data without
+// its ontology file (classes.txt here; RELLIS's ontology.yaml is not in every download) still
+// scores. YCOR's labels.png carry the release's palette (index -> colour, the same in all 300
+// shared frames): only a file with exactly these colours takes these names.
+const char* const kYcorNames[] = {"smooth_trail", "traversable_grass", "rough_trail", "non_traversable",
+                                  "obstacle",     "low_vegetation",    "high_vegetation", "sky"};
+const int kYcorPalette[9][3] = {{255, 255, 255}, {178, 176, 153}, {128, 255, 0}, {156, 76, 30}, {255, 0, 128},
+                                {255, 0, 0},     {0, 160, 0},     {40, 80, 0},   {1, 88, 255}};
+struct OntologyEntry {
+  int id;
+  const char* name;
+  int rgb[3];
+};
+// RUGD's RUGD_annotation-colormap.txt (its annotations are these colours); 0 is void.
+const OntologyEntry kRugd[] = {{1, "dirt", {108, 64, 20}},       {2, "sand", {255, 229, 204}},    {3, "grass", {0, 102, 0}},
+                               {4, "tree", {0, 255, 0}},         {5, "pole", {0, 153, 153}},       {6, "water", {0, 128, 255}},
+                               {7, "sky", {0, 0, 255}},          {8, "vehicle", {255, 255, 0}},    {9, "container/generic-object", {255, 0, 127}},
+                               {10, "asphalt", {64, 64, 64}},    {11, "gravel", {255, 128, 0}},    {12, "building", {255, 0, 0}},
+                               {13, "mulch", {153, 76, 0}},      {14, "rock-bed", {102, 102, 0}},  {15, "log", {102, 0, 0}},
+                               {16, "bicycle", {0, 255, 128}},   {17, "person", {204, 153, 255}},  {18, "fence", {102, 0, 204}},
+                               {19, "bush", {255, 153, 204}},    {20, "sign", {0, 102, 102}},      {21, "rock", {153, 204, 255}},
+                               {22, "bridge", {102, 255, 255}},  {23, "concrete", {101, 101, 11}}, {24, "picnic-table", {114, 85, 47}}};
+// RELLIS-3D's image ontology (unmannedlab/RELLIS-3D, rellis.yaml): id, name, the colour of its
+// label_color PNGs as RGB. Its ids are sparse; 0 is void.
+const OntologyEntry kRellis[] = {{1, "dirt", {108, 64, 20}},      {3, "grass", {0, 102, 0}},        {4, "tree", {0, 255, 0}},
+                                 {5, "pole", {0, 153, 153}},      {6, "water", {0, 128, 255}},      {7, "sky", {0, 0, 255}},
+                                 {8, "vehicle", {255, 255, 0}},   {9, "object", {255, 0, 127}},     {10, "asphalt", {64, 64, 64}},
+                                 {12, "building", {255, 0, 0}},   {15, "log", {102, 0, 0}},         {17, "person", {204, 153, 255}},
+                                 {18, "fence", {102, 0, 204}},    {19, "bush", {255, 153, 204}},    {23, "concrete", {170, 170, 170}},
+                                 {27, "barrier", {41, 121, 255}}, {31, "puddle", {134, 255, 239}}, {33, "mud", {99, 66, 34}},
+                                 {34, "rubble", {110, 22, 138}}};
+
+// Whether the PNG's palette begins with YCOR's release palette.
+bool has_ycor_palette(const std::string& png) {
+  std::vector<std::uint8_t> pal;
+  int w = 0, h = 0;
+  try {
+    read_png_indices(png, w, h, &pal);
+  } catch (const Error&) {
+    return false;
+  }
+  if (pal.size() < 27) return false;
+  for (int i = 0; i < 9; ++i)
+    for (int c = 0; c < 3; ++c)
+      if (pal[static_cast<std::size_t>(i * 3 + c)] != kYcorPalette[i][c]) return false;
+  return true;
+}
+
 std::uint32_t pack(int r, int g, int b) {
   return (static_cast<std::uint32_t>(r) << 16) | (static_cast<std::uint32_t>(g) << 8) | static_cast<std::uint32_t>(b);
 }
@@ -100,8 +148,8 @@ std::vector<ColormapEntry> read_colormap(const std::string& path) { return parse
 GroundTruth::GroundTruth(GtFormat format, const std::string& colormap, int void_id, const std::string& first_gt)
     : format_(format) {
   id_to_class_.fill(-2);
-  auto from_colormap = [&](const std::string& path, int void_of_map) {
-    for (const auto& e : read_colormap(path)) {
+  auto from_entries = [&](const std::vector<ColormapEntry>& entries, int void_of_map, const std::string& path) {
+    for (const auto& e : entries) {
       if (e.id == void_of_map) {
         id_to_class_[static_cast<std::size_t>(e.id)] = -1;
         colour_to_class_[pack(e.rgb[0], e.rgb[1], e.rgb[2])] = -1;
@@ -118,6 +166,7 @@ GroundTruth::GroundTruth(GtFormat format, const std::string& colormap, int void_
       colour_to_class_[key] = c;
     }
   };
+  auto from_colormap = [&](const std::string& path, int void_of_map) { from_entries(read_colormap(path), void_of_map, path); };
   switch (format) {
     case GtFormat::CamVid:
       if (!colormap.empty()) {
@@ -139,12 +188,27 @@ GroundTruth::GroundTruth(GtFormat format, const std::string& colormap, int void_
       if (cm.empty())
         cm = find_upwards(first_gt, rugd ? std::vector<std::string>{"RUGD_annotation-colormap.txt"}
                                          : std::vector<std::string>{"classes.txt", "ontology.txt"});
-      if (cm.empty())
+      if (!cm.empty()) {
+        from_colormap(cm, 0);
+        ontology_ = cm;
+        break;
+      }
+      std::vector<ColormapEntry> builtin;
+      if (format != GtFormat::Ycor) {
+        const OntologyEntry* b = rugd ? std::begin(kRugd) : std::begin(kRellis);
+        const OntologyEntry* end = rugd ? std::end(kRugd) : std::end(kRellis);
+        for (; b != end; ++b) builtin.push_back({b->id, b->name, {b->rgb[0], b->rgb[1], b->rgb[2]}});
+        ontology_ = rugd ? "built-in RUGD" : "built-in RELLIS-3D";
+      } else if (has_ycor_palette(first_gt)) {
+        for (int c = 0; c < 8; ++c) builtin.push_back({c + 1, kYcorNames[c], {kYcorPalette[c + 1][0], kYcorPalette[c + 1][1], kYcorPalette[c + 1][2]}});
+        ontology_ = "built-in YCOR";
+      } else {
         throw Error(ErrorKind::InvalidArgument, first_gt,
-                    std::string("cannot find the ") +
-                        (rugd ? "RUGD_annotation-colormap.txt" : format == GtFormat::Ycor ? "YCOR ontology (classes.txt)" : "RELLIS-3D ontology (classes.txt)") +
-                        " above the annotations; pass it with --colormap");
-      from_colormap(cm, 0);
+                    "cannot find the YCOR ontology (classes.txt) above the annotations, and their palette is not the YCOR "
+                    "release's; pass it with --colormap");
+      }
+      builtin.insert(builtin.begin(), ColormapEntry{0, "void", {0, 0, 0}});
+      from_entries(builtin, 0, "");
       break;
     }
     case GtFormat::Color:

@@ -30,13 +30,18 @@ std::vector<ColormapEntry> parse_colormap(const std::string& text, const std::st
 /// Decodes annotation files into dense class indices [0, C) with -1 for void.
 class GroundTruth {
  public:
-  /// `colormap` may be empty for camvid (built-in classes) and for rugd/rellis when the file can
-  /// be found beside the data (searched upwards from `first_gt`). `void_id` is used by ids (-1: none).
+  /// `colormap` may be empty for camvid (built-in classes) and for rugd/rellis/ycor when the file
+  /// can be found beside the data (searched upwards from `first_gt`); without it RELLIS-3D and
+  /// YCOR (labels in the release's palette) take the release's ontology. `void_id` is used by ids
+  /// (-1: none).
   GroundTruth(GtFormat format, const std::string& colormap, int void_id, const std::string& first_gt);
   const std::vector<std::string>& class_names() const { return names_; }
   /// Reads one annotation; throws Error(Input) naming the file for unknown ids or colours.
   std::vector<std::int32_t> read(const std::string& path, int& width, int& height) const;
   GtFormat format() const { return format_; }
+  /// Where the class names came from: the colormap / ontology file read, "built-in YCOR" or
+  /// "built-in RELLIS-3D" (a copy of the data without its ontology file), or "" (CamVid, ids).
+  const std::string& ontology() const { return ontology_; }
   /// The colour used to draw class index c (from the colormap, or the palette).
   std::array<int, 3> class_rgb(int c) const;
 
@@ -47,6 +52,7 @@ class GroundTruth {
   std::vector<std::array<int, 3>> rgb_;
   std::array<std::int32_t, 256> id_to_class_{};  // for id formats; -1 void, -2 unknown
   std::map<std::uint32_t, std::int32_t> colour_to_class_;
+  std::string ontology_;
 };
 
 /// The annotation of `input` (a frame path as recorded in run.json) for known layouts, or, with
