@@ -188,6 +188,7 @@ TEST(GroundTruth, YcorRealFile) {
   EXPECT_EQ(detect_gt_format(shared_path), GtFormat::Ycor);
   const std::string lab = find_ground_truth(GtFormat::Auto, shared_path, "", "");
   GroundTruth gt(GtFormat::Ycor, "", -1, lab);
+  EXPECT_EQ(fs::path(gt.ontology()).filename(), "classes.txt");  // the file beside the data wins
   ASSERT_EQ(gt.class_names().size(), 8u);
   EXPECT_EQ(gt.class_names()[0], "smooth_trail");
   int w = 0, h = 0;

@@ -22,10 +22,11 @@ const int kCamVidRgb[][3] = {{128, 128, 128}, {128, 0, 0},   {192, 192, 128}, {1
                              {60, 40, 222},   {128, 128, 0}, {192, 128, 128}, {64, 64, 128},
                              {64, 0, 128},    {64, 64, 0},   {0, 128, 192}};
 
-// The ontologies of YCOR and RELLIS-3D are fixed by their releases; a copy of the data without
-// its ontology file (classes.txt here; RELLIS's ontology.yaml is not in every download) still
-// scores. YCOR's labels.png carry the release's palette (index -> colour, the same in all 300
-// shared frames): only a file with exactly these colours takes these names.
+// The ontologies of YCOR, RUGD and RELLIS-3D are fixed by their releases, so a copy of the data
+// without its ontology file still scores (the tables below give what the shared data's files
+// give). YCOR's labels.png carry the release's palette (index -> colour, the same in all 300
+// shared frames): only a file with exactly these colours takes these names, since ids alone do
+// not say which dataset a palette PNG belongs to.
 const char* const kYcorNames[] = {"smooth_trail", "traversable_grass", "rough_trail", "non_traversable",
                                   "obstacle",     "low_vegetation",    "high_vegetation", "sky"};
 const int kYcorPalette[9][3] = {{255, 255, 255}, {178, 176, 153}, {128, 255, 0}, {156, 76, 30}, {255, 0, 128},
@@ -146,7 +147,7 @@ std::vector<ColormapEntry> parse_colormap(const std::string& text, const std::st
 std::vector<ColormapEntry> read_colormap(const std::string& path) { return parse_colormap(read_file(path), path); }
 
 GroundTruth::GroundTruth(GtFormat format, const std::string& colormap, int void_id, const std::string& first_gt)
-    : format_(format) {
+    : format_(format), ontology_(colormap) {
   id_to_class_.fill(-2);
   auto from_entries = [&](const std::vector<ColormapEntry>& entries, int void_of_map, const std::string& path) {
     for (const auto& e : entries) {

@@ -31,16 +31,17 @@ std::vector<ColormapEntry> parse_colormap(const std::string& text, const std::st
 class GroundTruth {
  public:
   /// `colormap` may be empty for camvid (built-in classes) and for rugd/rellis/ycor when the file
-  /// can be found beside the data (searched upwards from `first_gt`); without it RELLIS-3D and
-  /// YCOR (labels in the release's palette) take the release's ontology. `void_id` is used by ids
-  /// (-1: none).
+  /// can be found beside the data (searched upwards from `first_gt`); without it RUGD, RELLIS-3D
+  /// and YCOR (labels in the release's palette) take the release's ontology. `void_id` is used by
+  /// ids (-1: none).
   GroundTruth(GtFormat format, const std::string& colormap, int void_id, const std::string& first_gt);
   const std::vector<std::string>& class_names() const { return names_; }
   /// Reads one annotation; throws Error(Input) naming the file for unknown ids or colours.
   std::vector<std::int32_t> read(const std::string& path, int& width, int& height) const;
   GtFormat format() const { return format_; }
-  /// Where the class names came from: the colormap / ontology file read, "built-in YCOR" or
-  /// "built-in RELLIS-3D" (a copy of the data without its ontology file), or "" (CamVid, ids).
+  /// Where the class names came from: the colormap / ontology file read, "built-in YCOR", "built-in
+  /// RUGD" or "built-in RELLIS-3D" (a copy of the data without its ontology file), or "" (CamVid's
+  /// and ids' built-in classes).
   const std::string& ontology() const { return ontology_; }
   /// The colour used to draw class index c (from the colormap, or the palette).
   std::array<int, 3> class_rgb(int c) const;
