@@ -7,6 +7,7 @@
 
 #include "backbones/image_tensor.hpp"
 #include "backbones/safetensors.hpp"
+#include "common/simd_clones.hpp"
 #include "descriptors/pooling.hpp"
 #include "frontier_seg/error.hpp"
 
@@ -60,7 +61,7 @@ struct Act {
 namespace {
 
 // o[c] = (1-by)((1-bx) p00[c] + bx p01[c]) + by((1-bx) p10[c] + bx p11[c]) over contiguous channels.
-__attribute__((target_clones("avx2", "default"))) void blend4(int n, const float* p00, const float* p01, const float* p10,
+FS_CLONES_AVX2 void blend4(int n, const float* p00, const float* p01, const float* p10,
                                                                const float* p11, float bx, float by, float* o) {
   for (int c = 0; c < n; ++c) o[c] = (1 - by) * ((1 - bx) * p00[c] + bx * p01[c]) + by * ((1 - bx) * p10[c] + bx * p11[c]);
 }

@@ -4,6 +4,7 @@
 #include <cstring>
 
 #include "backbones/vec_math.hpp"
+#include "common/simd_clones.hpp"
 
 #include "frontier_seg/error.hpp"
 
@@ -129,7 +130,7 @@ void Linear::run(int n, const void* x, void* y) {
 namespace {
 // y = bf16(a * x), round to nearest even; for finite x (softmax rows), so without the NaN case
 // and vectorised in the clones.
-__attribute__((target_clones("avx512f", "avx2", "default"))) void scaled_to_bf16(std::size_t n, const float* x, float a,
+FS_CLONES_AVX512_AVX2 void scaled_to_bf16(std::size_t n, const float* x, float a,
                                                                                  std::uint16_t* y) {
   for (std::size_t i = 0; i < n; ++i) {
     const float f = a * x[i];

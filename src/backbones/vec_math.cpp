@@ -1,4 +1,5 @@
 #include "backbones/vec_math.hpp"
+#include "common/simd_clones.hpp"
 #include "common/simd_warnings.hpp"
 
 #include <algorithm>
@@ -34,7 +35,7 @@ constexpr int kLanes = 16;
 
 }  // namespace
 
-__attribute__((target_clones("avx512f", "avx2", "default"))) void exp_array(const float* x, float* y, std::size_t n) {
+FS_CLONES_AVX512_AVX2 void exp_array(const float* x, float* y, std::size_t n) {
   for (std::size_t i = 0; i < n; ++i) y[i] = exp_poly(x[i]);
 }
 
@@ -114,7 +115,7 @@ FS_SIMD_WARNINGS_ON
 namespace {
 // The portable rows. GCC 12 vectorises their exp pass but leaves the max pass scalar, hence the
 // intrinsic rows above where the CPU has them.
-__attribute__((target_clones("avx512f", "avx2", "default"))) void softmax_numerators_loops(int rows, int n, std::size_t ld, float* x,
+FS_CLONES_AVX512_AVX2 void softmax_numerators_loops(int rows, int n, std::size_t ld, float* x,
                                                                                            float* inv_sum) {
   for (int r = 0; r < rows; ++r) {
     float* v = x + static_cast<std::size_t>(r) * ld;
@@ -176,7 +177,7 @@ void softmax_numerators(int rows, int n, std::size_t ld, float* x, float* inv_su
   softmax_numerators_loops(rows, n, ld, x, inv_sum);
 }
 
-__attribute__((target_clones("avx512f", "avx2", "default"))) void layer_norm_row(const float* x, int n, const float* g, const float* b,
+FS_CLONES_AVX512_AVX2 void layer_norm_row(const float* x, int n, const float* g, const float* b,
                                                                                  float eps, float* y) {
   float s[kLanes] = {};
   int j = 0;

@@ -10,6 +10,7 @@
 #include "backbones/onednn.hpp"
 #include "clustering/block_products.hpp"
 #include "clustering/kmeans_parts.hpp"
+#include "common/simd_clones.hpp"
 #include "common/threads.hpp"
 #include "frontier_seg/error.hpp"
 
@@ -225,10 +226,10 @@ using km::assign;
 using km::seed_kmeanspp;
 
 // s[j] += r[j], j < d: double sums of floats, vectorised in the AVX2 / AVX-512 clones.
-__attribute__((target_clones("avx512f", "avx2", "default"))) void add_row(std::size_t d, const float* r, double* s) {
+FS_CLONES_AVX512_AVX2 void add_row(std::size_t d, const float* r, double* s) {
   for (std::size_t j = 0; j < d; ++j) s[j] += r[j];
 }
-__attribute__((target_clones("avx512f", "avx2", "default"))) void add_row_scaled(std::size_t d, const float* r, double a,
+FS_CLONES_AVX512_AVX2 void add_row_scaled(std::size_t d, const float* r, double a,
                                                                                   double* s) {
   for (std::size_t j = 0; j < d; ++j) s[j] += a * r[j];
 }

@@ -18,6 +18,7 @@
 
 #include "clustering/block_products.hpp"
 #include "clustering/kmeans_parts.hpp"
+#include "common/simd_clones.hpp"
 
 namespace frontier_seg::km {
 
@@ -53,7 +54,7 @@ struct Sums {
 // One dot product in 4 x 16 float lanes (cloned for AVX2 / AVX-512): four independent chains of
 // fused multiply-adds instead of small_dots()'s one, whose latency bound these single products
 // (its order, needed for the k-means++ bits, does not matter here: the bounds allow for any).
-__attribute__((target_clones("avx512f", "avx2", "default"))) float dot(std::size_t d, const float* a, const float* b) {
+FS_CLONES_AVX512_AVX2 float dot(std::size_t d, const float* a, const float* b) {
   constexpr std::size_t L = 64;
   float acc[L] = {};
   std::size_t j = 0;
@@ -73,7 +74,7 @@ inline float own_distance(std::size_t d, const float* xi, float xni, const float
 
 // |a - b|^2 in 16 float lanes (cloned for AVX2 / AVX-512): the centres' shifts and gaps each
 // iteration (K^2 d / 2 of them) in double took as long as the assignment itself.
-__attribute__((target_clones("avx512f", "avx2", "default"))) float dist2(std::size_t d, const float* a, const float* b) {
+FS_CLONES_AVX512_AVX2 float dist2(std::size_t d, const float* a, const float* b) {
   constexpr std::size_t L = 16;
   float acc[L] = {};
   std::size_t j = 0;
@@ -94,7 +95,7 @@ inline float sum_slack(std::size_t d) { return static_cast<float>((2.0 * static_
 // Lowers a point's bounds to the centres by their shifts (lo[j] -= shift[j]) and returns the
 // smallest, over the centres j, of max(lo[j], half the gap from its own centre to j): its own
 // centre is nearest while the upper bound stays below that. hd's own entry is +inf.
-__attribute__((target_clones("avx512f", "avx2", "default"))) float lower_and_settle(std::size_t k, float* lo,
+FS_CLONES_AVX512_AVX2 float lower_and_settle(std::size_t k, float* lo,
                                                                                     const float* shift,
                                                                                     const float* hd) {
   constexpr std::size_t L = 16;
@@ -121,7 +122,7 @@ __attribute__((target_clones("avx512f", "avx2", "default"))) float lower_and_set
 }  // namespace
 
 // 8 double lanes (cloned for AVX2 / AVX-512), rows side by side on the threads.
-__attribute__((target_clones("avx512f", "avx2", "default"))) static double sum_squares(std::size_t d, const float* r) {
+FS_CLONES_AVX512_AVX2 static double sum_squares(std::size_t d, const float* r) {
   constexpr std::size_t L = 8;
   double acc[L] = {};
   std::size_t j = 0;

@@ -1,6 +1,10 @@
 #include "clustering/kmeans_parts.hpp"
 
+#if defined(__x86_64__)
 #include <immintrin.h>
+#endif
+
+#include "common/simd_clones.hpp"
 
 namespace frontier_seg::km {
 
@@ -8,7 +12,7 @@ namespace frontier_seg::km {
 // x_i feeds four products; cloned for AVX2 / AVX-512. Its arithmetic defines the result: per
 // (point, centre) lane-wise multiply-adds over d in steps of 16 (fused in the AVX-512 clone),
 // then the tail's products and the 16 lanes added in order.
-__attribute__((target_clones("avx512f", "avx2", "default"))) void small_dots_reference(std::size_t rows, std::size_t d,
+FS_CLONES_AVX512_AVX2 void small_dots_reference(std::size_t rows, std::size_t d,
                                                                                        const float* x, std::size_t m,
                                                                                        const float* c, float* dist) {
   constexpr std::size_t L = 16;
@@ -58,6 +62,7 @@ __attribute__((target_clones("avx512f", "avx2", "default"))) void small_dots_ref
   }
 }
 
+#if defined(__x86_64__)
 namespace {
 
 // The AVX-512 kernel: R points x M centres per pass (R*M zmm accumulators), so each load feeds
@@ -121,6 +126,15 @@ __attribute__((target("avx512f"))) void small_dots_avx512(std::size_t rows, std:
     default: break;
   }
 }
+
+#else
+// No AVX-512 outside x86-64: small_dots() runs the reference, vectorised for the baseline ISA.
+bool small_dots_blocked() { return false; }
+
+void small_dots_avx512(std::size_t rows, std::size_t d, const float* x, std::size_t m, const float* c, float* dist) {
+  small_dots_reference(rows, d, x, m, c, dist);
+}
+#endif
 
 void small_dots(std::size_t rows, std::size_t d, const float* x, std::size_t m, const float* c, float* dist) {
   // Where d is not a multiple of 16 the reference's tail of products is what GCC made of a

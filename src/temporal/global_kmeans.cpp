@@ -9,6 +9,7 @@
 #include <omp.h>
 
 #include "clustering/kmeans_parts.hpp"
+#include "common/simd_clones.hpp"
 #include "common/threads.hpp"
 #include "frontier_seg/error.hpp"
 
@@ -82,7 +83,7 @@ void gather_sample(Shard& s, const std::vector<std::size_t>& idx, int root, std:
 // entry, which AVX-512 multiplies and adds 8 lanes at a time (vpmullq); the 128-bit sums take them
 // before they could overflow. The centroid sums of 5000 segments x 448 into 50 clusters: 2.0 ms
 // per Lloyd iteration with one 128-bit multiply-add per entry, 0.6 ms this way.
-__attribute__((target_clones("arch=x86-64-v4", "default"))) void add_split_row(std::size_t d, const float* x, double scale, int s,
+FS_CLONES_X86_64_V4 void add_split_row(std::size_t d, const float* x, double scale, int s,
                                                                                 std::int64_t w, std::int64_t* hi, std::int64_t* lo) {
   const std::int64_t mask = (std::int64_t{1} << s) - 1;
   for (std::size_t j = 0; j < d; ++j) {
