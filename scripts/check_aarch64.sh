@@ -4,10 +4,10 @@
 # target_clones dispatch of src/common/simd_clones.hpp) must stay behind its __x86_64__ guards.
 # It does not link or run (that needs the arm64 builds of OpenCV, oneDNN and the rest); the
 # third-party headers are this machine's, which declare the same API on both architectures.
-#   bash scripts/check_aarch64.sh     (installs g++-aarch64-linux-gnu when it is missing)
+#   bash scripts/check_aarch64.sh     (the cross compiler comes with `bash scripts/setup.sh --dev`)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-command -v aarch64-linux-gnu-g++ > /dev/null || apt-get install -y -q g++-aarch64-linux-gnu > /dev/null
+command -v aarch64-linux-gnu-g++ > /dev/null || bash scripts/setup.sh --dev
 inc=$(mktemp -d)
 obj=$(mktemp -d)
 trap 'rm -rf "$inc" "$obj"' EXIT

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs every Debian package Frontier-Seg needs to build and test. Idempotent, non-interactive.
-# Usage: sudo bash scripts/setup.sh [--dev]   (--dev adds the PyTorch/sklearn references used by scripts/ and bench/)
+# Usage: sudo bash scripts/setup.sh [--dev]   (--dev adds the PyTorch/sklearn references used by scripts/ and bench/,
+#   and the aarch64 cross compiler of scripts/check_aarch64.sh)
 set -euo pipefail
 pkgs=(build-essential cmake pkg-config
       libopencv-dev libopencv-contrib-dev libpng-dev libjpeg-dev   # PNG / JPEG read and written directly (src/io/image_codec.hpp)
@@ -17,7 +18,7 @@ pkgs=(build-essential cmake pkg-config
       procps   # pgrep/pkill in the MPI test (not in a minimal Debian)
       python3 chromium)   # the CLI tests' JSON checks; the headless render of report.html
 if [[ "${1:-}" == "--dev" ]]; then
-  pkgs+=(python3-numpy python3-torch python3-torchvision python3-sklearn)
+  pkgs+=(python3-numpy python3-torch python3-torchvision python3-sklearn g++-aarch64-linux-gnu)
 fi
 missing=()
 for p in "${pkgs[@]}"; do
