@@ -1,6 +1,7 @@
 #include "metrics/ground_truth.hpp"
 
 #include <filesystem>
+#include <iterator>
 #include <mutex>
 #include <sstream>
 
@@ -26,34 +27,30 @@ const int kCamVidRgb[][3] = {{128, 128, 128}, {128, 0, 0},   {192, 192, 128}, {1
 // without its ontology file still scores (the tables below give what the shared data's files
 // give). YCOR's labels.png carry the release's palette (index -> colour, the same in all 300
 // shared frames): only a file with exactly these colours takes these names, since ids alone do
-// not say which dataset a palette PNG belongs to.
-const char* const kYcorNames[] = {"smooth_trail", "traversable_grass", "rough_trail", "non_traversable",
-                                  "obstacle",     "low_vegetation",    "high_vegetation", "sky"};
-const int kYcorPalette[9][3] = {{255, 255, 255}, {178, 176, 153}, {128, 255, 0}, {156, 76, 30}, {255, 0, 128},
-                                {255, 0, 0},     {0, 160, 0},     {40, 80, 0},   {1, 88, 255}};
-struct OntologyEntry {
-  int id;
-  const char* name;
-  int rgb[3];
-};
-// RUGD's RUGD_annotation-colormap.txt (its annotations are these colours); 0 is void.
-const OntologyEntry kRugd[] = {{1, "dirt", {108, 64, 20}},       {2, "sand", {255, 229, 204}},    {3, "grass", {0, 102, 0}},
-                               {4, "tree", {0, 255, 0}},         {5, "pole", {0, 153, 153}},       {6, "water", {0, 128, 255}},
-                               {7, "sky", {0, 0, 255}},          {8, "vehicle", {255, 255, 0}},    {9, "container/generic-object", {255, 0, 127}},
-                               {10, "asphalt", {64, 64, 64}},    {11, "gravel", {255, 128, 0}},    {12, "building", {255, 0, 0}},
-                               {13, "mulch", {153, 76, 0}},      {14, "rock-bed", {102, 102, 0}},  {15, "log", {102, 0, 0}},
-                               {16, "bicycle", {0, 255, 128}},   {17, "person", {204, 153, 255}},  {18, "fence", {102, 0, 204}},
-                               {19, "bush", {255, 153, 204}},    {20, "sign", {0, 102, 102}},      {21, "rock", {153, 204, 255}},
-                               {22, "bridge", {102, 255, 255}},  {23, "concrete", {101, 101, 11}}, {24, "picnic-table", {114, 85, 47}}};
-// RELLIS-3D's image ontology (unmannedlab/RELLIS-3D, rellis.yaml): id, name, the colour of its
-// label_color PNGs as RGB. Its ids are sparse; 0 is void.
-const OntologyEntry kRellis[] = {{1, "dirt", {108, 64, 20}},      {3, "grass", {0, 102, 0}},        {4, "tree", {0, 255, 0}},
-                                 {5, "pole", {0, 153, 153}},      {6, "water", {0, 128, 255}},      {7, "sky", {0, 0, 255}},
-                                 {8, "vehicle", {255, 255, 0}},   {9, "object", {255, 0, 127}},     {10, "asphalt", {64, 64, 64}},
-                                 {12, "building", {255, 0, 0}},   {15, "log", {102, 0, 0}},         {17, "person", {204, 153, 255}},
-                                 {18, "fence", {102, 0, 204}},    {19, "bush", {255, 153, 204}},    {23, "concrete", {170, 170, 170}},
-                                 {27, "barrier", {41, 121, 255}}, {31, "puddle", {134, 255, 239}}, {33, "mud", {99, 66, 34}},
-                                 {34, "rubble", {110, 22, 138}}};
+// not say which dataset a palette PNG belongs to. Index 0 is void in each. YCOR's colours are its release palette (what has_ycor_palette checks);
+// RUGD's are its annotation colours; RELLIS-3D's those of its label_color PNGs, as RGB
+// (unmannedlab/RELLIS-3D, rellis.yaml; its ids are sparse).
+const ColormapEntry kYcor[] = {{0, "void", {255, 255, 255}},         {1, "smooth_trail", {178, 176, 153}},
+                               {2, "traversable_grass", {128, 255, 0}}, {3, "rough_trail", {156, 76, 30}},
+                               {4, "non_traversable", {255, 0, 128}},   {5, "obstacle", {255, 0, 0}},
+                               {6, "low_vegetation", {0, 160, 0}},      {7, "high_vegetation", {40, 80, 0}},
+                               {8, "sky", {1, 88, 255}}};
+const ColormapEntry kRugd[] = {{0, "void", {0, 0, 0}},          {1, "dirt", {108, 64, 20}},       {2, "sand", {255, 229, 204}},
+                               {3, "grass", {0, 102, 0}},        {4, "tree", {0, 255, 0}},         {5, "pole", {0, 153, 153}},
+                               {6, "water", {0, 128, 255}},      {7, "sky", {0, 0, 255}},          {8, "vehicle", {255, 255, 0}},
+                               {9, "container/generic-object", {255, 0, 127}}, {10, "asphalt", {64, 64, 64}},
+                               {11, "gravel", {255, 128, 0}},    {12, "building", {255, 0, 0}},    {13, "mulch", {153, 76, 0}},
+                               {14, "rock-bed", {102, 102, 0}},  {15, "log", {102, 0, 0}},         {16, "bicycle", {0, 255, 128}},
+                               {17, "person", {204, 153, 255}},  {18, "fence", {102, 0, 204}},     {19, "bush", {255, 153, 204}},
+                               {20, "sign", {0, 102, 102}},      {21, "rock", {153, 204, 255}},    {22, "bridge", {102, 255, 255}},
+                               {23, "concrete", {101, 101, 11}}, {24, "picnic-table", {114, 85, 47}}};
+const ColormapEntry kRellis[] = {{0, "void", {0, 0, 0}},          {1, "dirt", {108, 64, 20}},      {3, "grass", {0, 102, 0}},
+                                 {4, "tree", {0, 255, 0}},        {5, "pole", {0, 153, 153}},      {6, "water", {0, 128, 255}},
+                                 {7, "sky", {0, 0, 255}},         {8, "vehicle", {255, 255, 0}},   {9, "object", {255, 0, 127}},
+                                 {10, "asphalt", {64, 64, 64}},   {12, "building", {255, 0, 0}},   {15, "log", {102, 0, 0}},
+                                 {17, "person", {204, 153, 255}}, {18, "fence", {102, 0, 204}},    {19, "bush", {255, 153, 204}},
+                                 {23, "concrete", {170, 170, 170}}, {27, "barrier", {41, 121, 255}}, {31, "puddle", {134, 255, 239}},
+                                 {33, "mud", {99, 66, 34}},       {34, "rubble", {110, 22, 138}}};
 
 // Whether the PNG's palette begins with YCOR's release palette.
 bool has_ycor_palette(const std::string& png) {
@@ -64,10 +61,10 @@ bool has_ycor_palette(const std::string& png) {
   } catch (const Error&) {
     return false;
   }
-  if (pal.size() < 27) return false;
-  for (int i = 0; i < 9; ++i)
-    for (int c = 0; c < 3; ++c)
-      if (pal[static_cast<std::size_t>(i * 3 + c)] != kYcorPalette[i][c]) return false;
+  if (pal.size() < 3 * std::size(kYcor)) return false;
+  for (std::size_t i = 0; i < std::size(kYcor); ++i)
+    for (std::size_t c = 0; c < 3; ++c)
+      if (pal[i * 3 + c] != kYcor[i].rgb[c]) return false;
   return true;
 }
 
@@ -194,21 +191,14 @@ GroundTruth::GroundTruth(GtFormat format, const std::string& colormap, int void_
         ontology_ = cm;
         break;
       }
-      std::vector<ColormapEntry> builtin;
-      if (format != GtFormat::Ycor) {
-        const OntologyEntry* b = rugd ? std::begin(kRugd) : std::begin(kRellis);
-        const OntologyEntry* end = rugd ? std::end(kRugd) : std::end(kRellis);
-        for (; b != end; ++b) builtin.push_back({b->id, b->name, {b->rgb[0], b->rgb[1], b->rgb[2]}});
-        ontology_ = rugd ? "built-in RUGD" : "built-in RELLIS-3D";
-      } else if (has_ycor_palette(first_gt)) {
-        for (int c = 0; c < 8; ++c) builtin.push_back({c + 1, kYcorNames[c], {kYcorPalette[c + 1][0], kYcorPalette[c + 1][1], kYcorPalette[c + 1][2]}});
-        ontology_ = "built-in YCOR";
-      } else {
+      if (format == GtFormat::Ycor && !has_ycor_palette(first_gt))
         throw Error(ErrorKind::InvalidArgument, first_gt,
                     "cannot find the YCOR ontology (classes.txt) above the annotations, and their palette is not the YCOR "
                     "release's; pass it with --colormap");
-      }
-      builtin.insert(builtin.begin(), ColormapEntry{0, "void", {0, 0, 0}});
+      const std::vector<ColormapEntry> builtin = format == GtFormat::Ycor ? std::vector<ColormapEntry>(std::begin(kYcor), std::end(kYcor))
+                                                 : rugd ? std::vector<ColormapEntry>(std::begin(kRugd), std::end(kRugd))
+                                                        : std::vector<ColormapEntry>(std::begin(kRellis), std::end(kRellis));
+      ontology_ = std::string("built-in ") + (format == GtFormat::Ycor ? "YCOR" : rugd ? "RUGD" : "RELLIS-3D");
       from_entries(builtin, 0, "");
       break;
     }
