@@ -16,6 +16,7 @@ pkgs=(build-essential cmake pkg-config
       libopenmpi-dev openmpi-bin   # mpirun -np N frontier-seg segment ... (sharded windows)
       python3-rosbag python3-rospy python3-sensor-msgs python3-std-msgs python3-roslz4 python3-numpy python3-pil   # ROS 1 bag fixtures (Debian's rosbag)
       procps   # pgrep/pkill in the MPI test (not in a minimal Debian)
+      qemu-user   # the tests on emulated AVX2-only and SSE4.2-only CPUs (scripts/check_isas.sh)
       python3 chromium)   # the CLI tests' JSON checks; the headless render of report.html
 if [[ "${1:-}" == "--dev" ]]; then
   pkgs+=(python3-numpy python3-torch python3-torchvision python3-sklearn g++-aarch64-linux-gnu)

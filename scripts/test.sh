@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # The test command (CI runs exactly this through .ci/run):
 #   1. install what the build needs, build, run the suite (unit tests + CLI end-to-end tests);
-#   2. install into a temporary prefix and build + run examples/ against the installed package,
+#   2. the kernel and pipeline tests on emulated older x86-64 CPUs (AVX2-only, SSE4.2-only: scripts/check_isas.sh);
+#   3. install into a temporary prefix and build + run examples/ against the installed package,
 #      and render a demo report.html in headless Chromium (scripts/check_report.sh);
-#   3. the same suite under AddressSanitizer + UndefinedBehaviorSanitizer;
-#   4. every libFuzzer target for FUZZ_SECONDS (default 6) each (the whole command stays under 20 minutes on 2 cores).
+#   4. the same suite under AddressSanitizer + UndefinedBehaviorSanitizer;
+#   5. every libFuzzer target for FUZZ_SECONDS (default 6) each (the whole command stays under 20 minutes on 2 cores).
 # Tests that need ../shared skip with a message when it is absent. FS_QUICK=1 runs step 1 only.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -14,6 +15,8 @@ cmake --build build -j"$(nproc)"
 (cd build && ctest --output-on-failure -j"$(nproc)")
 total=$(cd build && ctest -N | sed -n 's/^Total Tests: //p')
 [[ "${FS_QUICK:-0}" == 1 ]] && exit 0
+echo "== other CPUs: AVX2-only and SSE4.2-only x86-64, emulated"
+bash scripts/check_isas.sh
 echo "== install + examples"
 bash scripts/check_install.sh
 echo "== report.html renders in headless Chromium"

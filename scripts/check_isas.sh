@@ -1,0 +1,44 @@
+#!/usr/bin/env bash
+# The kernel and pipeline tests on x86-64 CPUs older than the build machine, emulated by QEMU's user
+# mode (Debian's qemu-user, which scripts/setup.sh installs): Haswell (AVX2 + FMA, no AVX-512: most
+# robot computers' Intel and AMD parts) and Nehalem (SSE4.2, no AVX: the target_clones defaults and
+# oneDNN's SSE4.1 kernels). A CI host with AVX-512 otherwise never runs those dispatch paths.
+# Usage: bash scripts/check_isas.sh [BUILD_DIR]   (default build; its tests/frontier_seg_tests)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bin="${1:-build}/tests/frontier_seg_tests"
+[[ -x "$bin" ]] || { echo "check_isas: $bin not built" >&2; exit 1; }
+command -v qemu-x86_64 >/dev/null || { echo "check_isas: qemu-x86_64 not found (bash scripts/setup.sh installs qemu-user)" >&2; exit 1; }
+# What dispatches on the CPU's features, end to end through the segmenter and the online bank; the
+# I/O suites are ISA-independent and slow under emulation. ~60 s for both CPUs on 2 cores.
+filter='Pooling*:Descriptors*:KMeans*:GlobalKMeans*:MinCostAssignment*:KMeansSeeding*:Segmenter*:DinoV2*:MobileNetV2*:Precision*'
+filter+=':Bicubic*:VecMath*:Attention*:ImageTensor*:Online*:OnlineBank*:FastSlico*:Grids/*'
+filter+=':-KMeans.BoundedLloydGivesTheFullAssignmentsResult:FastSlico.BoundaryQualityNoWorseThanOpenCVOnCamVid'
+log_dir=$(mktemp -d)
+trap 'rm -rf "$log_dir"' EXIT
+# OpenBLAS's own detection picks its Haswell kernels under emulated Nehalem (it crashed in
+# sgemm_beta_HASWELL), so it is told the emulated core; oneDNN and our dispatch read CPUID.
+declare -A blas=([Haswell]=HASWELL [Nehalem]=NEHALEM)
+# The feature each CPU lacks, as the tests report it: proof that the emulation hid it.
+declare -A lacks=([Haswell]="this CPU lacks avx512f" [Nehalem]="this CPU lacks avx2")
+pids=()
+for cpu in Haswell Nehalem; do
+  qemu-x86_64 -cpu "$cpu" -E OPENBLAS_CORETYPE="${blas[$cpu]}" -E OMP_NUM_THREADS=1 "$bin" --gtest_filter="$filter" \
+    > "$log_dir/$cpu.txt" 2>&1 &
+  pids+=($!)
+done
+rc=0
+for i in 0 1; do
+  cpu=$([[ $i == 0 ]] && echo Haswell || echo Nehalem)
+  if ! wait "${pids[$i]}"; then
+    echo "check_isas: tests failed on emulated $cpu:" >&2
+    grep -v "TCG doesn't support" "$log_dir/$cpu.txt" | grep -E 'FAILED|Failure|error|signal' | head -20 >&2 || true
+    rc=1
+  elif ! grep -q "${lacks[$cpu]}" "$log_dir/$cpu.txt"; then
+    echo "check_isas: emulated $cpu did not hide its missing features (no '${lacks[$cpu]}')" >&2
+    rc=1
+  else
+    echo "emulated $cpu: $(grep -E '^\[  PASSED  \]' "$log_dir/$cpu.txt" | sed 's/\[  PASSED  \] //')"
+  fi
+done
+exit $rc
