@@ -159,14 +159,9 @@ TEST(MobileNetV2, RealImageNetWeightsOnRealFrame) {
 // bf16 against fp32 (NMSE <= 1e-3), on every path this CPU's oneDNN can run.
 namespace {
 bool bf16_runs_here() {
-  if (native_bf16()) return true;
   // Without native bf16 oneDNN emulates it on AVX-512; below that it has no bf16 kernels.
-  const std::string isa = backbone_isa();
-  if (isa.rfind("avx512_core", 0) == 0) {
-    std::cout << "(no native bf16 on this CPU (" << isa << "): the bf16 path runs emulated)\n";
-    return true;
-  }
-  return false;
+  if (bf16_available() && !native_bf16()) std::cout << "(no native bf16 on this CPU (" << backbone_isa() << "): the bf16 path runs emulated)\n";
+  return bf16_available();
 }
 }  // namespace
 
@@ -177,9 +172,38 @@ TEST(Precision, ParseAndResolve) {
   EXPECT_THROW(parse_precision("fp16"), Error);
   EXPECT_EQ(resolve_precision(Precision::Auto), native_bf16() ? Precision::BF16 : Precision::F32);
   EXPECT_EQ(resolve_precision(Precision::F32), Precision::F32);
+  EXPECT_EQ(resolve_precision(Precision::BF16), bf16_available() ? Precision::BF16 : Precision::F32);
   BackboneOptions bo;
   bo.precision = "half";
   EXPECT_THROW(make_backbone(bo), Error);
+}
+
+// On a CPU where oneDNN has no bf16 kernels (AVX2: scripts/check_isas.sh runs this on an emulated
+// Haswell and Nehalem) --precision bf16 runs, as fp32, and says so; it used to fail at the first
+// primitive ("could not create a primitive descriptor iterator"). Where bf16 runs, it is bf16.
+TEST(Precision, Bf16WithoutKernelsRunsFp32AndSaysSo) {
+  EXPECT_EQ(precision_warning("auto"), "");
+  EXPECT_EQ(precision_warning("fp32"), "");
+  const std::string w = precision_warning("bf16");
+  EXPECT_EQ(w.empty(), native_bf16()) << w;
+  EXPECT_EQ(w.find("no bf16 kernels") != std::string::npos, !bf16_available()) << w;
+  const char* expect = bf16_available() ? "bf16" : "fp32";
+  cv::Mat img = fixture_image("image_56x56.npy");
+  DinoV2 d32(kFix + "dinov2_reg4.safetensors", -1, Precision::F32), d16(kFix + "dinov2_reg4.safetensors", -1, Precision::BF16);
+  MobileNetV2 m32(kFix + "mnv2_w035.safetensors", -1, Precision::F32), m16(kFix + "mnv2_w035.safetensors", -1, Precision::BF16);
+  EXPECT_EQ(d16.precision(), expect);
+  EXPECT_EQ(m16.precision(), expect);
+  const std::vector<float> da = token_sequence(d32.extract(view_of(img, PixelFormat::RGB8)));
+  const std::vector<float> db = token_sequence(d16.extract(view_of(img, PixelFormat::RGB8)));
+  const std::vector<float> ma = m32.extract(view_of(img, PixelFormat::RGB8)).data, mb = m16.extract(view_of(img, PixelFormat::RGB8)).data;
+  if (bf16_available()) {
+    EXPECT_NE(da, db);
+    EXPECT_NE(ma, mb);
+  } else {
+    std::printf("[bf16] oneDNN ISA %s has no bf16 kernels: bf16 asked, fp32 run\n", backbone_isa().c_str());
+    EXPECT_EQ(da, db);
+    EXPECT_EQ(ma, mb);
+  }
 }
 
 TEST(Precision, DinoV2Bf16MatchesFp32) {

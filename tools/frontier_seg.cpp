@@ -173,8 +173,7 @@ int features_command(const std::string& image, const BackboneOptions& bo, int si
   if (bgr.empty()) throw Error(ErrorKind::Input, image, "cannot read or decode image");
   if (size > 0) bgr = resize_square(bgr, size);
   std::unique_ptr<Backbone> bb = make_backbone(bo);
-  if (bo.precision == "bf16" && !native_bf16())
-    std::fprintf(stderr, "frontier-seg: warning: --precision bf16 on a CPU without native bf16 arithmetic: emulated and slow\n");
+  if (const std::string w = precision_warning(bo.precision); !w.empty()) std::fprintf(stderr, "frontier-seg: warning: %s\n", w.c_str());
   std::fprintf(stderr, "frontier-seg: backbone %s, precision %s, isa %s\n", bb->name().c_str(), bb->precision().c_str(),
                backbone_isa().c_str());
   if (bgr.cols < bb->min_input_size() || bgr.rows < bb->min_input_size())

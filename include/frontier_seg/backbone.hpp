@@ -54,7 +54,8 @@ struct BackboneOptions {
   /// dinov2: -1 = last layer, else the output of encoder block `layer` (0-based) after the final LayerNorm.
   int layer = -1;
   /// "auto" (bf16 where the CPU has native bf16 arithmetic, AVX512-BF16 or AMX-BF16, else fp32),
-  /// "fp32" or "bf16" (emulated, slow, on CPUs without it). The weight-free color backbone is fp32.
+  /// "fp32" or "bf16" (emulated, slow, on AVX-512 CPUs without it; fp32 where oneDNN has no bf16
+  /// kernels, as on AVX2 CPUs: bf16_available()). The weight-free color backbone is fp32.
   std::string precision = "auto";
 };
 
@@ -63,6 +64,12 @@ struct BackboneOptions {
 std::string backbone_isa();
 /// Whether that instruction set has native bf16 arithmetic (what --precision auto picks bf16 on).
 bool native_bf16();
+/// Whether oneDNN has bf16 kernels here at all, native or emulated (AVX-512 and up). Where it has
+/// none (AVX2 CPUs) a backbone asked for bf16 runs fp32; its precision() says so.
+bool bf16_available();
+/// The warning a run given --precision `requested` owes its user on this CPU ("" when none): bf16
+/// emulated and slow, or not available and run as fp32.
+std::string precision_warning(const std::string& requested);
 
 /// Creates a backbone; throws Error(Weights) when weights are missing or do not match.
 std::unique_ptr<Backbone> make_backbone(const BackboneOptions& options);

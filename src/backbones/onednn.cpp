@@ -51,7 +51,43 @@ std::string backbone_isa() {
   }
 }
 
+bool bf16_available() {
+  // oneDNN 2.6 has bf16 kernels from AVX-512 up (avx512_core emulates the arithmetic with fp32
+  // FMAs); below it, on AVX2 CPUs, it refuses every bf16 primitive ("could not create a primitive
+  // descriptor iterator": `--precision bf16` failed there before it ran a frame). Asked of oneDNN
+  // itself, with the kinds of bf16 primitive the backbones create: a matmul and a 1x1 convolution.
+  static const bool ok = [] {
+    try {
+      dnnl::matmul::primitive_desc mm(dnnl::matmul::desc(memory::desc({64, 64}, dt::bf16, tag::ab), memory::desc({64, 64}, dt::bf16, tag::any),
+                                                         memory::desc({64, 64}, dt::f32, tag::ab)),
+                                      dnn::engine());
+      dnnl::convolution_forward::primitive_desc conv(
+          dnnl::convolution_forward::desc(dnnl::prop_kind::forward_inference, dnnl::algorithm::convolution_direct,
+                                          memory::desc({1, 32, 8, 8}, dt::bf16, tag::any), memory::desc({32, 32, 1, 1}, dt::bf16, tag::any),
+                                          memory::desc({32}, dt::f32, tag::a), memory::desc({1, 32, 8, 8}, dt::f32, tag::any), {1, 1},
+                                          {0, 0}, {0, 0}),
+          dnn::engine());
+      return true;
+    } catch (const dnnl::error&) {
+      return false;
+    }
+  }();
+  return ok;
+}
+
+std::string precision_warning(const std::string& requested) {
+  if (requested != "bf16") return "";
+  if (!bf16_available())
+    return "--precision bf16: oneDNN has no bf16 kernels on this CPU (ISA " + backbone_isa() +
+           "; they start at AVX-512), so the backbone runs fp32 (run.json's backbone.precision records it)";
+  if (!native_bf16())
+    return "--precision bf16 on a CPU without native bf16 arithmetic (oneDNN ISA " + backbone_isa() +
+           "): it is emulated and slow; --precision auto picks fp32 here";
+  return "";
+}
+
 Precision resolve_precision(Precision p) {
+  if (p == Precision::BF16) return bf16_available() ? Precision::BF16 : Precision::F32;
   if (p != Precision::Auto) return p;
   return native_bf16() ? Precision::BF16 : Precision::F32;
 }

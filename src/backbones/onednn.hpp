@@ -21,7 +21,8 @@ enum class Precision { Auto, F32, BF16 };
 /// "auto" | "fp32" | "bf16"; throws Error(InvalidArgument) for anything else.
 Precision parse_precision(const std::string& s);
 const char* precision_name(Precision p);
-/// Auto -> bf16 when native (native_bf16() of backbone.hpp), else fp32.
+/// Auto -> bf16 when native (native_bf16() of backbone.hpp), else fp32; BF16 -> fp32 where oneDNN
+/// has no bf16 kernels (bf16_available()).
 Precision resolve_precision(Precision p);
 
 namespace dnn {

@@ -306,9 +306,7 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   // 40-frame MobileNetV2 command: 2.32 -> 2.22 s (6 alternating pairs).
   auto lab_tables = std::async(std::launch::async, prepare_lab_tables);
   std::unique_ptr<Backbone> backbone = make_backbone(job.backbone);
-  if (job.backbone.precision == "bf16" && !native_bf16() && cb.log)
-    cb.log(LogLevel::Warning, "--precision bf16 on a CPU without native bf16 arithmetic (oneDNN ISA " + backbone_isa() +
-                                  "): it is emulated and slow; --precision auto picks fp32 here");
+  if (const std::string w = precision_warning(job.backbone.precision); !w.empty() && cb.log) cb.log(LogLevel::Warning, w);
   if (job.params.superpixels.size < backbone->min_input_size())
     throw Error(ErrorKind::InvalidArgument, "",
                 "--size " + std::to_string(job.params.superpixels.size) + " is too small for the " + backbone->name() +

@@ -58,6 +58,16 @@ if grep -q avx512 /proc/cpuinfo; then
 else
   echo "skipped: forced bf16 under a capped ISA (this CPU has no AVX-512, oneDNN has no bf16 kernels here)"
 fi
+# Below AVX-512 (ONEDNN_MAX_CPU_ISA=AVX2 on any x86-64 CPU with it; AVX2-only robot computers) oneDNN
+# has no bf16 kernels at all: forced bf16 runs fp32, says so, and run.json records both.
+ONEDNN_MAX_CPU_ISA=AVX2 "$FS" segment "$in" -o "$TMP/avx2" --precision bf16 "${common[@]}" 2> "$TMP/avx2.err" \
+  || fail "forced bf16 with oneDNN capped at AVX2: $(cat "$TMP/avx2.err")"
+grep -q "no bf16 kernels on this CPU" "$TMP/avx2.err" && pass "forced bf16 without bf16 kernels warns" || fail "no warning: $(cat "$TMP/avx2.err")"
+[[ $(bbk "$TMP/avx2" precision) == fp32 && $(bbk "$TMP/avx2" precision_requested) == bf16 ]] \
+  && pass "run.json: bf16 requested, fp32 run" || fail "run.json precision $(bbk "$TMP/avx2" precision) / $(bbk "$TMP/avx2" precision_requested)"
+ONEDNN_MAX_CPU_ISA=AVX2 "$FS" features "$in/0000.png" --backbone mobilenetv2 --weights "$W" -o "$TMP/f2.npy" --precision bf16 2> "$TMP/feat2.err" \
+  || fail "features --precision bf16 capped at AVX2: $(cat "$TMP/feat2.err")"
+grep -q "precision fp32, isa avx2" "$TMP/feat2.err" && pass "features: bf16 asked, fp32 on avx2" || fail "features stderr: $(cat "$TMP/feat2.err")"
 "$FS" features "$in/0000.png" --backbone mobilenetv2 --weights "$W" -o "$TMP/f.npy" --precision fp32 2> "$TMP/feat.err" || fail "features"
 grep -q "precision fp32, isa " "$TMP/feat.err" && pass "features prints precision and isa" || fail "features stderr: $(cat "$TMP/feat.err")"
 # YCOR layout: iidNNNNNN/{rgb.jpg, labels.png (palette indices)}, classes.txt above; eval finds it all.
