@@ -2,7 +2,8 @@
 # The kernel and pipeline tests on x86-64 CPUs older than the build machine, emulated by QEMU's user
 # mode (Debian's qemu-user, which scripts/setup.sh installs): Haswell (AVX2 + FMA, no AVX-512: most
 # robot computers' Intel and AMD parts) and Nehalem (SSE4.2, no AVX: the target_clones defaults and
-# oneDNN's SSE4.1 kernels). A CI host with AVX-512 otherwise never runs those dispatch paths.
+# oneDNN's SSE4.1 kernels), then the segment command on a demo clip. A CI host with AVX-512 otherwise
+# never runs those dispatch paths; on it, --precision bf16 failed at its first frame on AVX2 CPUs.
 # Usage: bash scripts/check_isas.sh [BUILD_DIR]   (default build; its tests/frontier_seg_tests)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -10,7 +11,7 @@ bin="${1:-build}/tests/frontier_seg_tests"
 [[ -x "$bin" ]] || { echo "check_isas: $bin not built" >&2; exit 1; }
 command -v qemu-x86_64 >/dev/null || { echo "check_isas: qemu-x86_64 not found (bash scripts/setup.sh installs qemu-user)" >&2; exit 1; }
 # What dispatches on the CPU's features, end to end through the segmenter and the online bank; the
-# I/O suites are ISA-independent and slow under emulation. ~60 s for both CPUs on 2 cores.
+# I/O suites are ISA-independent and slow under emulation. ~75 s in all on 2 cores.
 filter='Pooling*:Descriptors*:KMeans*:GlobalKMeans*:MinCostAssignment*:KMeansSeeding*:Segmenter*:DinoV2*:MobileNetV2*:Precision*'
 filter+=':Bicubic*:VecMath*:Attention*:ImageTensor*:Online*:OnlineBank*:FastSlico*:Grids/*'
 filter+=':-KMeans.BoundedLloydGivesTheFullAssignmentsResult:FastSlico.BoundaryQualityNoWorseThanOpenCVOnCamVid'
@@ -41,4 +42,26 @@ for i in 0 1; do
     echo "emulated $cpu: $(grep -E '^\[  PASSED  \]' "$log_dir/$cpu.txt" | sed 's/\[  PASSED  \] //')"
   fi
 done
+# The command itself on each: a demo clip through MobileNetV2 (the small fixture) with --precision
+# bf16, which oneDNN cannot run below AVX-512 (it runs fp32 and says so), and the DINOv2 fixture.
+cli="${1:-build}/libexec/frontier-seg"
+if [[ $rc == 0 && -x "$cli" ]]; then
+  "$cli" demo -o "$log_dir/demo" --frames 4 --quiet > /dev/null
+  frames=$(dirname "$(find "$log_dir/demo/demo-input" -name '0000.png' | head -1)")
+  for cpu in Haswell Nehalem; do
+    for bb in "mobilenetv2 --weights tests/fixtures/mnv2_w035.safetensors --size 96 --precision bf16" \
+              "dinov2 --weights tests/fixtures/dinov2_reg4.safetensors --size 56"; do
+      out="$log_dir/$cpu-${bb%% *}"
+      # shellcheck disable=SC2086
+      if qemu-x86_64 -cpu "$cpu" -E OPENBLAS_CORETYPE="${blas[$cpu]}" "$cli" segment "$frames" -o "$out" -q --backbone $bb \
+           --region-size 8 --k-local 8 --k-global 4 --window 2 > "$out.log" 2>&1 && [[ $(ls "$out/labels" | wc -l) == 4 ]]; then
+        echo "emulated $cpu: segment --backbone ${bb%% *}: 4 frames labelled"
+      else
+        echo "check_isas: segment --backbone $bb failed on emulated $cpu:" >&2
+        grep -v "TCG doesn't support" "$out.log" | tail -5 >&2
+        rc=1
+      fi
+    done
+  done
+fi
 exit $rc
