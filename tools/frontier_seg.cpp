@@ -82,7 +82,7 @@ void add_pipeline_options(CLI::App* c, SegmentJob& job) {
   c->add_option("--k-local", p.k_local, "local k-means clusters per window")->capture_default_str();
   c->add_option("--k-global", p.k_global, "global k-means clusters")->capture_default_str();
   c->add_option("--seed", p.seed, "random seed")->capture_default_str();
-  c->add_option("--threads", p.threads, "threads for BLAS/OpenMP/OpenCV (0: all cores)")->capture_default_str();
+  c->add_option("--threads", p.threads, "threads for BLAS/OpenMP/OpenCV (0: every CPU this process may use)")->capture_default_str();
   c->add_option("--overlap-stages", p.overlap_stages, "SLICO beside the backbone on its own core: -1 by backbone, 0 off, 1 on")
       ->capture_default_str();
   c->add_option("--n-init", p.n_init, "k-means restarts")->capture_default_str();
@@ -316,7 +316,7 @@ int run_main(int argc, char** argv) {
   c_feat->add_option("--size", f_size, "resize to N x N when the image differs (0: as is)");
   c_feat->add_option("--layer", f_bo.layer, "layer (-1: default)")->capture_default_str();
   c_feat->add_option("--precision", f_bo.precision, "auto | fp32 | bf16")->capture_default_str();
-  c_feat->add_option("--threads", f_threads, "threads (0: all cores)");
+  c_feat->add_option("--threads", f_threads, "threads (0: every CPU this process may use)");
   c_feat->add_option("-o,--output", f_out, "output .npy")->required();
 
   try {

@@ -1,6 +1,7 @@
 #include "common/threads.hpp"
 
 #include <omp.h>
+#include <sched.h>
 
 #include <algorithm>
 
@@ -14,17 +15,30 @@ namespace frontier_seg {
 
 static int g_threads = 0;
 
+int available_cores() {
+  // A robot's perception process is often pinned (taskset, a cpuset, a container's --cpuset-cpus):
+  // hardware_concurrency() counts the machine's CPUs, so --threads 0 ran 2 threads on 1 allowed CPU.
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  if (sched_getaffinity(0, sizeof(set), &set) == 0) {
+    const int n = CPU_COUNT(&set);
+    if (n > 0) return n;
+  }
+  return std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+}
+
 int set_threads(int threads) {
-  int n = threads > 0 ? threads : static_cast<int>(std::thread::hardware_concurrency());
-  if (n <= 0) n = 1;
+  const int cores = available_cores();
+  const int n = threads > 0 ? threads : cores;
   openblas_set_num_threads(n);
   omp_set_num_threads(n);
   no_dynamic_teams();
   // OpenCV runs its parallel_for on top of our OpenMP/BLAS work only in stages that use neither.
   // Capped at the cores: Debian's OpenCV runs on TBB, which prints a warning to stderr for more
-  // workers than cores (the library never prints).
-  const int cores = static_cast<int>(std::thread::hardware_concurrency());
-  cv::setNumThreads(cores > 0 ? std::min(n, cores) : n);
+  // workers than the CPUs it may use (the library never prints) — and on one allowed CPU for any
+  // worker at all, so one thread is OpenCV's sequential mode (0).
+  const int cv_threads = std::min(n, cores);
+  cv::setNumThreads(cv_threads > 1 ? cv_threads : 0);
   g_threads = n;
   return n;
 }

@@ -1,8 +1,12 @@
 #pragma once
 // One thread setting for BLAS, OpenMP and OpenCV so the three never oversubscribe the cores.
 namespace frontier_seg {
-/// Sets BLAS, OpenMP and OpenCV to `threads` (0 = all cores). Returns the count in force.
+/// Sets BLAS, OpenMP and OpenCV to `threads` (0 = all cores this process may run on). Returns the
+/// count in force.
 int set_threads(int threads);
+/// The cores this process may run on: its CPU affinity (taskset, a container's cpuset, a launcher's
+/// binding), not the machine's count.
+int available_cores();
 /// The count last set (before any call: OpenMP's, i.e. OMP_NUM_THREADS or all cores).
 int current_threads();
 /// Turns OpenMP's dynamic team sizes off for the calling thread's regions (set_threads() and the

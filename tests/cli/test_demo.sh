@@ -33,5 +33,17 @@ frames="$out/demo-input/frames"
 OMP_DYNAMIC=true "$FS" segment "$frames" -o "$TMP/dyn1" -q --size 128 --region-size 16 --threads 2 &&
   cmp -s <(cd "$TMP/dyn0/labels" && cat *) <(cd "$TMP/dyn1/labels" && cat *) &&
   pass "OMP_DYNAMIC=true: the same labels" || fail "OMP_DYNAMIC=true changed the labels"
+# Pinned to one CPU (taskset, a container's cpuset): --threads 0 means the CPUs it may use, not the
+# machine's, and nothing is printed (Debian's OpenCV runs on TBB, which warned for every worker).
+if command -v taskset > /dev/null; then
+  taskset -c "$(taskset -pc $$ | sed 's/.*: *//; s/[,-].*//')" "$FS" segment "$frames" -o "$TMP/pinned" -q --size 128 --region-size 16 \
+    > "$TMP/pinned.out" 2>&1 || fail "segment pinned to one CPU: $(cat "$TMP/pinned.out")"
+  [[ ! -s "$TMP/pinned.out" ]] && pass "pinned to one CPU: nothing printed" || fail "pinned to one CPU printed: $(cat "$TMP/pinned.out")"
+  t=$(python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['threads_used'])" "$TMP/pinned/run.json")
+  [[ $t == 1 ]] && pass "pinned to one CPU: 1 thread" || fail "pinned to one CPU: $t threads"
+  cmp -s <(cd "$TMP/dyn0/labels" && cat *) <(cd "$TMP/pinned/labels" && cat *) && pass "pinned: the same labels" || fail "pinned: other labels"
+else
+  echo "skipped: taskset not found (util-linux)"
+fi
 no_temp_files "$out"
 finish
