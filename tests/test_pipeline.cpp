@@ -1,6 +1,8 @@
 #include <gtest/gtest.h>
 
+#include <filesystem>
 #include <fstream>
+#include <thread>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -126,6 +128,44 @@ TEST(Segmenter, ThreadCountDoesNotChangeTheLabels) {
   auto one = segment(frames, p, t / "c1");
   set_threads(2);
   expect_same_labels(one, segment(frames, p, t / "c2"));
+}
+
+// --threads 0 in a container: the cgroup's CPU quota, v2 and v1 layouts, read from a fake root.
+TEST(Threads, CgroupCpuQuotaOfBothLayoutsAndTheirParents) {
+  fst::TempDir tmp;
+  const std::filesystem::path root = std::filesystem::path(tmp.path()) / "root";
+  auto put = [&](const std::string& rel, const std::string& text) {
+    std::filesystem::create_directories((root / rel).parent_path());
+    std::ofstream(root / rel) << text;
+  };
+  std::filesystem::remove_all(root);
+  EXPECT_EQ(cgroup_cpu_quota(root.string()), 0);  // nothing readable: no quota
+  // v2 (Kubernetes): 1.5 CPUs on the container rounds up to 2, its pod's 1 CPU wins.
+  put("proc/self/cgroup", "0::/kubepods/pod1/ctr\n");
+  put("sys/fs/cgroup/kubepods/pod1/ctr/cpu.max", "150000 100000\n");
+  EXPECT_EQ(cgroup_cpu_quota(root.string()), 2);
+  put("sys/fs/cgroup/kubepods/cpu.max", "100000 100000\n");
+  EXPECT_EQ(cgroup_cpu_quota(root.string()), 1);
+  put("sys/fs/cgroup/kubepods/cpu.max", "max 100000\n");
+  put("sys/fs/cgroup/kubepods/pod1/ctr/cpu.max", "max 100000\n");
+  EXPECT_EQ(cgroup_cpu_quota(root.string()), 0);
+  std::filesystem::remove_all(root);
+  // v1 inside a container (no cgroup namespace): the host's path in /proc/self/cgroup, the limit
+  // on the mount's own files; docker --cpus 0.5 is 1 CPU, no quota (-1) none.
+  put("proc/self/cgroup", "12:memory:/docker/abc\n4:cpu,cpuacct:/docker/abc\n0::/\n");
+  put("sys/fs/cgroup/cpu,cpuacct/cpu.cfs_quota_us", "50000\n");
+  put("sys/fs/cgroup/cpu,cpuacct/cpu.cfs_period_us", "100000\n");
+  EXPECT_EQ(cgroup_cpu_quota(root.string()), 1);
+  put("sys/fs/cgroup/cpu,cpuacct/cpu.cfs_quota_us", "-1\n");
+  EXPECT_EQ(cgroup_cpu_quota(root.string()), 0);
+  put("sys/fs/cgroup/cpu,cpuacct/docker/abc/cpu.cfs_quota_us", "300000\n");
+  put("sys/fs/cgroup/cpu,cpuacct/docker/abc/cpu.cfs_period_us", "100000\n");
+  EXPECT_EQ(cgroup_cpu_quota(root.string()), 3);
+  put("sys/fs/cgroup/cpu,cpuacct/cpu.cfs_quota_us", "garbage\n");
+  EXPECT_EQ(cgroup_cpu_quota(root.string()), 3);  // an unreadable file is no limit, not a crash
+  const int cores = available_cores();
+  EXPECT_GE(cores, 1);
+  EXPECT_LE(cores, static_cast<int>(std::max(1u, std::thread::hardware_concurrency())));
 }
 
 TEST(StageWorker, RunsJobsInOrderAndRethrows) {

@@ -4,6 +4,10 @@
 #include <sched.h>
 
 #include <algorithm>
+#include <fstream>
+#include <string>
+#include <utility>
+#include <vector>
 
 #include <opencv2/core.hpp>
 #include <thread>
@@ -15,16 +19,84 @@ namespace frontier_seg {
 
 static int g_threads = 0;
 
+namespace {
+// The first two numbers of a file ("max" reads as -1); false when it cannot be read.
+bool read_two(const std::string& path, long long& a, long long& b) {
+  std::ifstream in(path);
+  std::string sa, sb;
+  if (!(in >> sa)) return false;
+  if (!(in >> sb)) sb = "";
+  try {
+    a = sa == "max" ? -1 : std::stoll(sa);
+    b = sb.empty() ? 0 : std::stoll(sb);
+  } catch (const std::exception&) {
+    return false;
+  }
+  return true;
+}
+int quota_cpus(long long quota, long long period) {
+  return quota > 0 && period > 0 ? static_cast<int>((quota + period - 1) / period) : 0;
+}
+}  // namespace
+
+int cgroup_cpu_quota(const std::string& root) {
+  // Docker's --cpus and a Kubernetes CPU limit leave the affinity alone and set a quota: a process
+  // that starts a thread per CPU it sees gets throttled. The cgroup path of /proc/self/cgroup and
+  // every parent up to the mount (a limit above ours applies too), then the mount's own files (v1
+  // without a cgroup namespace shows the host's path inside a container).
+  std::ifstream cg(root + "/proc/self/cgroup");
+  int best = 0;
+  auto take = [&](int q) {
+    if (q > 0 && (best == 0 || q < best)) best = q;
+  };
+  std::string line;
+  while (std::getline(cg, line)) {
+    const std::size_t c1 = line.find(':'), c2 = c1 == std::string::npos ? c1 : line.find(':', c1 + 1);
+    if (c2 == std::string::npos) continue;
+    const std::string controllers = line.substr(c1 + 1, c2 - c1 - 1);
+    std::string path = line.substr(c2 + 1);
+    std::vector<std::pair<std::string, std::string>> mounts;  // (directory, file) per layout
+    if (controllers.empty()) {
+      mounts.push_back({root + "/sys/fs/cgroup", "cpu.max"});
+    } else {
+      bool cpu = false;
+      for (std::size_t a = 0; a <= controllers.size();) {
+        const std::size_t b = std::min(controllers.find(',', a), controllers.size());
+        cpu = cpu || controllers.substr(a, b - a) == "cpu";
+        a = b + 1;
+      }
+      if (!cpu) continue;
+      for (const char* dir : {"/sys/fs/cgroup/cpu", "/sys/fs/cgroup/cpu,cpuacct", "/sys/fs/cgroup/cpuacct,cpu"})
+        mounts.push_back({root + dir, ""});
+    }
+    for (const auto& [dir, v2file] : mounts) {
+      std::string p = path;
+      while (true) {
+        const std::string at = dir + (p == "/" ? "" : p);
+        long long q = 0, per = 0, per1 = 0, unused = 0;
+        if (!v2file.empty()) {
+          if (read_two(at + "/" + v2file, q, per)) take(quota_cpus(q, per));
+        } else if (read_two(at + "/cpu.cfs_quota_us", q, unused) && read_two(at + "/cpu.cfs_period_us", per1, unused)) {
+          take(quota_cpus(q, per1));
+        }
+        if (p.empty() || p == "/") break;
+        const std::size_t slash = p.rfind('/');
+        p = slash == 0 || slash == std::string::npos ? "/" : p.substr(0, slash);
+      }
+    }
+  }
+  return best;
+}
+
 int available_cores() {
   // A robot's perception process is often pinned (taskset, a cpuset, a container's --cpuset-cpus):
   // hardware_concurrency() counts the machine's CPUs, so --threads 0 ran 2 threads on 1 allowed CPU.
+  int n = std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
   cpu_set_t set;
   CPU_ZERO(&set);
-  if (sched_getaffinity(0, sizeof(set), &set) == 0) {
-    const int n = CPU_COUNT(&set);
-    if (n > 0) return n;
-  }
-  return std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  if (sched_getaffinity(0, sizeof(set), &set) == 0 && CPU_COUNT(&set) > 0) n = CPU_COUNT(&set);
+  static const int quota = cgroup_cpu_quota();
+  return quota > 0 ? std::min(n, quota) : n;
 }
 
 int set_threads(int threads) {

@@ -1,12 +1,18 @@
 #pragma once
+#include <string>
 // One thread setting for BLAS, OpenMP and OpenCV so the three never oversubscribe the cores.
 namespace frontier_seg {
 /// Sets BLAS, OpenMP and OpenCV to `threads` (0 = all cores this process may run on). Returns the
 /// count in force.
 int set_threads(int threads);
 /// The cores this process may run on: its CPU affinity (taskset, a container's cpuset, a launcher's
-/// binding), not the machine's count.
+/// binding), and no more than its cgroup's CPU quota (docker --cpus, a Kubernetes CPU limit)
+/// allows — not the machine's count.
 int available_cores();
+/// CPUs the cgroup quota of this process allows, rounded up (0: no quota): cgroup v2's cpu.max, or
+/// v1's cpu.cfs_quota_us / cpu.cfs_period_us, of the process's own cgroup and each one above it,
+/// the smallest. `root` prefixes /proc and /sys (tests).
+int cgroup_cpu_quota(const std::string& root = "");
 /// The count last set (before any call: OpenMP's, i.e. OMP_NUM_THREADS or all cores).
 int current_threads();
 /// Turns OpenMP's dynamic team sizes off for the calling thread's regions (set_threads() and the

@@ -300,7 +300,9 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
     const int per_node = local ? std::max(1, std::atoi(local)) : 1;
     // A launcher that bound this rank to fewer cores (OpenMPI binds small jobs to one core each)
     // has chosen its share already.
-    want_threads = std::max(1, std::min(available_cores(), static_cast<int>(std::thread::hardware_concurrency()) / per_node));
+    const int quota = cgroup_cpu_quota();
+    const int node = std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+    want_threads = std::max(1, std::min(available_cores(), (quota > 0 ? std::min(node, quota) : node) / per_node));
   }
   const int threads = set_threads(want_threads);
   // SLICO's first frame needs OpenCV's Lab tables (~0.13 s to fill, one core): filled on a second
