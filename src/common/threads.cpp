@@ -73,12 +73,10 @@ int cgroup_cpu_quota(const std::string& root) {
       std::string p = path;
       while (true) {
         const std::string at = dir + (p == "/" ? "" : p);
-        long long q = 0, per = 0, per1 = 0, unused = 0;
-        if (!v2file.empty()) {
-          if (read_two(at + "/" + v2file, q, per)) take(quota_cpus(q, per));
-        } else if (read_two(at + "/cpu.cfs_quota_us", q, unused) && read_two(at + "/cpu.cfs_period_us", per1, unused)) {
-          take(quota_cpus(q, per1));
-        }
+        long long q = 0, per = 0, second = 0;  // v2: "quota period" in one file; v1: one number per file
+        if (!v2file.empty() ? read_two(at + "/" + v2file, q, per)
+                            : read_two(at + "/cpu.cfs_quota_us", q, second) && read_two(at + "/cpu.cfs_period_us", per, second))
+          take(quota_cpus(q, per));
         if (p.empty() || p == "/") break;
         const std::size_t slash = p.rfind('/');
         p = slash == 0 || slash == std::string::npos ? "/" : p.substr(0, slash);

@@ -1,6 +1,7 @@
 #pragma once
-#include <string>
 // One thread setting for BLAS, OpenMP and OpenCV so the three never oversubscribe the cores.
+#include <string>
+
 namespace frontier_seg {
 /// Sets BLAS, OpenMP and OpenCV to `threads` (0 = all cores this process may run on). Returns the
 /// count in force.
