@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The test command (CI runs exactly this through .ci/run):
 #   1. install what the build needs, build, run the suite (unit tests + CLI end-to-end tests);
-#   2. the kernel and pipeline tests on emulated older x86-64 CPUs (AVX2-only, SSE4.2-only: scripts/check_isas.sh);
+#   2. the kernel and pipeline tests and `segment` on emulated older x86-64 CPUs (AVX2-only, SSE4.2-only: scripts/check_isas.sh);
 #   3. install into a temporary prefix and build + run examples/ against the installed package,
 #      and render a demo report.html in headless Chromium (scripts/check_report.sh);
 #   4. the same suite under AddressSanitizer + UndefinedBehaviorSanitizer;
