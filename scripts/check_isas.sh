@@ -11,10 +11,13 @@ bin="${1:-build}/tests/frontier_seg_tests"
 [[ -x "$bin" ]] || { echo "check_isas: $bin not built" >&2; exit 1; }
 command -v qemu-x86_64 >/dev/null || { echo "check_isas: qemu-x86_64 not found (bash scripts/setup.sh installs qemu-user)" >&2; exit 1; }
 # What dispatches on the CPU's features, end to end through the segmenter and the online bank; the
-# I/O suites are ISA-independent and slow under emulation. ~75 s in all on 2 cores.
+# I/O suites are ISA-independent and slow under emulation. ~65 s in all on 2 cores.
 filter='Pooling*:Descriptors*:KMeans*:GlobalKMeans*:MinCostAssignment*:KMeansSeeding*:Segmenter*:DinoV2*:MobileNetV2*:Precision*'
 filter+=':Bicubic*:VecMath*:Attention*:ImageTensor*:Online*:OnlineBank*:FastSlico*:Grids/*'
+# Left out: the slowest ones that test no ISA-dependent code beyond what the others run (the
+# online state's bound and emission order, OpenCV's SLICO, the bounded Lloyd's 3 long runs).
 filter+=':-KMeans.BoundedLloydGivesTheFullAssignmentsResult:FastSlico.BoundaryQualityNoWorseThanOpenCVOnCamVid'
+filter+=':Online.StateIsBoundedAndDoesNotGrowWithTheStream:Online.EachFrameEmittedOnceInOrderAfterItsCommitDelay'
 log_dir=$(mktemp -d)
 trap 'rm -rf "$log_dir"' EXIT
 # OpenBLAS's own detection picks its Haswell kernels under emulated Nehalem (it crashed in
