@@ -12,6 +12,7 @@
 #include <filesystem>
 #include <functional>
 #include <iostream>
+#include <thread>
 #include <nlohmann/json.hpp>
 #include <opencv2/core/utils/logger.hpp>
 
@@ -252,7 +253,17 @@ std::string rank_prefix() { return world().size() > 1 ? "rank " + std::to_string
 
 int run_main(int argc, char** argv) {
   CLI::App app{"Frontier-Seg: temporally consistent unsupervised terrain segmentation of robot video"};
-  app.set_version_flag("--version", std::string("frontier-seg ") + FS_VERSION);
+  // What a bug report from a robot needs besides the version: what the backbones dispatch to and
+  // how many CPUs --threads 0 takes here (affinity and cgroup quota). The first line stays the version.
+  app.set_version_flag("--version", [] {
+    const int cores = available_cores();
+    const unsigned machine = std::thread::hardware_concurrency();
+    const std::string bf16 = native_bf16() ? "native" : bf16_available() ? "emulated (slow)" : "not available (runs fp32)";
+    return std::string("frontier-seg ") + FS_VERSION + "\nbackbones: oneDNN ISA " + backbone_isa() + ", bf16 " + bf16 +
+           ", --precision auto -> " + (native_bf16() ? "bf16" : "fp32") + "\nthreads: --threads 0 uses " + std::to_string(cores) +
+           " CPU" + (cores == 1 ? "" : "s") + " (of the machine's " + std::to_string(machine) + ")\nmpi: " +
+           (have_mpi() ? "built in (mpirun -np N frontier-seg segment ...)" : "not built in");
+  });
   app.require_subcommand(1);
   Cli cli;
 

@@ -16,7 +16,10 @@ rm -f "$out/report.html"
 if "$FS" report "$out" > /dev/null; then pass "report ran"; else fail "report exit code $?"; fi
 grep -q '<img id=confusion' "$out/report.html" && [[ $(grep -o '<img src="report/' "$out/report.html" | wc -l) -ge 8 ]] \
   && pass "report.html has the frame strip and the confusion image" || fail "report.html incomplete"
-[[ "$("$FS" --version)" =~ ^frontier-seg\ [0-9]+\.[0-9]+\.[0-9]+$ ]] && pass "--version prints the version" || fail "--version"
+v=$("$FS" --version)
+[[ "$(head -1 <<< "$v")" =~ ^frontier-seg\ [0-9]+\.[0-9]+\.[0-9]+$ ]] && pass "--version prints the version first" || fail "--version: $v"
+grep -q "^backbones: oneDNN ISA [a-z0-9_]*, bf16 " <<< "$v" && grep -q "^threads: --threads 0 uses [0-9]* CPU" <<< "$v" \
+  && pass "--version says what this machine gives: $(tail -n +2 <<< "$v" | tr '\n' ';')" || fail "--version: $v"
 # libgomp reads OMP_WAIT_POLICY when it loads: the tool's default (passive) must be in place by
 # then, and a policy the user set must win. libgomp displays an unset policy as PASSIVE too, so
 # what is checked is its effect: no spinning before a waiting thread sleeps (GOMP_SPINCOUNT 0).
@@ -42,6 +45,8 @@ if command -v taskset > /dev/null; then
   t=$(python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['threads_used'])" "$TMP/pinned/run.json")
   [[ $t == 1 ]] && pass "pinned to one CPU: 1 thread" || fail "pinned to one CPU: $t threads"
   cmp -s <(cd "$TMP/dyn0/labels" && cat *) <(cd "$TMP/pinned/labels" && cat *) && pass "pinned: the same labels" || fail "pinned: other labels"
+  taskset -c "$(taskset -pc $$ | sed 's/.*: *//; s/[,-].*//')" "$FS" --version | grep -q "uses 1 CPU (of" \
+    && pass "pinned: --version says 1 CPU" || fail "pinned --version: $(taskset -c 0 "$FS" --version)"
 else
   echo "skipped: taskset not found (util-linux)"
 fi

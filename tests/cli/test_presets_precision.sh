@@ -68,6 +68,8 @@ grep -q "no bf16 kernels on this CPU" "$TMP/avx2.err" && pass "forced bf16 witho
 ONEDNN_MAX_CPU_ISA=AVX2 "$FS" features "$in/0000.png" --backbone mobilenetv2 --weights "$W" -o "$TMP/f2.npy" --precision bf16 2> "$TMP/feat2.err" \
   || fail "features --precision bf16 capped at AVX2: $(cat "$TMP/feat2.err")"
 grep -q "precision fp32, isa avx2" "$TMP/feat2.err" && pass "features: bf16 asked, fp32 on avx2" || fail "features stderr: $(cat "$TMP/feat2.err")"
+ONEDNN_MAX_CPU_ISA=AVX2 "$FS" --version | grep -q "ISA avx2, bf16 not available (runs fp32), --precision auto -> fp32" \
+  && pass "--version: no bf16 kernels under AVX2" || fail "--version under AVX2: $(ONEDNN_MAX_CPU_ISA=AVX2 "$FS" --version)"
 "$FS" features "$in/0000.png" --backbone mobilenetv2 --weights "$W" -o "$TMP/f.npy" --precision fp32 2> "$TMP/feat.err" || fail "features"
 grep -q "precision fp32, isa " "$TMP/feat.err" && pass "features prints precision and isa" || fail "features stderr: $(cat "$TMP/feat.err")"
 # YCOR layout: iidNNNNNN/{rgb.jpg, labels.png (palette indices)}, classes.txt above; eval finds it all.
