@@ -70,7 +70,7 @@ struct PipelineParams {
   bool weight_by_pixels = true;
   int max_iter = 50;         ///< k-means iterations
   std::uint64_t seed = 0;    ///< random seed of every k-means
-  int threads = 0;           ///< threads for BLAS, OpenMP and OpenCV; 0 = all cores
+  int threads = 0;           ///< threads for BLAS, OpenMP and OpenCV; 0 = every CPU this process may use (affinity, cgroup quota)
   /// Run a frame's SLICO on a helper thread (one core) while the backbone computes the same
   /// frame's features on the other threads. Both stages scale poorly over cores, so on 2 cores
   /// this is ~1.4x the throughput when they take similar time. -1 = by backbone
