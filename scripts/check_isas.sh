@@ -25,15 +25,16 @@ trap 'rm -rf "$log_dir"' EXIT
 declare -A blas=([Haswell]=HASWELL [Nehalem]=NEHALEM)
 # The feature each CPU lacks, as the tests report it: proof that the emulation hid it.
 declare -A lacks=([Haswell]="this CPU lacks avx512f" [Nehalem]="this CPU lacks avx2")
+cpus=(Haswell Nehalem)
 pids=()
-for cpu in Haswell Nehalem; do
+for cpu in "${cpus[@]}"; do
   qemu-x86_64 -cpu "$cpu" -E OPENBLAS_CORETYPE="${blas[$cpu]}" -E OMP_NUM_THREADS=1 "$bin" --gtest_filter="$filter" \
     > "$log_dir/$cpu.txt" 2>&1 &
   pids+=($!)
 done
 rc=0
-for i in 0 1; do
-  cpu=$([[ $i == 0 ]] && echo Haswell || echo Nehalem)
+for i in "${!cpus[@]}"; do
+  cpu=${cpus[$i]}
   if ! wait "${pids[$i]}"; then
     echo "check_isas: tests failed on emulated $cpu:" >&2
     grep -v "TCG doesn't support" "$log_dir/$cpu.txt" | grep -E 'FAILED|Failure|error|signal' | head -20 >&2 || true
@@ -51,7 +52,7 @@ cli="${1:-build}/libexec/frontier-seg"
 if [[ $rc == 0 && -x "$cli" ]]; then
   "$cli" demo -o "$log_dir/demo" --frames 4 --quiet > /dev/null
   frames=$(dirname "$(find "$log_dir/demo/demo-input" -name '0000.png' | head -1)")
-  for cpu in Haswell Nehalem; do
+  for cpu in "${cpus[@]}"; do
     for bb in "mobilenetv2 --weights tests/fixtures/mnv2_w035.safetensors --size 96 --precision bf16" \
               "dinov2 --weights tests/fixtures/dinov2_reg4.safetensors --size 56"; do
       out="$log_dir/$cpu-${bb%% *}"

@@ -86,15 +86,28 @@ int cgroup_cpu_quota(const std::string& root) {
   return best;
 }
 
+namespace {
+// The machine's CPUs, at most the cgroup quota (read once: it is a few small files).
+int node_cores() {
+  static const int quota = cgroup_cpu_quota();
+  const int n = std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  return quota > 0 ? std::min(n, quota) : n;
+}
+}  // namespace
+
 int available_cores() {
   // A robot's perception process is often pinned (taskset, a cpuset, a container's --cpuset-cpus):
   // hardware_concurrency() counts the machine's CPUs, so --threads 0 ran 2 threads on 1 allowed CPU.
-  int n = std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
   cpu_set_t set;
   CPU_ZERO(&set);
-  if (sched_getaffinity(0, sizeof(set), &set) == 0 && CPU_COUNT(&set) > 0) n = CPU_COUNT(&set);
-  static const int quota = cgroup_cpu_quota();
-  return quota > 0 ? std::min(n, quota) : n;
+  const int affinity = sched_getaffinity(0, sizeof(set), &set) == 0 ? CPU_COUNT(&set) : 0;
+  return affinity > 0 ? std::min(affinity, node_cores()) : node_cores();
+}
+
+int rank_share(int ranks_on_node) {
+  // A launcher that bound this rank to fewer cores (OpenMPI binds small jobs to one core each) has
+  // chosen its share already.
+  return std::max(1, std::min(available_cores(), node_cores() / std::max(1, ranks_on_node)));
 }
 
 int set_threads(int threads) {

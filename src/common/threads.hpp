@@ -10,6 +10,9 @@ int set_threads(int threads);
 /// binding), and no more than its cgroup's CPU quota (docker --cpus, a Kubernetes CPU limit)
 /// allows — not the machine's count.
 int available_cores();
+/// --threads 0 for one of `ranks_on_node` ranks sharing a node: its share of the node's CPUs (at
+/// most the cgroup quota), or fewer where its affinity says so.
+int rank_share(int ranks_on_node);
 /// CPUs the cgroup quota of this process allows, rounded up (0: no quota): cgroup v2's cpu.max, or
 /// v1's cpu.cfs_quota_us / cpu.cfs_period_us, of the process's own cgroup and each one above it,
 /// the smallest. `root` prefixes /proc and /sys (tests).

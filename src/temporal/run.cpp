@@ -298,11 +298,7 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
     const char* local = std::getenv("OMPI_COMM_WORLD_LOCAL_SIZE");
     if (!local) local = std::getenv("SLURM_NTASKS_PER_NODE");
     const int per_node = local ? std::max(1, std::atoi(local)) : 1;
-    // A launcher that bound this rank to fewer cores (OpenMPI binds small jobs to one core each)
-    // has chosen its share already.
-    const int quota = cgroup_cpu_quota();
-    const int node = std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
-    want_threads = std::max(1, std::min(available_cores(), (quota > 0 ? std::min(node, quota) : node) / per_node));
+    want_threads = rank_share(per_node);
   }
   const int threads = set_threads(want_threads);
   // SLICO's first frame needs OpenCV's Lab tables (~0.13 s to fill, one core): filled on a second
