@@ -104,6 +104,7 @@ add_library(frontier_seg
   src/io/bag/bag_source.cpp
   src/io/bag/label_bag.cpp
   src/superpixels/slic.cpp
+  src/superpixels/lab8.cpp
   src/superpixels/fast_slico.cpp
   src/backbones/backbone.cpp
   src/backbones/color.cpp

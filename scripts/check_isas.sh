@@ -13,7 +13,7 @@ command -v qemu-x86_64 >/dev/null || { echo "check_isas: qemu-x86_64 not found (
 # What dispatches on the CPU's features, end to end through the segmenter and the online bank; the
 # I/O suites are ISA-independent and slow under emulation. ~65 s in all on 2 cores.
 filter='Pooling*:Descriptors*:KMeans*:GlobalKMeans*:MinCostAssignment*:KMeansSeeding*:Segmenter*:DinoV2*:MobileNetV2*:Precision*'
-filter+=':Bicubic*:VecMath*:Attention*:ImageTensor*:Online*:OnlineBank*:FastSlico*:Grids/*'
+filter+=':Bicubic*:VecMath*:Attention*:ImageTensor*:Online*:OnlineBank*:FastSlico*:Lab8*:Grids/*'
 # Left out: the slowest ones that test no ISA-dependent code beyond what the others run (the
 # online state's bound and emission order, OpenCV's SLICO, the bounded Lloyd's 3 long runs).
 filter+=':-KMeans.BoundedLloydGivesTheFullAssignmentsResult:FastSlico.BoundaryQualityNoWorseThanOpenCVOnCamVid'

@@ -12,6 +12,7 @@
 
 #include "common/simd_warnings.hpp"
 #include "superpixels/fast_slico.hpp"
+#include "superpixels/lab8.hpp"
 #include "superpixels/slic.hpp"
 #include "test_util.hpp"
 
@@ -81,6 +82,34 @@ bool connected(const cv::Mat& sp, int n) {
 }
 
 }  // namespace
+
+// Every 8-bit colour (all 2^24, one 4096 x 4096 image) through our Lab tables and through
+// OpenCV's, on each path this CPU runs: the superpixels' input must be OpenCV's to the byte.
+// Short runs too, for the vector loop's tail.
+TEST(Lab8, EveryColourAsOpenCV) {
+  cv::Mat bgr(4096, 4096, CV_8UC3);
+  for (int y = 0; y < 4096; ++y)
+    for (int x = 0; x < 4096; ++x) {
+      const std::uint32_t v = static_cast<std::uint32_t>(y) * 4096 + static_cast<std::uint32_t>(x);
+      bgr.at<cv::Vec3b>(y, x) = cv::Vec3b(static_cast<uchar>(v), static_cast<uchar>(v >> 8), static_cast<uchar>(v >> 16));
+    }
+  cv::Mat ref;
+  cv::cvtColor(bgr, ref, cv::COLOR_BGR2Lab);
+  if (!bgr8_to_lab8_has_vector_path()) std::printf("[  SKIPPED ] the AVX2 path: this CPU lacks avx2\n");
+  for (bool vector : {false, true}) {
+    if (vector && !bgr8_to_lab8_has_vector_path()) continue;
+    SCOPED_TRACE(vector ? "AVX2 path" : "scalar path");
+    cv::Mat ours(bgr.size(), CV_8UC3), diff;
+    bgr8_to_lab8(bgr.total(), bgr.ptr<std::uint8_t>(), ours.ptr<std::uint8_t>(), vector);
+    cv::absdiff(ref.reshape(1), ours.reshape(1), diff);
+    EXPECT_EQ(cv::countNonZero(diff), 0) << "bytes differing from cv::cvtColor(COLOR_BGR2Lab)";
+    for (int n = 1; n <= 40; ++n) {
+      std::vector<std::uint8_t> out(3 * static_cast<std::size_t>(n));
+      bgr8_to_lab8(static_cast<std::size_t>(n), bgr.ptr<std::uint8_t>(1234), out.data(), vector);
+      EXPECT_TRUE(std::equal(out.begin(), out.end(), ref.ptr<std::uint8_t>(1234))) << n << " pixels";
+    }
+  }
+}
 
 TEST(FastSlico, CompactConnectedLabelsOnSyntheticFrame) {
   fst::TempDir t;

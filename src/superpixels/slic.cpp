@@ -1,8 +1,8 @@
 #include "superpixels/slic.hpp"
 
-#include "io/image_convert.hpp"
 #include "io/opencv_module.hpp"
 #include "superpixels/fast_slico.hpp"
+#include "superpixels/lab8.hpp"
 
 #include <opencv2/imgproc.hpp>
 #include <vector>
@@ -28,9 +28,10 @@ int compact_labels(cv::Mat& labels) {
 
 Superpixels compute_superpixels(const cv::Mat& bgr, const SuperpixelParams& params) {
   CV_Assert(bgr.type() == CV_8UC3);
-  cv::Mat lab;
-  prepare_lab_tables();
-  cv::cvtColor(bgr, lab, cv::COLOR_BGR2Lab);
+  cv::Mat lab(bgr.size(), CV_8UC3);
+  if (bgr.isContinuous()) bgr8_to_lab8(bgr.total(), bgr.ptr<std::uint8_t>(), lab.ptr<std::uint8_t>());
+  else
+    for (int y = 0; y < bgr.rows; ++y) bgr8_to_lab8(static_cast<std::size_t>(bgr.cols), bgr.ptr<std::uint8_t>(y), lab.ptr<std::uint8_t>(y));
   if (params.blur_sigma > 0) cv::GaussianBlur(lab, lab, cv::Size(0, 0), params.blur_sigma);
   Superpixels sp;
   if (params.fast_slico) {

@@ -301,10 +301,11 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
     want_threads = rank_share(per_node);
   }
   const int threads = set_threads(want_threads);
-  // SLICO's first frame needs OpenCV's Lab tables (~0.13 s to fill, one core): filled on a second
-  // thread while the backbone's weights load (the future waits for it when the run ends). The
-  // 40-frame MobileNetV2 command: 2.32 -> 2.22 s (6 alternating pairs).
-  auto lab_tables = std::async(std::launch::async, prepare_lab_tables);
+  // The colour backbone's float Lab needs OpenCV's colour tables (~0.13 s to fill, one core):
+  // filled on a second thread while the run sets up (the future waits for it when the run ends).
+  // (SLICO's 8-bit Lab fills only the tables it reads: superpixels/lab8.)
+  std::future<void> lab_tables;
+  if (job.backbone.name == "color") lab_tables = std::async(std::launch::async, prepare_lab_tables);
   std::unique_ptr<Backbone> backbone = make_backbone(job.backbone);
   if (const std::string w = precision_warning(job.backbone.precision); !w.empty() && cb.log) cb.log(LogLevel::Warning, w);
   if (job.params.superpixels.size < backbone->min_input_size())
