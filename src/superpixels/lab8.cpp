@@ -86,11 +86,11 @@ void convert(std::size_t n, const std::uint8_t* bgr, std::uint8_t* lab, const Ta
 #if defined(__x86_64__)
 FS_SIMD_WARNINGS_OFF
 
-// Eight pixels a step, the table reads as AVX2 gathers: 0.72 ms per 512^2 frame here against
-// 1.65 ms for the scalar loop and 0.70 ms for OpenCV's own vector code (an AVX-512 version of
-// this, 16 pixels a step, read 0.63 ms: not worth a second copy). The pixels' 24 bytes are read
-// as 32 and the stores write 4 bytes past the eighth pixel, so the loop leaves at least the last
-// three pixels to the scalar loop.
+// Eight pixels a step, the table reads as AVX2 gathers: 0.69-0.75 ms per 512^2 frame here
+// against 1.7-1.8 ms for the scalar loop and 0.61-0.80 ms for OpenCV's own vector code (an
+// AVX-512 version, 16 pixels a step, read 0.63 ms: not worth a second copy). The pixels' 24 bytes
+// are read as 32 and the stores write 4 bytes past the eighth pixel, so the loop leaves at least
+// the last three pixels to the scalar loop.
 __attribute__((target("avx2"))) std::size_t convert_avx2(std::size_t n, const std::uint8_t* bgr, std::uint8_t* lab, const Tables& t) {
   const __m256i spread = _mm256_setr_epi32(0, 1, 2, 3, 3, 4, 5, 6), byte = _mm256_set1_epi32(0xFF);
   const __m256i unpack3 = _mm256_broadcastsi128_si256(_mm_setr_epi8(0, 1, 2, -1, 3, 4, 5, -1, 6, 7, 8, -1, 9, 10, 11, -1));
