@@ -8,6 +8,10 @@
 #include <cstdlib>
 #include <fstream>
 #include <thread>
+#include <atomic>
+#include <exception>
+#include <mutex>
+#include <system_error>
 #include <cstdint>
 #include <cstdio>
 #include <functional>
@@ -274,6 +278,72 @@ double test_delay_s(int rank) {
   int r = -1, ms = 0;
   if (!v || std::sscanf(v, "%d:%d", &r, &ms) != 2 || r != rank || ms <= 0) return 0;
   return ms / 1000.0;
+}
+
+// The labels of frames that need no image (no overlay, video or bag) are painted and their PNGs
+// encoded on every thread (~2 ms a frame, the paint and zlib, serial after the global stage).
+// Frames are taken in order; progress and the frame list stay in frame order.
+void paint_in_parallel(const Segmenter& seg, OutputWriter& out, const std::vector<FrameRef>& refs, std::size_t first, int threads,
+                       const std::string& outdir, const Callbacks& cb, nlohmann::json& frames) {
+  const std::size_t n = refs.size();
+  std::vector<nlohmann::json> done(n);
+  std::vector<char> ready(n, 0);
+  std::atomic<std::size_t> next{0};
+  std::atomic<bool> stop{false};
+  std::exception_ptr failure;
+  std::mutex mu;
+  auto paint_one = [&](std::size_t i) {
+    try {
+      LabelMap lm = seg.labels(first + i);
+      nlohmann::json fj = out.write(refs[i], lm, nullptr);
+      std::lock_guard<std::mutex> lock(mu);
+      done[i] = std::move(fj);
+      ready[i] = 1;
+    } catch (...) {
+      std::lock_guard<std::mutex> lock(mu);
+      if (!failure) failure = std::current_exception();
+      stop = true;
+    }
+  };
+  std::vector<std::thread> helpers;
+  for (int t = 1; t < threads; ++t) {
+    try {
+      helpers.emplace_back([&] {
+        for (std::size_t i; !stop && (i = next++) < n;) paint_one(i);
+      });
+    } catch (const std::system_error&) {
+      break;  // no more threads to be had: the others (this one at least) paint every frame
+    }
+  }
+  // This thread paints too, polls for an interruption and reports the frames finished so far in
+  // order (the callbacks are called from the caller's thread only).
+  std::size_t reported = 0;
+  auto report = [&] {
+    for (;;) {
+      {
+        std::lock_guard<std::mutex> lock(mu);
+        if (reported == n || !ready[reported]) return;
+      }
+      ++reported;
+      if (cb.progress) cb.progress("paint", reported, n);
+    }
+  };
+  for (std::size_t i; !stop && (i = next++) < n;) {
+    if (cb.should_abort && cb.should_abort()) {
+      std::lock_guard<std::mutex> lock(mu);
+      if (!failure)
+        failure = std::make_exception_ptr(
+            Error(ErrorKind::Interrupted, outdir, "interrupted while writing labels; rerun the same command with --resume to finish"));
+      stop = true;
+      break;
+    }
+    paint_one(i);
+    report();
+  }
+  for (std::thread& h : helpers) h.join();
+  if (failure) std::rethrow_exception(failure);
+  report();
+  for (nlohmann::json& fj : done) frames.push_back(std::move(fj));
 }
 
 }  // namespace
@@ -598,6 +668,9 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
         for (std::size_t i = 0; i < first && again->skip(r); ++i) {
         }
     }
+    if (!again && threads > 1) {
+      paint_in_parallel(seg, out, refs, first, threads, job.outdir, cb, frames);
+    } else
     for (std::size_t i = 0; i < refs.size(); ++i) {
       if (cb.should_abort && cb.should_abort())
         throw Error(ErrorKind::Interrupted, job.outdir, "interrupted while writing labels; rerun the same command with --resume to finish");

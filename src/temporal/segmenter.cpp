@@ -11,6 +11,8 @@
 
 #include <omp.h>
 
+#include <mutex>
+
 #include "common/stage_worker.hpp"
 #include "common/threads.hpp"
 #include "descriptors/pooling.hpp"
@@ -89,6 +91,7 @@ struct Segmenter::Impl {
   // Online mode keeps the superpixel maps of unpainted frames in memory instead of the cache.
   bool memory_sp = false;
   std::map<std::uint64_t, cv::Mat> sp_mem;
+  std::mutex paint_mu;  // sp_mem and t.paint, for paint() on several threads
   struct GridShape {
     int h = 0, w = 0, extent_w = 0, extent_h = 0;
     bool operator==(const GridShape& o) const { return h == o.h && w == o.w && extent_w == o.extent_w && extent_h == o.extent_h; }
@@ -532,13 +535,15 @@ struct Segmenter::Impl {
   LabelMap paint(const FrameRecord& rec, const std::int32_t* segment_cluster) {
     auto t0 = Clock::now();
     cv::Mat sp;
-    auto mem = sp_mem.find(rec.index);
-    if (mem != sp_mem.end()) {
-      sp = mem->second;
-      sp_mem.erase(mem);  // painted once: online frames are final when emitted
-    } else {
-      sp = read_label_png(sp_path(rec.index));
+    {
+      std::lock_guard<std::mutex> lock(paint_mu);  // labels() is const: callers may paint frames on several threads
+      auto mem = sp_mem.find(rec.index);
+      if (mem != sp_mem.end()) {
+        sp = mem->second;
+        sp_mem.erase(mem);  // painted once: online frames are final when emitted
+      }
     }
+    if (sp.empty()) sp = read_label_png(sp_path(rec.index));
     std::vector<std::uint16_t> lut(rec.sp_segment.size());
     for (std::size_t s = 0; s < lut.size(); ++s)
       lut[s] = static_cast<std::uint16_t>(segment_cluster[static_cast<std::size_t>(rec.sp_segment[s])]);
@@ -561,6 +566,7 @@ struct Segmenter::Impl {
     for (int y = 0; y < full.rows; ++y)
       std::copy(full.ptr<std::uint16_t>(y), full.ptr<std::uint16_t>(y) + full.cols,
                 out.labels.begin() + static_cast<std::ptrdiff_t>(y) * full.cols);
+    std::lock_guard<std::mutex> lock(paint_mu);
     t.paint += since(t0);
     return out;
   }

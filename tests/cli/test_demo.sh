@@ -36,6 +36,14 @@ frames="$out/demo-input/frames"
 OMP_DYNAMIC=true "$FS" segment "$frames" -o "$TMP/dyn1" -q --size 128 --region-size 16 --threads 2 &&
   cmp -s <(cd "$TMP/dyn0/labels" && cat *) <(cd "$TMP/dyn1/labels" && cat *) &&
   pass "OMP_DYNAMIC=true: the same labels" || fail "OMP_DYNAMIC=true changed the labels"
+# Labels are painted and written on every thread: one thread and five (more than the CPUs) give
+# the same label files and the same frame list in run.json, in frame order.
+"$FS" segment "$frames" -o "$TMP/paint1" -q --size 128 --region-size 16 --threads 1 || fail "segment --threads 1"
+"$FS" segment "$frames" -o "$TMP/paint5" -q --size 128 --region-size 16 --threads 5 || fail "segment --threads 5"
+frame_list() { python3 -c "import json,sys; print(json.dumps(json.load(open(sys.argv[1]))['frames']))" "$1/run.json"; }
+cmp -s <(cd "$TMP/paint1/labels" && ls && cat *) <(cd "$TMP/paint5/labels" && ls && cat *) &&
+  [[ "$(frame_list "$TMP/paint1")" == "$(frame_list "$TMP/paint5")" ]] &&
+  pass "labels painted on 5 threads: the files and run.json's frame list of 1 thread" || fail "painting on 5 threads changed the labels or the frame list"
 # Pinned to one CPU (taskset, a container's cpuset): --threads 0 means the CPUs it may use, not the
 # machine's, and nothing is printed (Debian's OpenCV runs on TBB, which warned for every worker).
 if command -v taskset > /dev/null; then
