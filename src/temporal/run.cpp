@@ -306,6 +306,14 @@ void paint_in_parallel(const Segmenter& seg, OutputWriter& out, const std::vecto
     }
   };
   std::vector<std::thread> helpers;
+  struct Join {  // however this function is left (a callback may throw): the helpers stop first
+    std::vector<std::thread>& threads;
+    std::atomic<bool>& stop;
+    ~Join() {
+      stop = true;
+      for (std::thread& t : threads) t.join();
+    }
+  } join{helpers, stop};
   for (int t = 1; t < threads; ++t) {
     try {
       helpers.emplace_back([&] {
@@ -341,6 +349,7 @@ void paint_in_parallel(const Segmenter& seg, OutputWriter& out, const std::vecto
     report();
   }
   for (std::thread& h : helpers) h.join();
+  helpers.clear();
   if (failure) std::rethrow_exception(failure);
   report();
   for (nlohmann::json& fj : done) frames.push_back(std::move(fj));
