@@ -56,7 +56,8 @@ class Segmenter {
   void finish();
   /// Frames added so far.
   std::size_t frames() const;
-  /// Global cluster ids of frame i at its original resolution (after finish()).
+  /// Global cluster ids of frame i at its original resolution (after finish()). Safe to call
+  /// for different frames from several threads at once.
   LabelMap labels(std::size_t i) const;
   /// Global clusters in use (after finish()).
   int clusters() const;
