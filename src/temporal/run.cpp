@@ -280,6 +280,8 @@ double test_delay_s(int rank) {
   return ms / 1000.0;
 }
 
+const char* const kInterruptedPainting = "interrupted while writing labels; rerun the same command with --resume to finish";
+
 // The labels of frames that need no image (no overlay, video or bag) are painted and their PNGs
 // encoded on every thread (~2 ms a frame, the paint and zlib, serial after the global stage).
 // Frames are taken in order; progress and the frame list stay in frame order.
@@ -305,28 +307,8 @@ void paint_in_parallel(const Segmenter& seg, OutputWriter& out, const std::vecto
       stop = true;
     }
   };
-  std::vector<std::thread> helpers;
-  struct Join {  // however this function is left (a callback may throw): the helpers stop first
-    std::vector<std::thread>& threads;
-    std::atomic<bool>& stop;
-    ~Join() {
-      stop = true;
-      for (std::thread& t : threads) t.join();
-    }
-  } join{helpers, stop};
-  for (int t = 1; t < threads; ++t) {
-    try {
-      helpers.emplace_back([&] {
-        for (std::size_t i; !stop && (i = next++) < n;) paint_one(i);
-      });
-    } catch (const std::system_error&) {
-      break;  // no more threads to be had: the others (this one at least) paint every frame
-    }
-  }
-  // This thread paints too, polls for an interruption and reports the frames finished so far in
-  // order (the callbacks are called from the caller's thread only).
   std::size_t reported = 0;
-  auto report = [&] {
+  auto report = [&] {  // the frames finished so far, in order, from the caller's thread
     for (;;) {
       {
         std::lock_guard<std::mutex> lock(mu);
@@ -336,20 +318,37 @@ void paint_in_parallel(const Segmenter& seg, OutputWriter& out, const std::vecto
       if (cb.progress) cb.progress("paint", reported, n);
     }
   };
-  for (std::size_t i; !stop && (i = next++) < n;) {
-    if (cb.should_abort && cb.should_abort()) {
-      std::lock_guard<std::mutex> lock(mu);
-      if (!failure)
-        failure = std::make_exception_ptr(
-            Error(ErrorKind::Interrupted, outdir, "interrupted while writing labels; rerun the same command with --resume to finish"));
-      stop = true;
-      break;
+  {
+    std::vector<std::thread> helpers;
+    struct Join {  // when the frames are all taken, or however this block is left (a callback may throw)
+      std::vector<std::thread>& threads;
+      std::atomic<bool>& stop;
+      ~Join() {
+        stop = true;  // a helper finishes the frame it has and takes no other
+        for (std::thread& t : threads) t.join();
+      }
+    } join{helpers, stop};
+    for (int t = 1; t < threads; ++t) {
+      try {
+        helpers.emplace_back([&] {
+          for (std::size_t i; !stop && (i = next++) < n;) paint_one(i);
+        });
+      } catch (const std::system_error&) {
+        break;  // no more threads to be had: the others (this one at least) paint every frame
+      }
     }
-    paint_one(i);
-    report();
+    // This thread paints too, and polls for an interruption (the callbacks stay on its thread).
+    for (std::size_t i; !stop && (i = next++) < n;) {
+      if (cb.should_abort && cb.should_abort()) {
+        std::lock_guard<std::mutex> lock(mu);
+        if (!failure) failure = std::make_exception_ptr(Error(ErrorKind::Interrupted, outdir, kInterruptedPainting));
+        stop = true;
+        break;
+      }
+      paint_one(i);
+      report();
+    }
   }
-  for (std::thread& h : helpers) h.join();
-  helpers.clear();
   if (failure) std::rethrow_exception(failure);
   report();
   for (nlohmann::json& fj : done) frames.push_back(std::move(fj));
@@ -677,24 +676,23 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
         for (std::size_t i = 0; i < first && again->skip(r); ++i) {
         }
     }
-    if (!again && threads > 1) {
+    if (!again) {
       paint_in_parallel(seg, out, refs, first, threads, job.outdir, cb, frames);
-    } else
-    for (std::size_t i = 0; i < refs.size(); ++i) {
-      if (cb.should_abort && cb.should_abort())
-        throw Error(ErrorKind::Interrupted, job.outdir, "interrupted while writing labels; rerun the same command with --resume to finish");
-      LabelMap lm = seg.labels(first + i);
-      cv::Mat img;
-      if (again) {
+    } else {
+      // In order, one frame at a time: the input is read again beside the labels.
+      for (std::size_t i = 0; i < refs.size(); ++i) {
+        if (cb.should_abort && cb.should_abort()) throw Error(ErrorKind::Interrupted, job.outdir, kInterruptedPainting);
+        LabelMap lm = seg.labels(first + i);
+        cv::Mat img;
         FrameRef r2;
         while (next_frame(*again, img, r2, true, nullptr, cb) && r2.input != refs[i].input) {
         }
         if (r2.input != refs[i].input) img.release();
         else refs[i] = r2;  // the stamps and frame id (resumed windows cache only input and name)
         refs[i].index = first + i;
+        frames.push_back(out.write(refs[i], lm, img.empty() ? nullptr : &img));
+        if (cb.progress) cb.progress("paint", i + 1, refs.size());
       }
-      frames.push_back(out.write(refs[i], lm, img.empty() ? nullptr : &img));
-      if (cb.progress) cb.progress("paint", i + 1, refs.size());
     }
   }
   out.close();
