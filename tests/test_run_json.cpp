@@ -2,8 +2,10 @@
 // atomic writer it goes through.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 
 #include <nlohmann/json.hpp>
 
@@ -91,4 +93,64 @@ TEST(AtomicFileWriter, NothingUnderTheNameUntilCommitAndNothingLeftWithout) {
   EXPECT_THROW(w.write("more"), Error);
   EXPECT_EQ(leftovers(t.path()), std::vector<std::string>{"out.txt"});
   EXPECT_THROW(AtomicFileWriter(t / (std::string("no such dir") + "/" + "x")), Error);
+}
+
+// What a new run removes of an earlier one is read from the earlier run.json as it streams: only
+// label PNGs and overlays inside the folder, never a path that climbs out or points elsewhere,
+// and nothing at all from a file that is not our run.json.
+TEST(RunJson, PreviousRunListsOnlyItsOwnOutputs) {
+  nlohmann::json run = a_run();
+  run["frames"] = nlohmann::json::array(
+      {{{"index", 0}, {"input", "a.png"}, {"labels", "labels/a.png"}, {"overlay", "overlay/a.jpg"}},
+       {{"index", 1}, {"input", "b.png"}, {"labels", "labels/./b.png"}, {"extra", {{"labels", "labels/nested.png"}}}},
+       {{"index", 2}, {"labels", "../victim.png"}},
+       {{"index", 3}, {"labels", "/etc/victim.png"}},
+       {{"index", 4}, {"labels", "labels/../../victim.png"}},
+       {{"index", 5}, {"labels", "labels/x.txt"}, {"overlay", "labels/y.jpg"}},
+       {{"index", 6}, {"labels", "other/z.png"}, {"overlay", 7}},
+       {{"index", 7}, {"labels", "labels/a..b.png"}}});
+  run["labels"] = "labels/top-level.png";  // not in the frame list
+  std::istringstream in(run.dump(2));
+  const PreviousRun p = previous_run_files(in);
+  EXPECT_TRUE(p.ours);
+  EXPECT_EQ(p.files, (std::vector<std::string>{"labels/a.png", "overlay/a.jpg", "labels/b.png", "labels/a..b.png"}));
+  for (const std::string& text : {std::string("{\"tool\": \"other\", \"frames\": [{\"labels\": \"labels/a.png\"}]}"),
+                                  std::string("{\"frames\": [{\"labels\": \"labels/a.png\"}]}"),
+                                  std::string("{\"tool\": \"frontier-seg\", \"frames\": [{\"labels\": \"labels/a.png\"}"),  // truncated
+                                  std::string("[\"tool\", \"frontier-seg\"]"), std::string(""), std::string("\xff\xfe")}) {
+    std::istringstream t(text);
+    const PreviousRun q = previous_run_files(t);
+    EXPECT_FALSE(q.ours) << text;
+    EXPECT_TRUE(q.files.empty()) << text;
+  }
+}
+
+TEST(RunJson, RemovePreviousRunTakesItsFilesAndLeavesTheRest) {
+  fst::TempDir t;
+  const fs::path out = t / "out";
+  for (const char* d : {"labels", "overlay", "report"}) fs::create_directories(out / d);
+  auto touch = [](const fs::path& p) { std::ofstream(p) << "x"; };
+  for (const char* f : {"labels/a.png", "labels/b.png", "labels/mine.png", "overlay/a.jpg", "metrics.json", "confusion.csv",
+                        "confusion.png", "report.html", "report/0_image.jpg", "report/0_gt.jpg", "report/3_pred.jpg",
+                        "report/3_overlay.jpg", "notes.txt"})
+    touch(out / f);
+  touch(t / "victim.png");
+  nlohmann::json run = a_run();
+  run["frames"] = nlohmann::json::array({{{"index", 0}, {"input", "a"}, {"labels", "labels/a.png"}, {"overlay", "overlay/a.jpg"}},
+                                         {{"index", 1}, {"input", "b"}, {"labels", "labels/b.png"}},
+                                         {{"index", 2}, {"input", "c"}, {"labels", "labels/gone.png"}},
+                                         {{"index", 3}, {"input", "d"}, {"labels", "../victim.png"}}});
+  write_text_atomic((out / "run.json").string(), run.dump(2));
+  EXPECT_EQ(remove_previous_run(out.string()), 12u);  // 3 frame files (gone.png was), 4 of eval, 4 report images, run.json
+  std::vector<std::string> left;
+  for (const auto& e : fs::recursive_directory_iterator(out)) left.push_back(fs::relative(e.path(), out).generic_string());
+  std::sort(left.begin(), left.end());
+  EXPECT_EQ(left, (std::vector<std::string>{"labels", "labels/mine.png", "notes.txt", "overlay"}));
+  EXPECT_TRUE(fs::exists(t / "victim.png"));
+  // Nothing of ours there (no run.json, or another tool's): nothing removed.
+  EXPECT_EQ(remove_previous_run(out.string()), 0u);
+  write_text_atomic((out / "run.json").string(), "{\"tool\": \"other\", \"frames\": [{\"labels\": \"labels/mine.png\"}]}");
+  EXPECT_EQ(remove_previous_run(out.string()), 0u);
+  EXPECT_TRUE(fs::exists(out / "labels/mine.png"));
+  EXPECT_TRUE(fs::exists(out / "run.json"));
 }

@@ -2,6 +2,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <regex>
 
 #include "frontier_seg/error.hpp"
 #include "io/atomic_file.hpp"
@@ -90,6 +91,134 @@ void write_run_json_streaming(const std::string& path, nlohmann::json run, const
   out.write(count ? std::string("\n  ]") : std::string("[]"));
   out.write(text.data() + at + quoted.size(), text.size() - at - quoted.size());
   out.commit();
+}
+
+namespace {
+
+// Collects "tool" at the top level and the "labels" / "overlay" strings of the objects in the
+// top-level "frames" array; everything else is skipped as it streams past.
+class PreviousRunSax : public nlohmann::json_sax<nlohmann::json> {
+ public:
+  explicit PreviousRunSax(PreviousRun& out) : out_(out) {}
+  bool null() override { return value(); }
+  bool boolean(bool) override { return value(); }
+  bool number_integer(number_integer_t) override { return value(); }
+  bool number_unsigned(number_unsigned_t) override { return value(); }
+  bool number_float(number_float_t, const string_t&) override { return value(); }
+  bool binary(binary_t&) override { return value(); }
+  bool string(string_t& v) override {
+    if (depth_.size() == 1 && key_ == "tool") tool_ = v;
+    if (in_frame() && (key_ == "labels" || key_ == "overlay")) out_.files.push_back(v);
+    return value();
+  }
+  bool start_object(std::size_t) override { return open(true); }
+  bool start_array(std::size_t) override { return open(false); }
+  bool end_object() override { return close(); }
+  bool end_array() override { return close(); }
+  bool key(string_t& k) override {
+    key_ = k;
+    return true;
+  }
+  bool parse_error(std::size_t, const std::string&, const nlohmann::detail::exception&) override { return false; }
+  bool tool_is_ours() const { return tool_ == "frontier-seg"; }
+
+ private:
+  struct Level {
+    bool object;
+    std::string key;  // the key this container is the value of ("" in arrays and at the top)
+  };
+  // An element of the top-level object's "frames" array: object, array, object.
+  bool in_frame() const {
+    return depth_.size() == 3 && depth_[0].object && !depth_[1].object && depth_[1].key == "frames" && depth_[2].object;
+  }
+  bool open(bool object) {
+    const bool in_object = !depth_.empty() && depth_.back().object;
+    depth_.push_back({object, in_object ? key_ : std::string()});
+    key_.clear();
+    return true;
+  }
+  bool close() {
+    if (!depth_.empty()) depth_.pop_back();
+    key_.clear();
+    return true;
+  }
+  bool value() {
+    key_.clear();
+    return true;
+  }
+  PreviousRun& out_;
+  std::vector<Level> depth_;
+  std::string key_, tool_;
+};
+
+// A frame list entry we would have written: labels/<name>.png or overlay/<name>.jpg, nothing
+// absolute, nothing that climbs out.
+bool own_output_path(const std::string& rel) {
+  const fs::path p = fs::path(rel).lexically_normal();
+  if (p.empty() || p.is_absolute() || p.has_root_name()) return false;
+  auto it = p.begin();
+  const std::string top = it->string();
+  const std::string ext = p.extension().string();
+  if (!((top == "labels" && ext == ".png") || (top == "overlay" && ext == ".jpg"))) return false;
+  std::size_t parts = 0;
+  for (; it != p.end(); ++it, ++parts)
+    if (*it == ".." || *it == ".") return false;
+  return parts >= 2;
+}
+
+}  // namespace
+
+PreviousRun previous_run_files(std::istream& run_json) {
+  PreviousRun r;
+  PreviousRunSax sax(r);
+  try {
+    const bool ok = nlohmann::json::sax_parse(run_json, &sax);
+    r.ours = ok && sax.tool_is_ours();
+  } catch (const std::exception&) {  // the input adapter's own errors: not a run.json of ours
+    r.ours = false;
+  }
+  if (!r.ours) {
+    r.files.clear();
+    return r;
+  }
+  std::vector<std::string> keep;
+  for (const auto& f : r.files)
+    if (own_output_path(f)) keep.push_back(fs::path(f).lexically_normal().generic_string());
+  r.files = std::move(keep);
+  return r;
+}
+
+std::size_t remove_previous_run(const std::string& outdir) {
+  const fs::path dir(outdir), run_path = dir / "run.json";
+  std::error_code ec;
+  if (!fs::is_regular_file(run_path, ec)) return 0;
+  PreviousRun prev;
+  {
+    std::ifstream in(run_path, std::ios::binary);
+    if (!in) return 0;
+    prev = previous_run_files(in);
+  }
+  if (!prev.ours) return 0;
+  std::size_t removed = 0;
+  auto remove = [&](const fs::path& p) {
+    std::error_code e;
+    if (fs::remove(p, e)) ++removed;
+    else if (e && e != std::errc::no_such_file_or_directory)
+      throw Error(ErrorKind::Output, p.string(), "cannot remove the earlier run's output: " + e.message());
+  };
+  // Derived results first, run.json last: interrupted half way, the folder still names what is left.
+  for (const char* f : {"report.html", "metrics.json", "confusion.csv", "confusion.png"}) remove(dir / f);
+  const std::regex report_image(R"([0-9]+_(image|gt|pred|overlay)\.jpg)");
+  if (fs::is_directory(dir / "report", ec)) {
+    std::vector<fs::path> imgs;
+    for (fs::directory_iterator it(dir / "report", ec), end; !ec && it != end; it.increment(ec))
+      if (std::regex_match(it->path().filename().string(), report_image)) imgs.push_back(it->path());
+    for (const auto& p : imgs) remove(p);
+    fs::remove(dir / "report", ec);  // only when empty
+  }
+  for (const auto& f : prev.files) remove(dir / f);
+  remove(run_path);
+  return removed;
 }
 
 std::vector<RunFrame> read_run_frames(const std::string& outdir) {

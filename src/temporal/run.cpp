@@ -424,6 +424,13 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
     ensure_writable_dir(cache_dir);
     write_text_atomic(manifest_path, fingerprint.dump(2) + "\n");
   }
+  // An earlier run's labels, overlays and evaluation go before this one writes anything (after the
+  // checks above, so a mistyped command leaves them): the folder never mixes two runs' frames.
+  if (rank == 0) {
+    const std::size_t removed = remove_previous_run(job.outdir);
+    if (removed > 0 && cb.log)
+      cb.log(LogLevel::Info, job.outdir + ": removed the " + std::to_string(removed) + " files of the earlier run there");
+  }
   // Frames handed between ranks are always recomputed: a stale end marker of an earlier run with
   // another rank count would end a wait too early.
   if (rank == 0) fs::remove_all(fs::path(cache_dir) / "frames", ec);
@@ -781,6 +788,16 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   }
   comm.barrier();  // every rank is done with the cache
   if (!job.keep_cache && rank == 0) fs::remove_all(cache_dir, ec);
+  if (rank == 0 && cb.log) {
+    // Files in labels/ that no run.json names (the user's own, or an interrupted run's that was
+    // not resumed) are not ours to remove; say so, since a glob over the folder would take them.
+    const std::size_t listed = online ? streamed - pending.size() : frames.size();
+    std::size_t present = 0;
+    for (fs::directory_iterator it(label_dir, ec), end; !ec && it != end; it.increment(ec)) ++present;
+    if (present > listed)
+      cb.log(LogLevel::Warning, label_dir + " holds " + std::to_string(present - listed) + (present - listed == 1 ? " file" : " files") +
+                                    " this run did not write (its frames are the ones run.json lists)");
+  }
   if (stream_interrupted)
     throw Error(ErrorKind::Interrupted, job.outdir,
                 "interrupted after " + std::to_string(streamed) + " frames: run.json lists the " + std::to_string(streamed - pending.size()) +

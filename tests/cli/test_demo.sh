@@ -59,4 +59,19 @@ else
   echo "skipped: taskset not found (util-linux)"
 fi
 no_temp_files "$out"
+# A second run into the same folder replaces the first: the demo's 12 labels, its overlays and its
+# evaluation go (a file of the user's own in labels/ stays, with a warning), so the folder never
+# mixes two runs and no metrics outlive the labels they scored.
+touch "$out/labels/mine.png"
+ls "$frames"/*.png | sort | head -3 > "$TMP/three.txt"
+"$FS" segment "$TMP/three.txt" -o "$out" -q --size 128 --region-size 16 2> "$TMP/again.err" || fail "segment into the demo's folder: $(cat "$TMP/again.err")"
+n_lab=$(ls "$out/labels" | wc -l); n_ov=$(ls "$out/overlay" 2>/dev/null | wc -l)
+[[ $n_lab == 4 && $n_ov == 0 && ! -e "$out/metrics.json" && ! -e "$out/report.html" && ! -e "$out/confusion.csv" && ! -e "$out/report" && -e "$out/labels/mine.png" ]] \
+  && pass "a second run replaced the first's outputs (3 labels + the user's file, no overlays, no metrics)" \
+  || fail "a second run left the first's outputs: $n_lab labels, $n_ov overlays, $(ls "$out" | tr '\n' ' ')"
+grep -q "labels holds 1 file this run did not write" "$TMP/again.err" && pass "the user's file in labels/ is named in a warning" \
+  || fail "no warning for the user's file: $(cat "$TMP/again.err")"
+expect_fail 3 "metrics.json" -- "$FS" report "$out"
+python3 -c "import json,sys; sys.exit(0 if len(json.load(open(sys.argv[1]))['frames']) == 3 else 1)" "$out/run.json" \
+  && pass "run.json lists the second run's 3 frames" || fail "run.json after the second run"
 finish
