@@ -200,24 +200,24 @@ std::size_t remove_previous_run(const std::string& outdir) {
   }
   if (!prev.ours) return 0;
   std::size_t removed = 0;
-  auto remove = [&](const fs::path& p) {
+  auto drop = [&](const fs::path& p) {
     std::error_code e;
     if (fs::remove(p, e)) ++removed;
     else if (e && e != std::errc::no_such_file_or_directory)
       throw Error(ErrorKind::Output, p.string(), "cannot remove the earlier run's output: " + e.message());
   };
   // Derived results first, run.json last: interrupted half way, the folder still names what is left.
-  for (const char* f : {"report.html", "metrics.json", "confusion.csv", "confusion.png"}) remove(dir / f);
+  for (const char* f : {"report.html", "metrics.json", "confusion.csv", "confusion.png"}) drop(dir / f);
   const std::regex report_image(R"([0-9]+_(image|gt|pred|overlay)\.jpg)");
   if (fs::is_directory(dir / "report", ec)) {
     std::vector<fs::path> imgs;
     for (fs::directory_iterator it(dir / "report", ec), end; !ec && it != end; it.increment(ec))
       if (std::regex_match(it->path().filename().string(), report_image)) imgs.push_back(it->path());
-    for (const auto& p : imgs) remove(p);
+    for (const auto& p : imgs) drop(p);
     fs::remove(dir / "report", ec);  // only when empty
   }
-  for (const auto& f : prev.files) remove(dir / f);
-  remove(run_path);
+  for (const auto& f : prev.files) drop(dir / f);
+  drop(run_path);
   return removed;
 }
 

@@ -33,8 +33,8 @@ std::vector<RunFrame> parse_run_frames(const std::string& text, const std::strin
 /// overlays its frame list names, as normal paths relative to the folder — only those under labels/
 /// (.png) and overlay/ (.jpg) without "..", so no entry can reach a file outside them. `ours`:
 /// the text is a run.json of this tool (a JSON object with "tool": "frontier-seg"); when it is
-/// not, nothing is listed. Parsed as a stream of events, so memory stays small whatever the frame
-/// count (a stream's run.json may list 10^6 frames). Never throws on bad text (exposed for fuzzing).
+/// not, nothing is listed. Parsed as a stream of events: memory holds the listed paths, not the
+/// document (a stream's run.json may list 10^6 frames). Never throws on bad text (exposed for fuzzing).
 struct PreviousRun {
   bool ours = false;
   std::vector<std::string> files;
