@@ -135,17 +135,20 @@ TEST(RunJson, RemovePreviousRunTakesItsFilesAndLeavesTheRest) {
                         "report/3_overlay.jpg", "notes.txt"})
     touch(out / f);
   touch(t / "victim.png");
+  fs::create_directories(out / "labels/dir.png");  // listed, but a folder: never ours, left alone
+  touch(out / "labels/dir.png/inside");
   nlohmann::json run = a_run();
   run["frames"] = nlohmann::json::array({{{"index", 0}, {"input", "a"}, {"labels", "labels/a.png"}, {"overlay", "overlay/a.jpg"}},
                                          {{"index", 1}, {"input", "b"}, {"labels", "labels/b.png"}},
                                          {{"index", 2}, {"input", "c"}, {"labels", "labels/gone.png"}},
-                                         {{"index", 3}, {"input", "d"}, {"labels", "../victim.png"}}});
+                                         {{"index", 3}, {"input", "d"}, {"labels", "../victim.png"}},
+                                         {{"index", 4}, {"input", "e"}, {"labels", "labels/dir.png"}}});
   write_text_atomic((out / "run.json").string(), run.dump(2));
   EXPECT_EQ(remove_previous_run(out.string()), 12u);  // 3 frame files (gone.png was), 4 of eval, 4 report images, run.json
   std::vector<std::string> left;
   for (const auto& e : fs::recursive_directory_iterator(out)) left.push_back(fs::relative(e.path(), out).generic_string());
   std::sort(left.begin(), left.end());
-  EXPECT_EQ(left, (std::vector<std::string>{"labels", "labels/mine.png", "notes.txt", "overlay"}));
+  EXPECT_EQ(left, (std::vector<std::string>{"labels", "labels/dir.png", "labels/dir.png/inside", "labels/mine.png", "notes.txt", "overlay"}));
   EXPECT_TRUE(fs::exists(t / "victim.png"));
   // Nothing of ours there (no run.json, or another tool's): nothing removed.
   EXPECT_EQ(remove_previous_run(out.string()), 0u);

@@ -202,6 +202,8 @@ std::size_t remove_previous_run(const std::string& outdir) {
   std::size_t removed = 0;
   auto drop = [&](const fs::path& p) {
     std::error_code e;
+    const fs::file_status st = fs::symlink_status(p, e);
+    if (!fs::is_regular_file(st) && !fs::is_symlink(st)) return;  // absent, or a folder we never wrote
     if (fs::remove(p, e)) ++removed;
     else if (e && e != std::errc::no_such_file_or_directory)
       throw Error(ErrorKind::Output, p.string(), "cannot remove the earlier run's output: " + e.message());
