@@ -151,19 +151,19 @@ class PreviousRunSax : public nlohmann::json_sax<nlohmann::json> {
   std::string key_, tool_;
 };
 
-// A frame list entry we would have written: labels/<name>.png or overlay/<name>.jpg, nothing
-// absolute, nothing that climbs out.
-bool own_output_path(const std::string& rel) {
+// A frame list entry we would have written — labels/<name>.png or overlay/<name>.jpg, nothing
+// absolute, nothing that climbs out — in its normal form; empty when it is not one.
+std::string own_output_path(const std::string& rel) {
   const fs::path p = fs::path(rel).lexically_normal();
-  if (p.empty() || p.is_absolute() || p.has_root_name()) return false;
-  auto it = p.begin();
-  const std::string top = it->string();
-  const std::string ext = p.extension().string();
-  if (!((top == "labels" && ext == ".png") || (top == "overlay" && ext == ".jpg"))) return false;
+  if (p.empty() || p.is_absolute() || p.has_root_name()) return {};
+  const std::string top = p.begin()->string(), ext = p.extension().string();
+  if (!((top == "labels" && ext == ".png") || (top == "overlay" && ext == ".jpg"))) return {};
   std::size_t parts = 0;
-  for (; it != p.end(); ++it, ++parts)
-    if (*it == ".." || *it == ".") return false;
-  return parts >= 2;
+  for (const auto& part : p) {
+    if (part == ".." || part == ".") return {};
+    ++parts;
+  }
+  return parts >= 2 ? p.generic_string() : std::string();
 }
 
 }  // namespace
@@ -183,7 +183,7 @@ PreviousRun previous_run_files(std::istream& run_json) {
   }
   std::vector<std::string> keep;
   for (const auto& f : r.files)
-    if (own_output_path(f)) keep.push_back(fs::path(f).lexically_normal().generic_string());
+    if (std::string own = own_output_path(f); !own.empty()) keep.push_back(std::move(own));
   r.files = std::move(keep);
   return r;
 }
@@ -210,6 +210,7 @@ std::size_t remove_previous_run(const std::string& outdir) {
   };
   // Derived results first, run.json last: interrupted half way, the folder still names what is left.
   for (const char* f : {"report.html", "metrics.json", "confusion.csv", "confusion.png"}) drop(dir / f);
+  // The names write_report (viz/report.cpp) gives a sampled frame's four cells.
   const std::regex report_image(R"([0-9]+_(image|gt|pred|overlay)\.jpg)");
   if (fs::is_directory(dir / "report", ec)) {
     std::vector<fs::path> imgs;

@@ -288,8 +288,7 @@ const char* const kInterruptedPainting = "interrupted while writing labels; reru
 void paint_in_parallel(const Segmenter& seg, OutputWriter& out, const std::vector<FrameRef>& refs, std::size_t first, int threads,
                        const std::string& outdir, const Callbacks& cb, nlohmann::json& frames) {
   const std::size_t n = refs.size();
-  std::vector<nlohmann::json> done(n);
-  std::vector<char> ready(n, 0);
+  std::vector<nlohmann::json> done(n);  // null until its frame is written (a written frame is an object)
   std::atomic<std::size_t> next{0};
   std::atomic<bool> stop{false};
   std::exception_ptr failure;
@@ -300,7 +299,6 @@ void paint_in_parallel(const Segmenter& seg, OutputWriter& out, const std::vecto
       nlohmann::json fj = out.write(refs[i], lm, nullptr);
       std::lock_guard<std::mutex> lock(mu);
       done[i] = std::move(fj);
-      ready[i] = 1;
     } catch (...) {
       std::lock_guard<std::mutex> lock(mu);
       if (!failure) failure = std::current_exception();
@@ -312,7 +310,7 @@ void paint_in_parallel(const Segmenter& seg, OutputWriter& out, const std::vecto
     for (;;) {
       {
         std::lock_guard<std::mutex> lock(mu);
-        if (reported == n || !ready[reported]) return;
+        if (reported == n || done[reported].is_null()) return;
       }
       ++reported;
       if (cb.progress) cb.progress("paint", reported, n);
