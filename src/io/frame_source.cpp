@@ -29,7 +29,10 @@ static std::string lower(std::string s) {
 
 bool is_image_path(const std::string& path) {
   const std::string ext = lower(fs::path(path).extension().string());
-  return ext == ".png" || ext == ".jpg" || ext == ".jpeg" || ext == ".bmp";
+  // PNG and JPEG decode natively, the rest through OpenCV's readers (a 16-bit TIFF as 8-bit colour,
+  // its top 8 bits, as a 16-bit PNG is).
+  return ext == ".png" || ext == ".jpg" || ext == ".jpeg" || ext == ".bmp" || ext == ".tif" || ext == ".tiff" || ext == ".webp" ||
+         ext == ".ppm" || ext == ".pgm" || ext == ".pnm";
 }
 
 bool natural_less(const std::string& a, const std::string& b) {
@@ -264,7 +267,7 @@ std::unique_ptr<FrameSource> FrameSource::open(const std::string& input, int str
         paths.insert(paths.end(), take.begin(), take.end());
       }
     }
-    if (paths.empty()) throw Error(ErrorKind::Input, input, "folder holds no images (.png, .jpg, .jpeg, .bmp), nor do its sub-folders");
+    if (paths.empty()) throw Error(ErrorKind::Input, input, "folder holds no images (.png, .jpg, .jpeg, .bmp, .tif, .tiff, .webp, .ppm, .pgm, .pnm), nor do its sub-folders");
     const fs::path base(input);
     std::sort(paths.begin(), paths.end(), [&](const std::string& a, const std::string& b) {
       if (!nested) return natural_less(fs::path(a).filename().string(), fs::path(b).filename().string());

@@ -21,15 +21,18 @@ LD_DEBUG=files "$FS" segment "$TMP/out.mp4" -o "$TMP/fromvid" --size 96 --region
 loaded "$TMP/in.log" | grep -q libfrontier_seg_video && pass "a video input loads the video module" || fail "no video module loaded"
 loaded "$TMP/in.log" | grep -q libfrontier_seg_opencv && fail "a video input loaded the OpenCV module" || pass "a video input does not load the OpenCV module"
 n=$(ls "$TMP/fromvid/labels" | wc -l); [[ $n -eq 6 ]] && pass "6 frames from the video" || fail "$n frames from the video"
-# A BMP frame list: decoded by OpenCV through the module, the same labels as from the PNGs.
-mkdir -p "$TMP/bmp"
-for f in "$frames"/*.png; do /usr/bin/python3 - "$f" "$TMP/bmp/$(basename "${f%.png}").bmp" <<'PY'
+# BMP, TIFF, lossless WebP and PPM folders: decoded by OpenCV through the module, the PNG frames' labels.
+for fmt in bmp tif webp ppm; do
+  mkdir -p "$TMP/$fmt"
+  for f in "$frames"/*.png; do /usr/bin/python3 - "$f" "$TMP/$fmt/$(basename "${f%.png}").$fmt" <<'PY'
 import sys
 from PIL import Image
-Image.open(sys.argv[1]).save(sys.argv[2])
+Image.open(sys.argv[1]).convert("RGB").save(sys.argv[2], lossless=True)
 PY
+  done
+  "$FS" segment "$TMP/$fmt" -o "$TMP/${fmt}out" --size 96 --region-size 16 -q && pass "segment on a folder of .$fmt frames" ||
+    fail "segment on .$fmt frames"
+  cmp -s <(cd "$TMP/png/labels" && cat *) <(cd "$TMP/${fmt}out/labels" && cat *) && pass ".$fmt frames: the PNG frames' labels" ||
+    fail ".$fmt frames gave other labels"
 done
-"$FS" segment "$TMP/bmp" -o "$TMP/bmpout" --size 96 --region-size 16 -q && pass "segment on BMP frames" || fail "segment on BMP frames"
-cmp -s <(cd "$TMP/png/labels" && cat *) <(cd "$TMP/bmpout/labels" && cat *) && pass "BMP frames: the PNG frames' labels" ||
-  fail "BMP frames gave other labels"
 finish
