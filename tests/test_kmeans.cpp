@@ -300,7 +300,8 @@ TEST(KMeans, SeedingInLockstepGivesEachRestartsOwnSeeds) {
   std::mt19937_64 g(11);
   for (std::size_t d : {std::size_t(48), std::size_t(20)})
     for (int k : {1, 7, 30})
-      for (bool weighted : {false, true}) {
+      for (bool weighted : {false, true})
+      for (int trials : {km::seeding_trials(0, k), 32}) {
         const std::size_t n = 700;
         std::vector<float> x = fst::random_floats(n * d, static_cast<unsigned>(d + static_cast<std::size_t>(k)), -1, 1), xn(n), w(n);
         for (float& v : w) v = static_cast<float>(1 + g() % 5000);
@@ -312,17 +313,67 @@ TEST(KMeans, SeedingInLockstepGivesEachRestartsOwnSeeds) {
         std::vector<float> one(seeds.size() * per);
         for (std::size_t r = 0; r < seeds.size(); ++r) {
           std::mt19937_64 rng(seeds[r]);
-          km::seed_kmeanspp(n, d, x.data(), xn.data(), wp, k, rng, one.data() + r * per);
+          km::seed_kmeanspp(n, d, x.data(), xn.data(), wp, k, trials, rng, one.data() + r * per);
         }
         const int before = omp_get_max_threads();
         for (int t : {1, 2, 3}) {
           omp_set_num_threads(t);
           std::vector<float> many(seeds.size() * per, -1.0f);
-          km::seed_side_by_side(n, d, x.data(), xn.data(), wp, k, seeds, many.data());
-          EXPECT_EQ(many, one) << "d " << d << " k " << k << " weighted " << weighted << " threads " << t;
+          km::seed_side_by_side(n, d, x.data(), xn.data(), wp, k, trials, seeds, many.data());
+          EXPECT_EQ(many, one) << "d " << d << " k " << k << " weighted " << weighted << " trials " << trials << " threads " << t;
         }
         omp_set_num_threads(before);
       }
+}
+
+TEST(KMeans, MoreSeedingTrialsLeaveALowerPotential) {
+  // Greedy k-means++ keeps, of its candidates for each new centre, the one leaving the lowest
+  // potential (sum of w D^2); more candidates leave less on average over draws, and the spread of
+  // that potential over draws narrows — the reason the default preset seeds with 32. Mixture data
+  // with clusters of very different mass, as pixel-weighted segments are.
+  const std::size_t n = 1500, d = 16;
+  const int k = 12;
+  std::mt19937_64 g(5);
+  std::normal_distribution<float> nd(0.0f, 0.3f);
+  std::vector<float> x(n * d), xn(n), w(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const std::size_t c = (i * 7) % 20;  // 20 blobs on the axes
+    for (std::size_t j = 0; j < d; ++j) x[i * d + j] = nd(g) + (j == c % d ? (c < d ? 4.0f : -4.0f) : 0.0f);
+    w[i] = static_cast<float>(1 + (c % 5) * (c % 5) * 40);
+  }
+  km::row_norms(n, d, x.data(), xn.data());
+  auto potential = [&](const std::vector<float>& c) {
+    std::vector<float> cn(static_cast<std::size_t>(k)), dist(n * static_cast<std::size_t>(k));
+    km::row_norms(static_cast<std::size_t>(k), d, c.data(), cn.data());
+    km::few_distances(n, d, x.data(), xn.data(), static_cast<std::size_t>(k), c.data(), cn.data(), dist.data());
+    double p = 0;
+    for (std::size_t i = 0; i < n; ++i)
+      p += w[i] * *std::min_element(dist.begin() + static_cast<std::ptrdiff_t>(i * k), dist.begin() + static_cast<std::ptrdiff_t>((i + 1) * k));
+    return p;
+  };
+  auto stats = [&](int trials, double& mean, double& sd) {
+    std::vector<double> p;
+    for (std::uint64_t s = 0; s < 40; ++s) {
+      std::mt19937_64 rng(1000 + s);
+      std::vector<float> c(static_cast<std::size_t>(k) * d);
+      km::seed_kmeanspp(n, d, x.data(), xn.data(), w.data(), k, trials, rng, c.data());
+      p.push_back(potential(c));
+    }
+    mean = std::accumulate(p.begin(), p.end(), 0.0) / static_cast<double>(p.size());
+    double v = 0;
+    for (double q : p) v += (q - mean) * (q - mean);
+    sd = std::sqrt(v / static_cast<double>(p.size()));
+  };
+  double m_few = 0, s_few = 0, m_many = 0, s_many = 0;
+  stats(km::seeding_trials(0, k), m_few, s_few);
+  stats(32, m_many, s_many);
+  EXPECT_EQ(km::seeding_trials(0, k), 4);  // 2 + ln 12
+  EXPECT_LT(m_many, m_few);
+  EXPECT_LT(s_many, s_few);
+  KMeansParams kp;
+  kp.k = k;
+  kp.seeding_trials = -1;
+  EXPECT_THROW(kmeans(n, d, x.data(), kp), Error);
 }
 
 TEST(GlobalKMeans, FixedPointSumsAreExactOnEveryPath) {

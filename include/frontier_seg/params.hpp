@@ -28,6 +28,9 @@ struct KMeansParams {
   int max_iter = 50;         ///< Lloyd iterations per restart
   float tol = 1e-4f;         ///< stop when the relative inertia change falls below this
   std::uint64_t seed = 0;    ///< fixes the result, whatever the thread count
+  /// Candidates per new centre in greedy k-means++ (each the best of them by the potential it
+  /// leaves); 0 = 2 + ln k, scikit-learn's.
+  int seeding_trials = 0;
 };
 
 /// Region descriptors (paper step 3).
@@ -68,6 +71,11 @@ struct PipelineParams {
   /// Global k-means weights each merged segment by its pixel count, so the clusters follow the
   /// terrain's area rather than the number of fragments it was cut into.
   bool weight_by_pixels = true;
+  /// Greedy k-means++ candidates per new centre in the local and global k-means (0 = 2 + ln k,
+  /// scikit-learn's: 6 for K = 100, 5 for K = 50). More candidates make the seeds depend less on
+  /// the draw: a mid-sized class (CamVid's Fence, RUGD's concrete) then gets a cluster on every
+  /// seed instead of on most (README, "Quality").
+  int seeding_trials = 32;
   int max_iter = 50;         ///< k-means iterations
   std::uint64_t seed = 0;    ///< random seed of every k-means
   int threads = 0;           ///< threads for BLAS, OpenMP and OpenCV; 0 = every CPU this process may use (affinity, cgroup quota)

@@ -72,16 +72,15 @@ void few_distances_many(std::size_t n, std::size_t d, const float* x, const floa
 
 namespace {
 
-// One restart of greedy k-means++ (as scikit-learn): each new centre is the best of 2 + log(k)
-// candidates drawn proportionally to D^2, judged by the potential it leaves. Driven from outside
+// One restart of greedy k-means++ (as scikit-learn): each new centre is the best of `trials`
+// candidates (scikit-learn: 2 + ln k) drawn proportionally to D^2, judged by the potential it leaves. Driven from outside
 // so that several restarts can share each pass over the points: draw() names the candidates
 // (cand, cand_n: `m` of them), take() reads their distances (n x m) and keeps the best.
 class PlusPlus {
  public:
-  PlusPlus(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k, std::mt19937_64& rng,
+  PlusPlus(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k, int trials, std::mt19937_64& rng,
            float* centroids)
-      : n_(n), d_(d), x_(x), xn_(xn), w_(w), k_(k), rng_(rng), out_(centroids),
-        trials_(2 + static_cast<int>(std::log(static_cast<double>(k)))), closest_(n), cum_(n),
+      : n_(n), d_(d), x_(x), xn_(xn), w_(w), k_(k), rng_(rng), out_(centroids), trials_(trials), closest_(n), cum_(n),
         cand_dist(n * static_cast<std::size_t>(trials_)), cand(static_cast<std::size_t>(trials_) * d),
         cand_n(static_cast<std::size_t>(trials_)) {}
   bool done() const { return c_ >= k_; }
@@ -160,9 +159,13 @@ class PlusPlus {
 
 }  // namespace
 
-void seed_kmeanspp(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k,
+int seeding_trials(int requested, int k) {
+  return requested > 0 ? requested : 2 + static_cast<int>(std::log(static_cast<double>(k)));
+}
+
+void seed_kmeanspp(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k, int trials,
                    std::mt19937_64& rng, float* centroids) {
-  PlusPlus pp(n, d, x, xn, w, k, rng, centroids);
+  PlusPlus pp(n, d, x, xn, w, k, trials, rng, centroids);
   while (!pp.done()) {
     pp.draw();
     few_distances(n, d, x, xn, pp.m, pp.cand.data(), pp.cand_n.data(), pp.cand_dist.data());
@@ -170,11 +173,11 @@ void seed_kmeanspp(std::size_t n, std::size_t d, const float* x, const float* xn
   }
 }
 
-void seed_kmeanspp_many(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k,
+void seed_kmeanspp_many(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k, int trials,
                         std::size_t runs, std::mt19937_64* rngs, float* const* centroids) {
   std::vector<PlusPlus> pp;
   pp.reserve(runs);
-  for (std::size_t r = 0; r < runs; ++r) pp.emplace_back(n, d, x, xn, w, k, rngs[r], centroids[r]);
+  for (std::size_t r = 0; r < runs; ++r) pp.emplace_back(n, d, x, xn, w, k, trials, rngs[r], centroids[r]);
   std::vector<std::size_t> m(runs);
   std::vector<const float*> c, cn;
   std::vector<float*> out;
@@ -194,7 +197,7 @@ void seed_kmeanspp_many(std::size_t n, std::size_t d, const float* x, const floa
   }
 }
 
-void seed_side_by_side(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k,
+void seed_side_by_side(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k, int trials,
                        const std::vector<std::uint64_t>& run_seed, float* seeds) {
   const int runs = static_cast<int>(run_seed.size());
   const int groups = omp_get_max_threads() > 1 && !omp_in_parallel() ? std::min(runs, omp_get_max_threads()) : 1;
@@ -207,7 +210,7 @@ void seed_side_by_side(std::size_t n, std::size_t d, const float* x, const float
 #pragma omp parallel for schedule(static, 1) if (groups > 1)
   for (int g = 0; g < groups; ++g) {
     const int lo = runs * g / groups, hi = runs * (g + 1) / groups;
-    seed_kmeanspp_many(n, d, x, xn, w, k, static_cast<std::size_t>(hi - lo), rngs.data() + lo, out.data() + lo);
+    seed_kmeanspp_many(n, d, x, xn, w, k, trials, static_cast<std::size_t>(hi - lo), rngs.data() + lo, out.data() + lo);
   }
 }
 
@@ -318,6 +321,7 @@ KMeansResult kmeans(std::size_t n, std::size_t d, const float* x, const KMeansPa
   if (n == 0) throw Error(ErrorKind::InvalidArgument, "", "k-means needs at least one point");
   if (d == 0) throw Error(ErrorKind::InvalidArgument, "", "k-means needs points of dimension >= 1");
   if (p.k <= 0) throw Error(ErrorKind::InvalidArgument, "", "k-means needs k >= 1");
+  if (p.seeding_trials < 0) throw Error(ErrorKind::InvalidArgument, "", "k-means seeding trials must be >= 0");
   if (weights)
     for (std::size_t i = 0; i < n; ++i)
       if (!(weights[i] >= 0) || !std::isfinite(weights[i]))
@@ -330,6 +334,7 @@ KMeansResult kmeans(std::size_t n, std::size_t d, const float* x, const KMeansPa
     best.k_capped = true;
   }
   const int k = best.k;
+  const int trials = km::seeding_trials(p.seeding_trials, k);
   const std::size_t ku = static_cast<std::size_t>(k);
   std::vector<float> xn(n);
   row_norms(n, d, x, xn.data());
@@ -365,13 +370,13 @@ KMeansResult kmeans(std::size_t n, std::size_t d, const float* x, const KMeansPa
         xsn[i] = xn[idx[i]];
         if (weights) ws[i] = weights[idx[i]];
       }
-      seed_kmeanspp(sample, d, xs.data(), xsn.data(), weights ? ws.data() : nullptr, k, rng, out);
+      seed_kmeanspp(sample, d, xs.data(), xsn.data(), weights ? ws.data() : nullptr, k, trials, rng, out);
     } else {
-      seed_kmeanspp(n, d, x, xn.data(), weights, k, rng, out);
+      seed_kmeanspp(n, d, x, xn.data(), weights, k, trials, rng, out);
     }
   };
   if (sample >= n && runs > 1) {
-    km::seed_side_by_side(n, d, x, xn.data(), weights, k, run_seed, seeds.data());
+    km::seed_side_by_side(n, d, x, xn.data(), weights, k, trials, run_seed, seeds.data());
   } else if (runs > 1 && omp_get_max_threads() > 1 && !omp_in_parallel()) {
 #pragma omp parallel for schedule(dynamic, 1)
     for (int run = 0; run < runs; ++run) seed_run(run);

@@ -33,13 +33,15 @@ void few_distances(std::size_t n, std::size_t d, const float* x, const float* xn
 /// norms cn[r], into dist[r]): each block of points read once for all; the same bits as one call each.
 void few_distances_many(std::size_t n, std::size_t d, const float* x, const float* xn, std::size_t runs, const std::size_t* m,
                         const float* const* c, const float* const* cn, float* const* dist);
-/// Greedy k-means++ on n points (weights w may be null).
-void seed_kmeanspp(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k, std::mt19937_64& rng,
-                   float* centroids);
+/// Candidates per new centre of greedy k-means++: `requested`, or 2 + ln k (scikit-learn's) for 0.
+int seeding_trials(int requested, int k);
+/// Greedy k-means++ on n points (weights w may be null), `trials` candidates per new centre.
+void seed_kmeanspp(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k, int trials,
+                   std::mt19937_64& rng, float* centroids);
 /// seed_kmeanspp() (few_distances) for `runs` restarts over the same points, rngs[r] and
 /// centroids[r] each restart's: the same centres as one call each, with one pass over the points
 /// per step for all of them.
-void seed_kmeanspp_many(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k,
+void seed_kmeanspp_many(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k, int trials,
                         std::size_t runs, std::mt19937_64* rngs, float* const* centroids);
 /// Every restart's k-means++ seeds (restart r from run_seed[r], into seeds + r k d) on all n
 /// points: the restarts in lockstep (seed_kmeanspp_many), a contiguous group of them per thread.
@@ -49,7 +51,7 @@ void seed_kmeanspp_many(std::size_t n, std::size_t d, const float* x, const floa
 /// restarts, n 1800, d 448, K 50, weighted: 69 -> 48 ms on 2 threads, 124 -> 88 ms on 1 (the rest
 /// is each restart's serial potentials, in double and in order: their bits pick the centres);
 /// the 40-frame MobileNetV2 command 1.875 -> 1.812 s (8 alternating pairs).
-void seed_side_by_side(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k,
+void seed_side_by_side(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k, int trials,
                        const std::vector<std::uint64_t>& run_seed, float* seeds);
 /// Nearest centre of every point (labels, squared distance mind); returns the (weighted) inertia.
 /// A point's result depends only on it and the centres, not on the other points or the threads.

@@ -32,6 +32,7 @@ nlohmann::json params_to_json(const PipelineParams& p) {
   j["n_init"] = p.n_init;
   j["global_restarts"] = p.global_restarts > 0 ? p.global_restarts : p.n_init;
   j["weight_by_pixels"] = p.weight_by_pixels;
+  j["seeding_trials"] = p.seeding_trials;
   j["max_iter"] = p.max_iter;
   j["seed"] = p.seed;
   j["threads"] = p.threads;

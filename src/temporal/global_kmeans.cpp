@@ -172,11 +172,13 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
   const std::size_t n = s.n;
   if (n == 0) throw Error(ErrorKind::InvalidArgument, "", "k-means needs at least one point");
   if (d == 0 || p.k <= 0) throw Error(ErrorKind::InvalidArgument, "", "k-means needs d >= 1 and k >= 1");
+  if (p.seeding_trials < 0) throw Error(ErrorKind::InvalidArgument, "", "k-means seeding trials must be >= 0");
   GlobalKMeans best;
   best.n = n;
   best.k = static_cast<int>(std::min<std::size_t>(static_cast<std::size_t>(p.k), n));
   best.k_capped = static_cast<std::size_t>(p.k) > n;
   const int k = best.k;
+  const int trials = km::seeding_trials(p.seeding_trials, k);
   const std::size_t ku = static_cast<std::size_t>(k);
   // Fixed-point scale for the centroid sums: as fine as 2^-40, as coarse as the largest |x| needs
   // so that w * x stays far inside 128 bits.
@@ -366,7 +368,7 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
   auto seed_on = [&](int run, std::mt19937_64& rng, const std::vector<float>& rows, const std::vector<float>& rw) {
     std::vector<float> rn(sample);
     km::row_norms(sample, d, rows.data(), rn.data());
-    km::seed_kmeanspp(sample, d, rows.data(), rn.data(), weighted ? rw.data() : nullptr, k, rng,
+    km::seed_kmeanspp(sample, d, rows.data(), rn.data(), weighted ? rw.data() : nullptr, k, trials, rng,
                       seeds.data() + static_cast<std::size_t>(run) * ku * d);
   };
   if (ranks == 1) {
@@ -386,7 +388,7 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
       // Every point is the sample (draw_sample leaves the rng alone): the restarts in lockstep.
       std::vector<float> wf;
       if (weighted) wf.assign(w, w + n);
-      km::seed_side_by_side(n, d, x, xn.data(), weighted ? wf.data() : nullptr, k, run_seed, seeds.data());
+      km::seed_side_by_side(n, d, x, xn.data(), weighted ? wf.data() : nullptr, k, trials, run_seed, seeds.data());
     } else if (runs > 1 && omp_get_max_threads() > 1 && !omp_in_parallel()) {
 #pragma omp parallel for schedule(dynamic, 1)
       for (int run = 0; run < runs; ++run) seed_run(run);

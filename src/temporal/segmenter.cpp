@@ -60,6 +60,7 @@ void validate(const PipelineParams& p) {
   if (p.n_init <= 0) bad("k-means restarts must be > 0");
   if (p.max_iter <= 0) bad("k-means iterations must be > 0");
   if (p.global_restarts < 0) bad("--global-restarts must be >= 0");
+  if (p.seeding_trials < 0) bad("--seeding-trials must be >= 0");
   if (p.preset != "paper" && p.preset != "default") bad("--preset must be paper or default");
   if (p.threads < 0) bad("--threads must be >= 0");
   if (p.overlap_stages < -1 || p.overlap_stages > 1) bad("--overlap-stages must be -1, 0 or 1");
@@ -165,6 +166,7 @@ struct Segmenter::Impl {
     kp.k = k;
     kp.n_init = restarts > 0 ? restarts : p.n_init;
     kp.max_iter = p.max_iter;
+    kp.seeding_trials = p.seeding_trials;
     kp.seed = seed;
     KMeansResult r = kmeans(n, static_cast<std::size_t>(dim), x, kp, weights);
     if (r.k_capped)
@@ -486,6 +488,7 @@ struct Segmenter::Impl {
       kp.k = p.k_global;
       kp.n_init = p.global_restarts > 0 ? p.global_restarts : p.n_init;
       kp.max_iter = p.max_iter;
+      kp.seeding_trials = p.seeding_trials;
       kp.seed = global_seed(p.seed);
       GlobalKMeans km = global_kmeans(*comm, total, d, x.data(), p.weight_by_pixels ? wpx.data() : nullptr, kp);
       if (km.k_capped)

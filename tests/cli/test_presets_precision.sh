@@ -21,11 +21,13 @@ check "$TMP/paper" cls_weight 0.0
 check "$TMP/paper" register_weight 0.0
 check "$TMP/paper" weight_by_pixels False
 check "$TMP/paper" global_restarts 3
+check "$TMP/paper" seeding_trials 0
 "$FS" segment "$in" -o "$TMP/def" "${common[@]}" || fail "segment (default preset)"
 check "$TMP/def" preset default
 check "$TMP/def" l2_normalize 1
 check "$TMP/def" weight_by_pixels True
 check "$TMP/def" global_restarts 20
+check "$TMP/def" seeding_trials 32
 check "$TMP/def" cls_weight 0.1
 "$FS" segment "$in" -o "$TMP/paper_l2" --preset paper --l2-normalize 1 "${common[@]}" || fail "segment --preset paper --l2-normalize 1"
 check "$TMP/paper_l2" l2_normalize 1
