@@ -329,8 +329,8 @@ TEST(KMeans, SeedingInLockstepGivesEachRestartsOwnSeeds) {
 TEST(KMeans, MoreSeedingTrialsLeaveALowerPotential) {
   // Greedy k-means++ keeps, of its candidates for each new centre, the one leaving the lowest
   // potential (sum of w D^2); more candidates leave less on average over draws, and the spread of
-  // that potential over draws narrows — the reason the default preset seeds with 32. Mixture data
-  // with clusters of very different mass, as pixel-weighted segments are.
+  // that potential over draws narrows (--seeding-trials). Mixture data with clusters of very
+  // different mass, as pixel-weighted segments are.
   const std::size_t n = 1500, d = 16;
   const int k = 12;
   std::mt19937_64 g(5);

@@ -72,10 +72,11 @@ struct PipelineParams {
   /// terrain's area rather than the number of fragments it was cut into.
   bool weight_by_pixels = true;
   /// Greedy k-means++ candidates per new centre in the local and global k-means (0 = 2 + ln k,
-  /// scikit-learn's: 6 for K = 100, 5 for K = 50). More candidates make the seeds depend less on
-  /// the draw: a mid-sized class (CamVid's Fence, RUGD's concrete) then gets a cluster on every
-  /// seed instead of on most (README, "Quality").
-  int seeding_trials = 32;
+  /// scikit-learn's: 6 for K = 100, 5 for K = 50). A trade measured over 10 seeds (README,
+  /// "Quality"): more candidates seed where the pixel mass is — 32 steady Seq05VD's Fence and
+  /// raise RUGD by 1.1, but the three CamVid drives in a row lose their Bicyclist cluster (-1.6);
+  /// 2 the reverse (RUGD -2.5). scikit-learn's count is the one that loses nowhere.
+  int seeding_trials = 0;
   int max_iter = 50;         ///< k-means iterations
   std::uint64_t seed = 0;    ///< random seed of every k-means
   int threads = 0;           ///< threads for BLAS, OpenMP and OpenCV; 0 = every CPU this process may use (affinity, cgroup quota)

@@ -16,7 +16,6 @@ PipelineParams preset_params(const std::string& preset, const std::string& backb
     d.cls_weight = vit ? 0.1f : 0.0f;
     p.weight_by_pixels = false;
     p.global_restarts = 0;
-    p.seeding_trials = 0;  // scikit-learn's k-means, as the paper ran it
   } else if (preset == "default") {
     // The struct defaults, measured with bench/quality.sh (README, "Quality"): pixel-weighted
     // global k-means with 10 restarts raised the 7-set mean by ~2.6 points (RUGD +14, YCOR

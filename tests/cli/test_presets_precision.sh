@@ -27,7 +27,11 @@ check "$TMP/def" preset default
 check "$TMP/def" l2_normalize 1
 check "$TMP/def" weight_by_pixels True
 check "$TMP/def" global_restarts 20
-check "$TMP/def" seeding_trials 32
+check "$TMP/def" seeding_trials 0
+"$FS" segment "$in" -o "$TMP/trials" --seeding-trials 32 "${common[@]}" || fail "segment --seeding-trials 32"
+check "$TMP/trials" seeding_trials 32
+if cmp -s <(cat "$TMP/def"/labels/*.png) <(cat "$TMP/trials"/labels/*.png); then fail "--seeding-trials changed no label"; else pass "--seeding-trials moves labels"; fi
+expect_fail 2 "seeding-trials must be >= 0" -- "$FS" segment "$in" -o "$TMP/x" --seeding-trials -1 "${common[@]}"
 check "$TMP/def" cls_weight 0.1
 "$FS" segment "$in" -o "$TMP/paper_l2" --preset paper --l2-normalize 1 "${common[@]}" || fail "segment --preset paper --l2-normalize 1"
 check "$TMP/paper_l2" l2_normalize 1
