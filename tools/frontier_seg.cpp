@@ -88,7 +88,8 @@ void add_pipeline_options(CLI::App* c, SegmentJob& job) {
       ->capture_default_str();
   c->add_option("--n-init", p.n_init, "k-means restarts")->capture_default_str();
   c->add_option("--global-restarts", p.global_restarts, "global k-means restarts (0: --n-init; by preset)");
-  c->add_option("--seeding-trials", p.seeding_trials, "k-means++ candidates per new centre, local and global stage (0: 2 + ln K, scikit-learn's; by preset)");
+  c->add_option("--seeding-trials", p.seeding_trials, "k-means++ candidates per new centre, local and global stage (0: 2 + ln K, scikit-learn's)")
+      ->capture_default_str();
   c->add_option("--weight-by-pixels", p.weight_by_pixels, "global k-means weights merged segments by pixel count: 0|1 (by preset)");
   c->add_option("--max-iter", p.max_iter, "k-means iterations")->capture_default_str();
   c->add_option("--register-weight", p.descriptors.register_weight, "weight of the register read-out (by preset)");
@@ -147,7 +148,6 @@ void apply_preset(const CLI::App* c, SegmentJob& job) {
   if (!given("--cls-weight")) p.descriptors.cls_weight = base.descriptors.cls_weight;
   if (!given("--global-restarts")) p.global_restarts = base.global_restarts;
   if (!given("--weight-by-pixels")) p.weight_by_pixels = base.weight_by_pixels;
-  if (!given("--seeding-trials")) p.seeding_trials = base.seeding_trials;
 }
 
 std::string joined_args(int argc, char** argv) {

@@ -29,9 +29,10 @@ struct KMeansParams {
   float tol = 1e-4f;         ///< stop when the relative inertia change falls below this
   std::uint64_t seed = 0;    ///< fixes the result, whatever the thread count
   /// Candidates per new centre in greedy k-means++ (each the best of them by the potential it
-  /// leaves); 0 = 2 + ln k, scikit-learn's.
+  /// leaves); 0 = 2 + ln k, scikit-learn's; at most kMaxSeedingTrials (their distances are held).
   int seeding_trials = 0;
 };
+inline constexpr int kMaxSeedingTrials = 1024;
 
 /// Region descriptors (paper step 3).
 struct DescriptorParams {

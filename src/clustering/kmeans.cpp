@@ -73,8 +73,8 @@ void few_distances_many(std::size_t n, std::size_t d, const float* x, const floa
 namespace {
 
 // One restart of greedy k-means++ (as scikit-learn): each new centre is the best of `trials`
-// candidates (scikit-learn: 2 + ln k) drawn proportionally to D^2, judged by the potential it leaves. Driven from outside
-// so that several restarts can share each pass over the points: draw() names the candidates
+// candidates (scikit-learn: 2 + ln k) drawn proportionally to D^2, judged by the potential it
+// leaves. Driven from outside so that several restarts can share each pass over the points: draw() names the candidates
 // (cand, cand_n: `m` of them), take() reads their distances (n x m) and keeps the best.
 class PlusPlus {
  public:
@@ -321,7 +321,8 @@ KMeansResult kmeans(std::size_t n, std::size_t d, const float* x, const KMeansPa
   if (n == 0) throw Error(ErrorKind::InvalidArgument, "", "k-means needs at least one point");
   if (d == 0) throw Error(ErrorKind::InvalidArgument, "", "k-means needs points of dimension >= 1");
   if (p.k <= 0) throw Error(ErrorKind::InvalidArgument, "", "k-means needs k >= 1");
-  if (p.seeding_trials < 0) throw Error(ErrorKind::InvalidArgument, "", "k-means seeding trials must be >= 0");
+  if (p.seeding_trials < 0 || p.seeding_trials > kMaxSeedingTrials)
+    throw Error(ErrorKind::InvalidArgument, "", "k-means seeding trials must be 0.." + std::to_string(kMaxSeedingTrials));
   if (weights)
     for (std::size_t i = 0; i < n; ++i)
       if (!(weights[i] >= 0) || !std::isfinite(weights[i]))

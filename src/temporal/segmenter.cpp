@@ -60,7 +60,7 @@ void validate(const PipelineParams& p) {
   if (p.n_init <= 0) bad("k-means restarts must be > 0");
   if (p.max_iter <= 0) bad("k-means iterations must be > 0");
   if (p.global_restarts < 0) bad("--global-restarts must be >= 0");
-  if (p.seeding_trials < 0) bad("--seeding-trials must be >= 0");
+  if (p.seeding_trials < 0 || p.seeding_trials > kMaxSeedingTrials) bad("--seeding-trials must be 0.." + std::to_string(kMaxSeedingTrials));
   if (p.preset != "paper" && p.preset != "default") bad("--preset must be paper or default");
   if (p.threads < 0) bad("--threads must be >= 0");
   if (p.overlap_stages < -1 || p.overlap_stages > 1) bad("--overlap-stages must be -1, 0 or 1");

@@ -31,7 +31,8 @@ check "$TMP/def" seeding_trials 0
 "$FS" segment "$in" -o "$TMP/trials" --seeding-trials 32 "${common[@]}" || fail "segment --seeding-trials 32"
 check "$TMP/trials" seeding_trials 32
 if cmp -s <(cat "$TMP/def"/labels/*.png) <(cat "$TMP/trials"/labels/*.png); then fail "--seeding-trials changed no label"; else pass "--seeding-trials moves labels"; fi
-expect_fail 2 "seeding-trials must be >= 0" -- "$FS" segment "$in" -o "$TMP/x" --seeding-trials -1 "${common[@]}"
+expect_fail 2 "seeding-trials must be 0..1024" -- "$FS" segment "$in" -o "$TMP/x" --seeding-trials -1 "${common[@]}"
+expect_fail 2 "seeding-trials must be 0..1024" -- "$FS" segment "$in" -o "$TMP/x" --seeding-trials 5000 "${common[@]}"
 check "$TMP/def" cls_weight 0.1
 "$FS" segment "$in" -o "$TMP/paper_l2" --preset paper --l2-normalize 1 "${common[@]}" || fail "segment --preset paper --l2-normalize 1"
 check "$TMP/paper_l2" l2_normalize 1
