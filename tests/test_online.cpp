@@ -227,6 +227,9 @@ TEST(Online, RejectsBadParameters) {
   op = OnlineParams{};
   op.update = "lloyd";
   EXPECT_THROW(OnlineSegmenter(p, *bb, op), Error);
+  op = OnlineParams{};
+  op.seeding_trials = kMaxSeedingTrials + 1;
+  EXPECT_THROW(OnlineSegmenter(p, *bb, op), Error);
 
   p.per_frame = true;
   EXPECT_THROW(OnlineSegmenter(p, *bb), Error);

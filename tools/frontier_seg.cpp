@@ -131,6 +131,9 @@ void add_pipeline_options(CLI::App* c, SegmentJob& job) {
   c->add_option("--online-merges", job.online_params.merges,
                 "online: a full bank merges up to N pairs of its closest clusters per window to give new terrain new ids (0: never)")
       ->capture_default_str();
+  c->add_option("--online-seeding-trials", job.online_params.seeding_trials,
+                "online: k-means++ candidates per new centre in the bank's own k-means (0: 2 + ln K, scikit-learn's)")
+      ->capture_default_str();
   c->add_option("--online-update", job.online_params.update, "online: how centroids follow the stream: mean (running mean of all they took in) | reservoir (refit to recent segments)")->capture_default_str();
   c->add_option("--online-refit", job.online_params.refit_iterations, "online, update reservoir: Lloyd iterations over the reservoir per window")->capture_default_str();
   c->add_option("--video", job.video, "also write the overlay as a video (e.g. out.mp4)");

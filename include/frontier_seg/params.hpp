@@ -134,6 +134,15 @@ struct OnlineParams {
   /// issued; on the 7 sets that is what 65 ids without merges give (K 65: 35.61), on the streams
   /// +2.6 / +2.3 over it.
   int merges = 4;
+  /// Greedy k-means++ candidates per new centre in the bank's own k-means (its opening on the
+  /// first window, the new clusters of novel segments; 0 = 2 + ln k, scikit-learn's). 32 (quality
+  /// benchmark, --window 10): RUGD 28.1 -> 29.6 over ten seeds, 0016E5 45.1 -> 44.7, Seq05VD
+  /// 39.0 -> 38.9, the 7 visible sets 35.59 -> 36.07 (3 seeds); not the default: the opening's
+  /// centres then sit on the first window's pixel mass and leave its outliers to the next window,
+  /// where they open clusters of their own — a scene seen again keeps 89 % of its labels, not all
+  /// (Online.RepeatedSceneKeepsItsLabelsAcrossWindows), and 0016E5, the set furthest below
+  /// offline, falls.
+  int seeding_trials = 0;
   /// How the bank's centroids follow the stream: "mean" (each centroid the running mean of every
   /// segment it took in) or "reservoir" (`refit_iterations` Lloyd iterations over the most recent
   /// `reservoir` segments every window).

@@ -18,13 +18,16 @@ std::size_t OnlineBank::bytes() const {
 }
 
 namespace {
-// Pixel-weighted k-means of `rows` (k-means++ seeding, our deterministic k-means).
-KMeansResult cluster_rows(const std::vector<float>& x, const std::vector<float>& w, std::size_t d, int k, std::uint64_t seed) {
+// Pixel-weighted k-means of `rows` (greedy k-means++ seeding with `trials` candidates per centre,
+// our deterministic k-means).
+KMeansResult cluster_rows(const std::vector<float>& x, const std::vector<float>& w, std::size_t d, int k, std::uint64_t seed,
+                          int trials) {
   KMeansParams kp;
   kp.k = k;
   kp.n_init = 3;
   kp.max_iter = 50;
   kp.seed = seed;
+  kp.seeding_trials = trials;
   return kmeans(w.size(), d, x.data(), kp, w.data());
 }
 
@@ -51,7 +54,7 @@ void OnlineBank::absorb(std::size_t m, const float* x, const std::uint32_t* pixe
   if (centroids_.empty()) {
     // The first window opens the bank with a share of K; the rest waits for terrain to come.
     const int k = std::max(1, std::min<int>(static_cast<int>(std::lround(p_.initial_fraction * K_)), static_cast<int>(m)));
-    add_centroids(cluster_rows(win.x, win.w, d_, k, wseed).centroids);
+    add_centroids(cluster_rows(win.x, win.w, d_, k, wseed, p_.seeding_trials).centroids);
   } else if ((clusters() < K_ || p_.merges > 0) && threshold_ > 0) {
     std::vector<std::int32_t> lab(m);
     std::vector<float> dist(m);
@@ -70,7 +73,7 @@ void OnlineBank::absorb(std::size_t m, const float* x, const std::uint32_t* pixe
       const int merges = p_.update == "mean" ? p_.merges : 0;
       // Ids are 16-bit labels: none past 65535.
       const int k = static_cast<int>(std::min<std::int64_t>(std::min(want, room + merges), kMaxIds - next_id_));
-      if (k > 0) add_centroids(make_room(cluster_rows(nx, nw, d_, k, wseed), room, nx, nw, nd, wseed).centroids);
+      if (k > 0) add_centroids(make_room(cluster_rows(nx, nw, d_, k, wseed, p_.seeding_trials), room, nx, nw, nd, wseed).centroids);
     }
   }
   if (p_.update == "mean") {
@@ -122,7 +125,7 @@ KMeansResult OnlineBank::make_room(KMeansResult km, int room, const std::vector<
   std::vector<float> dj(w.size());
   auto result = [&](int j) -> KMeansResult& {
     KMeansResult& r = by_k[static_cast<std::size_t>(j)];
-    if (r.k == 0 && j > 0) r = cluster_rows(x, w, d_, j, seed);
+    if (r.k == 0 && j > 0) r = cluster_rows(x, w, d_, j, seed, p_.seeding_trials);
     return r;
   };
   auto cost_with = [&](int j) {

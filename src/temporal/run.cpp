@@ -729,6 +729,7 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
     const OnlineParams& op = job.online_params;
     run["online"] = {{"update", op.update}, {"reservoir", op.reservoir}, {"refit_iterations", op.refit_iterations}, {"novelty", op.novelty},
                      {"initial_fraction", op.initial_fraction}, {"commit_delay", op.commit_delay}, {"merges", op.merges},
+                     {"seeding_trials", op.seeding_trials},
                      {"window", job.params.window}, {"latency_frames", (1 + op.commit_delay) * job.params.window},
                      {"ids_issued", online->ids_issued()}};
   }

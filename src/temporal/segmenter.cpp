@@ -677,6 +677,8 @@ OnlineSegmenter::OnlineSegmenter(const PipelineParams& params, Backbone& backbon
     throw Error(ErrorKind::InvalidArgument, "", "online initial fraction must be in (0, 1]");
   if (online.commit_delay < 0) throw Error(ErrorKind::InvalidArgument, "", "online commit delay must be >= 0 windows");
   if (online.merges < 0) throw Error(ErrorKind::InvalidArgument, "", "online merges per window must be >= 0");
+  if (online.seeding_trials < 0 || online.seeding_trials > kMaxSeedingTrials)
+    throw Error(ErrorKind::InvalidArgument, "", "online seeding trials must be 0.." + std::to_string(kMaxSeedingTrials));
   if (online.update != "mean" && online.update != "reservoir")
     throw Error(ErrorKind::InvalidArgument, "", "online update must be mean or reservoir, got '" + online.update + "'");
   impl_ = std::make_unique<Impl>(params, backbone, online, std::move(cb));

@@ -33,6 +33,14 @@ check "$TMP/trials" seeding_trials 32
 if cmp -s <(cat "$TMP/def"/labels/*.png) <(cat "$TMP/trials"/labels/*.png); then fail "--seeding-trials changed no label"; else pass "--seeding-trials moves labels"; fi
 expect_fail 2 "seeding-trials must be 0..1024" -- "$FS" segment "$in" -o "$TMP/x" --seeding-trials -1 "${common[@]}"
 expect_fail 2 "seeding-trials must be 0..1024" -- "$FS" segment "$in" -o "$TMP/x" --seeding-trials 5000 "${common[@]}"
+# The bank's own seeding (online): recorded in run.json's online section, and it moves labels.
+"$FS" segment "$in" -o "$TMP/on0" --online "${common[@]}" || fail "segment --online"
+"$FS" segment "$in" -o "$TMP/on32" --online --online-seeding-trials 32 "${common[@]}" || fail "segment --online --online-seeding-trials 32"
+for o in on0:0 on32:32; do
+  python3 -c "import json,sys; sys.exit(json.load(open(sys.argv[1]))['online']['seeding_trials'] != int(sys.argv[2]))" "$TMP/${o%%:*}/run.json" "${o##*:}" &&
+    pass "${o%%:*}: online.seeding_trials = ${o##*:}" || fail "${o%%:*}: online.seeding_trials not ${o##*:}"
+done
+expect_fail 2 "online seeding trials must be 0..1024" -- "$FS" segment "$in" -o "$TMP/x" --online --online-seeding-trials 2000 "${common[@]}"
 check "$TMP/def" cls_weight 0.1
 "$FS" segment "$in" -o "$TMP/paper_l2" --preset paper --l2-normalize 1 "${common[@]}" || fail "segment --preset paper --l2-normalize 1"
 check "$TMP/paper_l2" l2_normalize 1
