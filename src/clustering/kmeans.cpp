@@ -74,8 +74,9 @@ namespace {
 
 // One restart of greedy k-means++ (as scikit-learn): each new centre is the best of `trials`
 // candidates (scikit-learn: 2 + ln k) drawn proportionally to D^2, judged by the potential it
-// leaves. Driven from outside so that several restarts can share each pass over the points: draw() names the candidates
-// (cand, cand_n: `m` of them), take() reads their distances (n x m) and keeps the best.
+// leaves. Driven from outside so that several restarts can share each pass over the points:
+// draw() names the candidates (cand, cand_n: `m` of them), take() reads their distances (n x m)
+// and keeps the best.
 class PlusPlus {
  public:
   PlusPlus(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k, int trials, std::mt19937_64& rng,
