@@ -10,7 +10,9 @@
 
 #include <opencv2/imgcodecs.hpp>
 
+#include "frontier_seg/error.hpp"
 #include "io/image_codec.hpp"
+#include "io/indexed_png.hpp"
 #include "test_util.hpp"
 
 using namespace frontier_seg;
@@ -108,6 +110,28 @@ TEST(ImageCodec, DamagedFilesDecodeAsImreadDoesWithoutPrinting) {
     }
   }
   EXPECT_EQ(damaged, 6);
+}
+
+TEST(ImageCodec, AChunkLongerThanTheFileIsRefusedBeforeLibpngAllocatesIt) {
+  // Pillow's palette PNG with an sPLT chunk spliced in after IHDR whose length field says
+  // 0x73737373 bytes: libpng allocated that whole (1.9 GB) before finding the file too short
+  // (fuzz_indexed_png). Both readers refuse it from the chunk table; the file as Pillow wrote it
+  // still reads.
+  std::vector<std::uint8_t> b = bytes_of(fixtures() + "/png_palette8.png");
+  ASSERT_GT(b.size(), 33u);
+  int w = 0, h = 0;
+  EXPECT_FALSE(parse_png_indices(b.data(), b.size(), "pal.png", w, h, nullptr).empty());
+  const std::uint8_t chunk[] = {0x73, 0x73, 0x73, 0x73, 's', 'P', 'L', 'T', 1, 2, 3, 4, 5, 6, 7, 8};
+  b.insert(b.begin() + 33, std::begin(chunk), std::end(chunk));  // 8 signature + 25 IHDR
+  try {
+    parse_png_indices(b.data(), b.size(), "pal.png", w, h, nullptr);
+    ADD_FAILURE() << "a chunk past the end was read";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("runs past the end of the file"), std::string::npos) << e.what();
+  }
+  cv::Mat m;
+  EXPECT_EQ(codec_detail::decode_native(b.data(), b.size(), ImageRead::color, m), codec_detail::Native::failed);
+  EXPECT_TRUE(decode_image(b.data(), b.size(), ImageRead::color).empty());
 }
 
 TEST(ImageCodec, ExifOrientationTurnsTheImageAsImreadDoes) {

@@ -39,6 +39,7 @@ void png_quiet(png_structp, png_const_charp) {}
 
 // The transforms of OpenCV 4.6's PngDecoder for the Mat type imread picks.
 Native decode_png(const std::uint8_t* data, std::size_t size, ImageRead mode, cv::Mat& out) {
+  if (!png_chunks_fit(data, size)) return Native::failed;  // undecodable, and libpng would allocate its length
   png_structp png = png_create_read_struct(PNG_LIBPNG_VER_STRING, nullptr, png_fail, png_quiet);
   if (!png) return Native::declined;
   png_infop info = png_create_info_struct(png), end = png_create_info_struct(png);

@@ -46,6 +46,7 @@ std::vector<std::uint8_t> parse_png_indices(const std::uint8_t* data, std::size_
                                             int& height, std::vector<std::uint8_t>* palette) {
   if (size < 8 || png_sig_cmp(data, 0, 8) != 0)
     throw Error(ErrorKind::Input, path, "not a PNG file (expected a palette-indexed or 8-bit grey PNG)");
+  if (!png_chunks_fit(data, size)) throw Error(ErrorKind::Input, path, "damaged PNG: a chunk's length runs past the end of the file");
   PngRead r;
   r.src.data = data;
   r.src.size = size;
