@@ -161,6 +161,8 @@ class PlusPlus {
 }  // namespace
 
 int seeding_trials(int requested, int k) {
+  if (requested < 0 || requested > kMaxSeedingTrials)
+    throw Error(ErrorKind::InvalidArgument, "", "k-means seeding trials must be 0.." + std::to_string(kMaxSeedingTrials));
   return requested > 0 ? requested : 2 + static_cast<int>(std::log(static_cast<double>(k)));
 }
 
@@ -322,8 +324,6 @@ KMeansResult kmeans(std::size_t n, std::size_t d, const float* x, const KMeansPa
   if (n == 0) throw Error(ErrorKind::InvalidArgument, "", "k-means needs at least one point");
   if (d == 0) throw Error(ErrorKind::InvalidArgument, "", "k-means needs points of dimension >= 1");
   if (p.k <= 0) throw Error(ErrorKind::InvalidArgument, "", "k-means needs k >= 1");
-  if (p.seeding_trials < 0 || p.seeding_trials > kMaxSeedingTrials)
-    throw Error(ErrorKind::InvalidArgument, "", "k-means seeding trials must be 0.." + std::to_string(kMaxSeedingTrials));
   if (weights)
     for (std::size_t i = 0; i < n; ++i)
       if (!(weights[i] >= 0) || !std::isfinite(weights[i]))

@@ -33,7 +33,8 @@ void few_distances(std::size_t n, std::size_t d, const float* x, const float* xn
 /// norms cn[r], into dist[r]): each block of points read once for all; the same bits as one call each.
 void few_distances_many(std::size_t n, std::size_t d, const float* x, const float* xn, std::size_t runs, const std::size_t* m,
                         const float* const* c, const float* const* cn, float* const* dist);
-/// Candidates per new centre of greedy k-means++: `requested`, or 2 + ln k (scikit-learn's) for 0.
+/// Candidates per new centre of greedy k-means++: `requested`, or 2 + ln k (scikit-learn's) for 0;
+/// throws Error(InvalidArgument) outside 0..kMaxSeedingTrials.
 int seeding_trials(int requested, int k);
 /// Greedy k-means++ on n points (weights w may be null), `trials` candidates per new centre.
 void seed_kmeanspp(std::size_t n, std::size_t d, const float* x, const float* xn, const float* w, int k, int trials,

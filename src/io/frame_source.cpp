@@ -1,6 +1,7 @@
 #include "io/frame_source.hpp"
 
 #include <algorithm>
+#include <iterator>
 #include <cctype>
 #include <filesystem>
 #include <map>
@@ -27,12 +28,13 @@ static std::string lower(std::string s) {
   return s;
 }
 
+// A folder's frames: PNG and JPEG decode natively, the rest through OpenCV's readers (a 16-bit
+// TIFF as 8-bit colour, its top 8 bits, as a 16-bit PNG is).
+static constexpr const char* kImageExtensions[] = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".ppm", ".pgm", ".pnm"};
+
 bool is_image_path(const std::string& path) {
   const std::string ext = lower(fs::path(path).extension().string());
-  // PNG and JPEG decode natively, the rest through OpenCV's readers (a 16-bit TIFF as 8-bit colour,
-  // its top 8 bits, as a 16-bit PNG is).
-  return ext == ".png" || ext == ".jpg" || ext == ".jpeg" || ext == ".bmp" || ext == ".tif" || ext == ".tiff" || ext == ".webp" ||
-         ext == ".ppm" || ext == ".pgm" || ext == ".pnm";
+  return std::any_of(std::begin(kImageExtensions), std::end(kImageExtensions), [&](const char* e) { return ext == e; });
 }
 
 bool natural_less(const std::string& a, const std::string& b) {
@@ -267,7 +269,11 @@ std::unique_ptr<FrameSource> FrameSource::open(const std::string& input, int str
         paths.insert(paths.end(), take.begin(), take.end());
       }
     }
-    if (paths.empty()) throw Error(ErrorKind::Input, input, "folder holds no images (.png, .jpg, .jpeg, .bmp, .tif, .tiff, .webp, .ppm, .pgm, .pnm), nor do its sub-folders");
+    if (paths.empty()) {
+      std::string exts;
+      for (const char* e : kImageExtensions) exts += (exts.empty() ? "" : ", ") + std::string(e);
+      throw Error(ErrorKind::Input, input, "folder holds no images (" + exts + "), nor do its sub-folders");
+    }
     const fs::path base(input);
     std::sort(paths.begin(), paths.end(), [&](const std::string& a, const std::string& b) {
       if (!nested) return natural_less(fs::path(a).filename().string(), fs::path(b).filename().string());

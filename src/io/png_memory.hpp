@@ -20,8 +20,7 @@ struct PngMemory {
 inline bool png_chunks_fit(const std::uint8_t* data, std::size_t size) {
   std::size_t pos = 8;
   while (size - pos >= 8) {
-    const std::uint64_t n = (std::uint64_t{data[pos]} << 24) | (std::uint64_t{data[pos + 1]} << 16) |
-                            (std::uint64_t{data[pos + 2]} << 8) | data[pos + 3];
+    const std::uint64_t n = png_get_uint_32(data + pos);
     if (n + 12 > size - pos) return false;
     if (std::memcmp(data + pos + 4, "IEND", 4) == 0) return true;
     pos += static_cast<std::size_t>(n) + 12;

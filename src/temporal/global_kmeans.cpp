@@ -172,8 +172,6 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
   const std::size_t n = s.n;
   if (n == 0) throw Error(ErrorKind::InvalidArgument, "", "k-means needs at least one point");
   if (d == 0 || p.k <= 0) throw Error(ErrorKind::InvalidArgument, "", "k-means needs d >= 1 and k >= 1");
-  if (p.seeding_trials < 0 || p.seeding_trials > kMaxSeedingTrials)
-    throw Error(ErrorKind::InvalidArgument, "", "k-means seeding trials must be 0.." + std::to_string(kMaxSeedingTrials));
   GlobalKMeans best;
   best.n = n;
   best.k = static_cast<int>(std::min<std::size_t>(static_cast<std::size_t>(p.k), n));
