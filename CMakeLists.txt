@@ -48,6 +48,11 @@ if(NOT FS_BAGLIBS_FOUND)
   message(FATAL_ERROR "libzstd, liblz4, sqlite3 or zlib (pkg-config) not found: ${FS_SETUP_HINT}")
 endif()
 fs_require(BZip2)
+# PNG frames inflated whole by libdeflate (src/io/png_direct.hpp).
+pkg_check_modules(FS_DEFLATE QUIET IMPORTED_TARGET libdeflate)
+if(NOT FS_DEFLATE_FOUND)
+  message(FATAL_ERROR "libdeflate (pkg-config) not found: ${FS_SETUP_HINT}")
+endif()
 # Video files: FFmpeg's libraries directly, for a frame-exact seek (src/io/video_source.hpp).
 pkg_check_modules(FS_AVLIBS QUIET IMPORTED_TARGET libavformat libavcodec libswscale libavutil)
 if(NOT FS_AVLIBS_FOUND)
@@ -95,6 +100,7 @@ add_library(frontier_seg
   src/io/image_codec.cpp
   src/io/modules.cpp
   src/io/indexed_png.cpp
+  src/io/png_direct.cpp
   src/io/bag/bytes.cpp
   src/io/bag/ros_image.cpp
   src/io/bag/bag_reader.cpp
@@ -153,7 +159,7 @@ endif()
 # The public headers (include/frontier_seg) use no third-party types, so every dependency is
 # private; targets inside this tree that use the private src/ headers link OpenCV themselves.
 # OpenCV's core and imgproc only: imgcodecs, videoio and ximgproc are the module's (below).
-target_link_libraries(frontier_seg PRIVATE opencv_core opencv_imgproc PNG::PNG JPEG::JPEG ${CMAKE_DL_LIBS} PkgConfig::FS_BAGLIBS BZip2::BZip2 DNNL::dnnl OpenMP::OpenMP_CXX $<BUILD_INTERFACE:fs_blas> nlohmann_json::nlohmann_json)
+target_link_libraries(frontier_seg PRIVATE opencv_core opencv_imgproc PNG::PNG JPEG::JPEG ${CMAKE_DL_LIBS} PkgConfig::FS_BAGLIBS PkgConfig::FS_DEFLATE BZip2::BZip2 DNNL::dnnl OpenMP::OpenMP_CXX $<BUILD_INTERFACE:fs_blas> nlohmann_json::nlohmann_json)
 target_include_directories(frontier_seg SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 if(MPI_C_FOUND)
   target_link_libraries(frontier_seg PRIVATE MPI::MPI_C)

@@ -1,5 +1,5 @@
 // fs_bench: one table of speed ratios measured in one run on this machine.
-//   fs_bench [--quick] [--threads N] [--json OUT] [--frontier-seg PATH] [--mnv2 WEIGHTS] | --only-bags | --only-videos | --only-mpi [FRONTIER_SEG] | --only-cli FRONTIER_SEG | --only-rss FRONTIER_SEG
+//   fs_bench [--quick] [--threads N] [--json OUT] [--frontier-seg PATH] [--mnv2 WEIGHTS] | --only-bags | --only-png | --only-videos | --only-mpi [FRONTIER_SEG] | --only-cli FRONTIER_SEG | --only-rss FRONTIER_SEG
 // Rows: sgemm rate, DINOv2 ViT-S/B/L forwards (random weights, fp32 and bf16) vs oneDNN's matmul
 // rate at their layer shapes, MobileNetV2 (fp32, bf16),
 // SLICO, k-means vs FAISS (and scikit-learn via bench/sklearn_kmeans.py when run by bench/run.sh),
@@ -37,8 +37,10 @@
 #include "io/bag/mcap.hpp"
 #include "io/bag/ros_image.hpp"
 #include "io/frame_source.hpp"
+#include "io/image_codec.hpp"
 #include "io/image_convert.hpp"
 #include "io/npy.hpp"
+#include "io/png_direct.hpp"
 #include "io/video_source.hpp"
 #include "superpixels/slic.hpp"
 #include "temporal/comm.hpp"
@@ -238,6 +240,38 @@ void bench_bags(const fs::path& tmp, const char* self) {
 // tool, B-frames, libx264's default GOP of 250 and a 2 s one of 50): seeking by the packet index
 // vs decoding every frame before it (cv::VideoCapture::grab, what ranks did before), and decoding
 // throughput against cv::VideoCapture's (the same libavcodec underneath).
+// PNG frames (the input of folder and list runs): the direct path (libdeflate, src/io/png_direct)
+// against libpng + zlib on the same files, side by side, best of 3 passes each.
+void bench_png_frames() {
+  const std::string camvid = std::string(FS_SOURCE_DIR_BENCH) + "/../shared/data/camvid/CamVid/test";
+  if (!fs::exists(camvid)) {
+    row("PNG frame decode", "skipped: needs ../shared CamVid", "");
+    return;
+  }
+  std::vector<std::string> paths;
+  for (const auto& e : fs::directory_iterator(camvid))
+    if (e.path().extension() == ".png") paths.push_back(e.path().string());
+  std::sort(paths.begin(), paths.end());
+  paths.resize(std::min<std::size_t>(paths.size(), 160));
+  std::vector<std::vector<std::uint8_t>> files;
+  for (const std::string& p : paths) {
+    std::ifstream in(p, std::ios::binary);
+    files.emplace_back(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }
+  cv::Mat m;
+  const double direct = seconds_of([&] {
+    for (const auto& f : files) decode_png_direct(f.data(), f.size(), ImageRead::color, m);
+  }, 3);
+  const double libpng = seconds_of([&] {
+    for (const auto& f : files) codec_detail::decode_png_libpng(f.data(), f.size(), ImageRead::color, m);
+  }, 3);
+  const double n = static_cast<double>(files.size());
+  row("PNG frame decode, " + std::to_string(files.size()) + " CamVid frames " + std::to_string(m.cols) + "x" + std::to_string(m.rows),
+      fmt("direct %.2f ms", 1e3 * direct / n) + fmt(", libpng %.2f ms", 1e3 * libpng / n), fmt("%.2fx", libpng / direct));
+  g_out["png_decode_ms_direct"] = 1e3 * direct / n;
+  g_out["png_decode_ms_libpng"] = 1e3 * libpng / n;
+}
+
 void bench_videos(const fs::path& tmp) {
   for (int gop : {250, 50}) {
     const std::string v = (tmp / ("cam1000_g" + std::to_string(gop) + ".mp4")).string();
@@ -550,6 +584,10 @@ int main(int argc, char** argv) {
     bench_rss(tmp, argc > 2 ? argv[2] : "", set_threads(0), false);
     return 0;
   }
+  if (argc == 2 && std::string(argv[1]) == "--only-png") {
+    bench_png_frames();
+    return 0;
+  }
   if (argc == 2 && (std::string(argv[1]) == "--only-bags" || std::string(argv[1]) == "--only-videos")) {
     const fs::path tmp = fs::temp_directory_path() / "fs_bench";
     fs::create_directories(tmp);
@@ -747,6 +785,7 @@ int main(int argc, char** argv) {
 
   bench_rss(tmp, cli, nt, quick);
   bench_bags(tmp, argv[0]);
+  bench_png_frames();
   bench_videos(tmp);
   bench_mpi(tmp, cli, mnv2, argv[0], quick);
   // Peak RSS of `features` with ViT-B at 518^2 (it reports its own VmHWM).

@@ -13,7 +13,7 @@ obj=$(mktemp -d)
 trap 'rm -rf "$inc" "$obj"' EXIT
 # Only the third-party headers, not all of /usr/include (whose glibc headers are x86's).
 for h in oneapi nlohmann CLI opencv4 png.h pngconf.h pnglibconf.h zlib.h zstd.h zstd_errors.h lz4.h lz4frame.h lz4hc.h \
-  sqlite3.h jpeglib.h jerror.h jmorecfg.h bzlib.h; do
+  sqlite3.h jpeglib.h jerror.h jmorecfg.h bzlib.h libdeflate.h; do
   [[ -e /usr/include/$h ]] && ln -s "/usr/include/$h" "$inc/"
 done
 arch=/usr/include/x86_64-linux-gnu

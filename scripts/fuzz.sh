@@ -8,11 +8,11 @@ cd "$(dirname "$0")/.."
 secs=${FUZZ_SECONDS:-6}
 CC=clang CXX=clang++ cmake -S . -B build-fuzz -DCMAKE_BUILD_TYPE=RelWithDebInfo -DFRONTIER_SEG_FUZZ=ON \
   -DFRONTIER_SEG_BUILD_TESTS=OFF -DFRONTIER_SEG_BUILD_BENCH=OFF >/dev/null
-cmake --build build-fuzz -j"$(nproc)" --target fuzz_safetensors fuzz_colormap fuzz_list_file fuzz_run_json fuzz_npy fuzz_window fuzz_indexed_png \
+cmake --build build-fuzz -j"$(nproc)" --target fuzz_safetensors fuzz_colormap fuzz_list_file fuzz_run_json fuzz_npy fuzz_window fuzz_indexed_png fuzz_png_frame \
   fuzz_mcap fuzz_ros1 fuzz_cdr fuzz_db3_message
 mkdir -p build-fuzz/crashes
 status=0
-for t in safetensors colormap list_file run_json npy window indexed_png mcap ros1 cdr db3_message; do
+for t in safetensors colormap list_file run_json npy window indexed_png png_frame mcap ros1 cdr db3_message; do
   work=$(mktemp -d)
   cp fuzz/corpus/$t/* "$work/"
   if build-fuzz/fuzz/fuzz_$t "$work" -max_total_time="$secs" -rss_limit_mb=2048 -max_len=65536 \

@@ -4,7 +4,7 @@
 #   and the aarch64 cross compiler of scripts/check_aarch64.sh)
 set -euo pipefail
 pkgs=(build-essential cmake pkg-config
-      libopencv-dev libopencv-contrib-dev libpng-dev libjpeg-dev   # PNG / JPEG read and written directly (src/io/image_codec.hpp)
+      libopencv-dev libopencv-contrib-dev libpng-dev libjpeg-dev libdeflate-dev   # PNG / JPEG read and written directly (src/io/image_codec.hpp, png_direct.hpp)
       libopenblas-dev libopenblas-openmp-dev
       libdnnl-dev ocl-icd-opencl-dev   # oneDNN; its CMake config looks for OpenCL (only Recommended, so named here)
       libfaiss-dev libeigen3-dev

@@ -4,15 +4,22 @@
 // path; the rest through the OpenCV module with imread's result.
 #include <gtest/gtest.h>
 
+#include <png.h>
+
 #include <algorithm>
+#include <csetjmp>
+#include <cstring>
 #include <fstream>
 #include <iterator>
+#include <random>
 
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "frontier_seg/error.hpp"
 #include "io/image_codec.hpp"
 #include "io/indexed_png.hpp"
+#include "io/png_direct.hpp"
 #include "test_util.hpp"
 
 using namespace frontier_seg;
@@ -198,4 +205,161 @@ TEST(ImageCodec, RealFramesAndLabelsOfTheSharedData) {
     ++checked;
   }
   EXPECT_GE(checked, 10);
+}
+
+namespace {
+
+// A PNG written by libpng itself with one filter (or libpng's adaptive choice) on every row and the
+// IDAT stream cut into chunks of `idat_bytes`: the writer is not ours, and each row type and chunk
+// split reaches the direct path.
+std::vector<std::uint8_t> libpng_file(const cv::Mat& rgb_order, int filters, std::size_t idat_bytes, bool interlaced = false) {
+  std::vector<std::uint8_t> out;
+  png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, nullptr, nullptr, nullptr);
+  png_infop info = png_create_info_struct(png);
+  if (setjmp(png_jmpbuf(png))) {
+    png_destroy_write_struct(&png, &info);
+    return {};
+  }
+  png_set_write_fn(
+      png, &out,
+      [](png_structp p, png_bytep d, png_size_t n) {
+        auto* v = static_cast<std::vector<std::uint8_t>*>(png_get_io_ptr(p));
+        v->insert(v->end(), d, d + n);
+      },
+      nullptr);
+  const int cn = rgb_order.channels();
+  png_set_IHDR(png, info, static_cast<png_uint_32>(rgb_order.cols), static_cast<png_uint_32>(rgb_order.rows), 8,
+               cn == 1 ? PNG_COLOR_TYPE_GRAY : cn == 3 ? PNG_COLOR_TYPE_RGB : PNG_COLOR_TYPE_RGB_ALPHA,
+               interlaced ? PNG_INTERLACE_ADAM7 : PNG_INTERLACE_NONE,
+               PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
+  png_set_filter(png, PNG_FILTER_TYPE_BASE, filters);
+  png_set_compression_buffer_size(png, idat_bytes);
+  png_write_info(png, info);
+  std::vector<png_bytep> rows(static_cast<std::size_t>(rgb_order.rows));
+  for (int y = 0; y < rgb_order.rows; ++y) rows[static_cast<std::size_t>(y)] = const_cast<png_bytep>(rgb_order.ptr<png_byte>(y));
+  png_write_image(png, rows.data());  // every Adam7 pass of an interlaced file
+  png_write_end(png, info);
+  png_destroy_write_struct(&png, &info);
+  return out;
+}
+
+// The PNG specification's unfiltering, written from its text (9.2-9.4), byte by byte.
+std::vector<std::uint8_t> unfilter_reference(int type, const std::vector<std::uint8_t>& in, const std::vector<std::uint8_t>& prev, int bpp) {
+  std::vector<std::uint8_t> out(in.size());
+  for (std::size_t i = 0; i < in.size(); ++i) {
+    const int a = i >= static_cast<std::size_t>(bpp) ? out[i - bpp] : 0, b = prev[i], c = i >= static_cast<std::size_t>(bpp) ? prev[i - bpp] : 0;
+    int pred = 0;
+    if (type == 1) pred = a;
+    if (type == 2) pred = b;
+    if (type == 3) pred = (a + b) / 2;
+    if (type == 4) {
+      const int p = a + b - c, pa = std::abs(p - a), pb = std::abs(p - b), pc = std::abs(p - c);
+      pred = pa <= pb && pa <= pc ? a : pb <= pc ? b : c;
+    }
+    out[i] = static_cast<std::uint8_t>(in[i] + pred);
+  }
+  return out;
+}
+
+}  // namespace
+
+TEST(ImageCodec, PngRowsUnfilterAsTheSpecificationSays) {
+  std::mt19937 rng(5);
+  for (int bpp = 1; bpp <= 8; ++bpp)
+    for (const std::size_t pixels : {std::size_t{1}, std::size_t{2}, std::size_t{7}, std::size_t{333}})
+      for (int type = 0; type <= 4; ++type) {
+        const std::size_t n = pixels * static_cast<std::size_t>(bpp);
+        std::vector<std::uint8_t> in(n), prev(n), got(n + 1, 0xAB);  // the one byte of slack
+        for (auto& v : in) v = static_cast<std::uint8_t>(rng());
+        for (auto& v : prev) v = static_cast<std::uint8_t>(rng());
+        std::vector<std::uint8_t> in_slack = in, prev_slack = prev;
+        in_slack.push_back(0x5C);
+        prev_slack.push_back(0x3A);
+        ASSERT_TRUE(png_unfilter_row(type, in_slack.data(), prev_slack.data(), got.data(), n, bpp));
+        got.pop_back();
+        EXPECT_EQ(got, unfilter_reference(type, in, prev, bpp)) << "filter " << type << ", bpp " << bpp << ", " << n << " bytes";
+      }
+  std::uint8_t b[4] = {};
+  EXPECT_FALSE(png_unfilter_row(5, b, b, b, 4, 1));
+}
+
+TEST(ImageCodec, DirectPngPathGivesLibpngsPixels) {
+  // Random and smooth (Paeth / Sub-friendly) images in grey, RGB and RGBA, every filter type alone
+  // and libpng's adaptive mix, one IDAT or many: the direct path takes each file and gives libpng's
+  // pixels in both modes.
+  cv::RNG rng(17);
+  int files = 0;
+  for (const int cn : {1, 3, 4})
+    for (const cv::Size size : {cv::Size(1, 1), cv::Size(2, 3), cv::Size(17, 5), cv::Size(64, 33)})
+      for (const bool smooth : {false, true}) {
+        cv::Mat m(size, CV_8UC(cn));
+        rng.fill(m, cv::RNG::UNIFORM, 0, 256);
+        if (smooth) cv::GaussianBlur(m, m, cv::Size(5, 5), 2.0);
+        for (const int filters : {PNG_FILTER_NONE, PNG_FILTER_SUB, PNG_FILTER_UP, PNG_FILTER_AVG, PNG_FILTER_PAETH, PNG_ALL_FILTERS})
+          for (const std::size_t idat : {std::size_t{8192}, std::size_t{16}}) {
+            const std::vector<std::uint8_t> f = libpng_file(m, filters, idat);
+            ASSERT_FALSE(f.empty());
+            for (const ImageRead mode : {ImageRead::color, ImageRead::unchanged}) {
+              cv::Mat direct, reference;
+              ASSERT_TRUE(decode_png_direct(f.data(), f.size(), mode, direct)) << cn << " channels, " << size << ", filters " << filters;
+              ASSERT_EQ(codec_detail::decode_png_libpng(f.data(), f.size(), mode, reference), codec_detail::Native::decoded);
+              EXPECT_TRUE(same(direct, reference)) << cn << " channels, " << size << ", filters " << filters << ", IDAT " << idat
+                                                   << ": direct " << describe(direct) << ", libpng " << describe(reference);
+              ++files;
+            }
+          }
+      }
+  EXPECT_EQ(files, 3 * 4 * 2 * 6 * 2 * 2);
+}
+
+TEST(ImageCodec, DirectPngPathLeavesWhatItDoesNotOwnToLibpng) {
+  // What libpng decides (a broken CRC, a short or long stream, a bad filter byte, interlacing,
+  // 16-bit samples, a palette, transparency) never takes the direct path, and decode_native's
+  // verdict is libpng's.
+  cv::Mat m(9, 11, CV_8UC3);
+  cv::RNG(3).fill(m, cv::RNG::UNIFORM, 0, 256);
+  const std::vector<std::uint8_t> good = libpng_file(m, PNG_ALL_FILTERS, 8192);
+  cv::Mat out;
+  ASSERT_TRUE(decode_png_direct(good.data(), good.size(), ImageRead::color, out));
+  auto idat_at = [&](const std::vector<std::uint8_t>& f) {
+    for (std::size_t p = 8; p + 8 <= f.size();) {
+      const std::size_t len = png_get_uint_32(f.data() + p);
+      if (std::memcmp(f.data() + p + 4, "IDAT", 4) == 0) return p;
+      p += len + 12;
+    }
+    return std::size_t{0};
+  };
+  const std::size_t idat = idat_at(good);
+  ASSERT_GT(idat, 0u);
+  auto expect_left = [&](const std::vector<std::uint8_t>& f, const char* what) {
+    cv::Mat direct, native, reference;
+    EXPECT_FALSE(decode_png_direct(f.data(), f.size(), ImageRead::color, direct)) << what;
+    const codec_detail::Native a = codec_detail::decode_native(f.data(), f.size(), ImageRead::color, native);
+    const codec_detail::Native b = codec_detail::decode_png_libpng(f.data(), f.size(), ImageRead::color, reference);
+    EXPECT_EQ(a, b) << what;
+    EXPECT_TRUE(same(native, reference)) << what;
+  };
+  std::vector<std::uint8_t> f = good;
+  f[idat + 8 + 3] ^= 0x40;  // inside the stream: the CRC no longer matches
+  expect_left(f, "IDAT CRC");
+  f = good;
+  f.erase(f.end() - 12, f.end());  // no IEND
+  expect_left(f, "no IEND");
+  // A stream one row short: the same rows of an image one row shorter, under this header.
+  const std::vector<std::uint8_t> shorter = libpng_file(m.rowRange(0, 8), PNG_ALL_FILTERS, 8192);
+  f = shorter;
+  std::copy(good.begin() + 16, good.begin() + 33, f.begin() + 16);  // good's IHDR (9 rows) with its CRC
+  expect_left(f, "short stream");
+  const std::vector<std::uint8_t> longer = libpng_file(cv::Mat(10, 11, CV_8UC3, cv::Scalar(1, 2, 3)), PNG_ALL_FILTERS, 8192);
+  f = longer;
+  std::copy(good.begin() + 16, good.begin() + 33, f.begin() + 16);
+  expect_left(f, "long stream");
+  f = good;
+  f[idat + 8 + 2] = 0;  // the first byte of the stream's first (stored or Huffman) block: undecodable
+  expect_left(f, "damaged stream");
+  expect_left(libpng_file(m, PNG_ALL_FILTERS, 8192, true), "Adam7");
+  // 16-bit, palette, 1-bit, grey + alpha, transparency and EXIF files, as Pillow writes them.
+  for (const char* name : {"png_gray16.png", "png_palette8.png", "png_palette4.png", "png_gray1.png", "png_gray_alpha8.png",
+                           "png_rgb8_trns.png", "png_gray8_trns.png", "png_rgb8_exif6.png"})
+    expect_left(bytes_of(fixtures() + "/" + name), name);
 }

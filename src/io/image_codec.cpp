@@ -13,6 +13,7 @@
 #include "frontier_seg/error.hpp"
 #include "io/atomic_file.hpp"
 #include "io/opencv_module.hpp"
+#include "io/png_direct.hpp"
 #include "io/png_memory.hpp"
 
 namespace frontier_seg {
@@ -38,8 +39,7 @@ void png_fail(png_structp png, png_const_charp) { png_longjmp(png, 1); }
 void png_quiet(png_structp, png_const_charp) {}
 
 // The transforms of OpenCV 4.6's PngDecoder for the Mat type imread picks.
-Native decode_png(const std::uint8_t* data, std::size_t size, ImageRead mode, cv::Mat& out) {
-  if (!png_chunks_fit(data, size)) return Native::failed;  // undecodable, and libpng would allocate its length
+Native decode_png_with_libpng(const std::uint8_t* data, std::size_t size, ImageRead mode, cv::Mat& out) {
   png_structp png = png_create_read_struct(PNG_LIBPNG_VER_STRING, nullptr, png_fail, png_quiet);
   if (!png) return Native::declined;
   png_infop info = png_create_info_struct(png), end = png_create_info_struct(png);
@@ -97,6 +97,12 @@ Native decode_png(const std::uint8_t* data, std::size_t size, ImageRead mode, cv
   png_destroy_read_struct(&png, info ? &info : nullptr, end ? &end : nullptr);
   if (ok) out = img;
   return ok ? Native::decoded : failed ? Native::failed : Native::declined;
+}
+
+Native decode_png(const std::uint8_t* data, std::size_t size, ImageRead mode, cv::Mat& out) {
+  if (!png_chunks_fit(data, size)) return Native::failed;  // undecodable, and libpng would allocate its length
+  if (decode_png_direct(data, size, mode, out)) return Native::decoded;
+  return decode_png_with_libpng(data, size, mode, out);
 }
 
 struct PngSink {
@@ -306,6 +312,11 @@ std::string lower(std::string s) {
 }  // namespace
 
 namespace codec_detail {
+
+Native decode_png_libpng(const std::uint8_t* data, std::size_t size, ImageRead mode, cv::Mat& out) {
+  if (!is_png(data, size)) return Native::declined;
+  return png_chunks_fit(data, size) ? decode_png_with_libpng(data, size, mode, out) : Native::failed;
+}
 
 Native decode_native(const std::uint8_t* data, std::size_t size, ImageRead mode, cv::Mat& out) {
   if (is_png(data, size)) return decode_png(data, size, mode, out);

@@ -34,6 +34,9 @@ namespace codec_detail {
 /// (libpng's and libjpeg's default handlers write to stderr) before returning nothing.
 enum class Native { decoded, declined, failed };
 Native decode_native(const std::uint8_t* data, std::size_t size, ImageRead mode, cv::Mat& out);
+/// A PNG through libpng alone, never the direct path of png_direct.hpp (tests and the fuzzer
+/// compare the two).
+Native decode_png_libpng(const std::uint8_t* data, std::size_t size, ImageRead mode, cv::Mat& out);
 bool encode_native(const std::string& ext, const cv::Mat& image, std::vector<std::uint8_t>& out, const std::vector<int>& params);
 }  // namespace codec_detail
 
