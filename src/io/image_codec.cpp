@@ -99,9 +99,10 @@ Native decode_png_with_libpng(const std::uint8_t* data, std::size_t size, ImageR
   return ok ? Native::decoded : failed ? Native::failed : Native::declined;
 }
 
-Native decode_png(const std::uint8_t* data, std::size_t size, ImageRead mode, cv::Mat& out) {
+// `direct`: the common frame PNG without libpng first (png_direct.hpp).
+Native decode_png(const std::uint8_t* data, std::size_t size, ImageRead mode, cv::Mat& out, bool direct) {
   if (!png_chunks_fit(data, size)) return Native::failed;  // undecodable, and libpng would allocate its length
-  if (decode_png_direct(data, size, mode, out)) return Native::decoded;
+  if (direct && decode_png_direct(data, size, mode, out)) return Native::decoded;
   return decode_png_with_libpng(data, size, mode, out);
 }
 
@@ -314,12 +315,11 @@ std::string lower(std::string s) {
 namespace codec_detail {
 
 Native decode_png_libpng(const std::uint8_t* data, std::size_t size, ImageRead mode, cv::Mat& out) {
-  if (!is_png(data, size)) return Native::declined;
-  return png_chunks_fit(data, size) ? decode_png_with_libpng(data, size, mode, out) : Native::failed;
+  return is_png(data, size) ? decode_png(data, size, mode, out, false) : Native::declined;
 }
 
 Native decode_native(const std::uint8_t* data, std::size_t size, ImageRead mode, cv::Mat& out) {
-  if (is_png(data, size)) return decode_png(data, size, mode, out);
+  if (is_png(data, size)) return decode_png(data, size, mode, out, true);
   if (is_jpeg(data, size)) return decode_jpeg(data, size, mode, out);
   return Native::declined;
 }
