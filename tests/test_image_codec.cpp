@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <png.h>
+#include <zlib.h>
 
 #include <algorithm>
 #include <csetjmp>
@@ -358,6 +359,22 @@ TEST(ImageCodec, DirectPngPathLeavesWhatItDoesNotOwnToLibpng) {
   f[idat + 8 + 2] = 0;  // the first byte of the stream's first (stored or Huffman) block: undecodable
   expect_left(f, "damaged stream");
   expect_left(libpng_file(m, PNG_ALL_FILTERS, 8192, true), "Adam7");
+  // libpng's chunk limits: any chunk over 8 MB, an IDAT over that and over what its rows need.
+  auto with_chunk = [&](const char* type, std::size_t len, std::size_t at) {
+    std::vector<std::uint8_t> c = {static_cast<std::uint8_t>(len >> 24), static_cast<std::uint8_t>(len >> 16),
+                                   static_cast<std::uint8_t>(len >> 8), static_cast<std::uint8_t>(len)};
+    c.insert(c.end(), type, type + 4);
+    c.resize(8 + len, 0);
+    const std::uint32_t crc = static_cast<std::uint32_t>(::crc32(0, c.data() + 4, static_cast<uInt>(len + 4)));
+    for (int k = 3; k >= 0; --k) c.push_back(static_cast<std::uint8_t>(crc >> (8 * k)));
+    std::vector<std::uint8_t> g = good;
+    g.insert(g.begin() + static_cast<std::ptrdiff_t>(at), c.begin(), c.end());
+    return g;
+  };
+  f = with_chunk("teSt", 4000, idat);
+  ASSERT_TRUE(decode_png_direct(f.data(), f.size(), ImageRead::color, out)) << "a small private chunk is skipped";
+  expect_left(with_chunk("teSt", 8000001, idat), "an 8 MB ancillary chunk");
+  expect_left(with_chunk("IDAT", 8000001, good.size() - 12), "an 8 MB IDAT of nothing after the stream");
   // 16-bit, palette, 1-bit, grey + alpha, transparency and EXIF files, as Pillow writes them.
   for (const char* name : {"png_gray16.png", "png_palette8.png", "png_palette4.png", "png_gray1.png", "png_gray_alpha8.png",
                            "png_rgb8_trns.png", "png_gray8_trns.png", "png_rgb8_exif6.png"})

@@ -143,6 +143,13 @@ bool decode_png_direct(const std::uint8_t* data, std::size_t size, ImageRead mod
   // one; it only warns about an ancillary one, and skips it), the IDATs in one run. A palette
   // (allowed beside RGB), transparency, an EXIF orientation or an unknown critical chunk go to
   // libpng.
+  // libpng's png_check_chunk_length stops at any chunk over 8 MB, and at an IDAT over that only
+  // when it is also longer than the rows and deflate's overhead could need.
+  const std::uint64_t row_factor = static_cast<std::uint64_t>(w) * static_cast<std::uint64_t>(src_cn) + 1;
+  std::uint64_t idat_limit = static_cast<std::uint64_t>(h) * row_factor;
+  idat_limit += 6 + 5 * (idat_limit / std::min<std::uint64_t>(row_factor, 32566) + 1);
+  idat_limit = std::max<std::uint64_t>(std::min<std::uint64_t>(idat_limit, 0x7fffffffu), 8000000);
+
   thread_local Scratch s;
   const std::uint8_t* z = nullptr;
   std::size_t z_size = 0, idats = 0, pos = 8;
@@ -156,6 +163,7 @@ bool decode_png_direct(const std::uint8_t* data, std::size_t size, ImageRead mod
     const bool critical = (type[0] & 0x20) == 0;
     if (critical && libdeflate_crc32(0, type, len + 4) != be32(type + 4 + len)) return false;
     const bool idat = std::memcmp(type, "IDAT", 4) == 0;
+    if (len > (idat ? idat_limit : 8000000)) return false;
     if (idat) {
       if (idat_done) return false;
       if (idats++ == 0) {
