@@ -545,6 +545,12 @@ int main(int argc, char** argv) {
   std::string json_out, cli, mnv2 = std::string(FS_SOURCE_DIR_BENCH) + "/../shared/weights/mobilenet_v2_imagenet.safetensors";
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
+    if (a == "-h" || a == "--help") {  // the whole bench takes ~10 minutes: not what a --help should start
+      std::printf("fs_bench [--quick] [--threads N] [--json OUT] [--frontier-seg PATH] [--mnv2 WEIGHTS]\n"
+                  "fs_bench --only-bags | --only-png | --only-videos | --only-mpi [FRONTIER_SEG] | --only-cli FRONTIER_SEG | --only-rss FRONTIER_SEG\n"
+                  "One table of speed ratios, each measured side by side in this run (bench/run.sh runs it with the references).\n");
+      return 0;
+    }
     if (a == "--quick") quick = true;
     else if (a == "--threads" && i + 1 < argc) threads = std::atoi(argv[++i]);
     else if (a == "--json" && i + 1 < argc) json_out = argv[++i];
