@@ -240,19 +240,27 @@ void bench_bags(const fs::path& tmp, const char* self) {
 // tool, B-frames, libx264's default GOP of 250 and a 2 s one of 50): seeking by the packet index
 // vs decoding every frame before it (cv::VideoCapture::grab, what ranks did before), and decoding
 // throughput against cv::VideoCapture's (the same libavcodec underneath).
+// The first n PNG frames of a CamVid split in ../shared whose names start with `prefix`, in name
+// order (none without ../shared).
+std::vector<std::string> camvid_frames(const std::string& split, const std::string& prefix, std::size_t n) {
+  const std::string camvid = std::string(FS_SOURCE_DIR_BENCH) + "/../shared/data/camvid/CamVid/" + split;
+  std::vector<std::string> paths;
+  if (!fs::exists(camvid)) return paths;
+  for (const auto& e : fs::directory_iterator(camvid))
+    if (e.path().extension() == ".png" && e.path().filename().string().rfind(prefix, 0) == 0) paths.push_back(e.path().string());
+  std::sort(paths.begin(), paths.end());
+  paths.resize(std::min(paths.size(), n));
+  return paths;
+}
+
 // PNG frames (the input of folder and list runs): the direct path (libdeflate, src/io/png_direct)
 // against libpng + zlib on the same files, side by side, best of 3 passes each.
 void bench_png_frames() {
-  const std::string camvid = std::string(FS_SOURCE_DIR_BENCH) + "/../shared/data/camvid/CamVid/test";
-  if (!fs::exists(camvid)) {
+  const std::vector<std::string> paths = camvid_frames("test", "", 160);
+  if (paths.empty()) {
     row("PNG frame decode", "skipped: needs ../shared CamVid", "");
     return;
   }
-  std::vector<std::string> paths;
-  for (const auto& e : fs::directory_iterator(camvid))
-    if (e.path().extension() == ".png") paths.push_back(e.path().string());
-  std::sort(paths.begin(), paths.end());
-  paths.resize(std::min<std::size_t>(paths.size(), 160));
   std::vector<std::vector<std::uint8_t>> files;
   for (const std::string& p : paths) {
     std::ifstream in(p, std::ios::binary);
@@ -378,13 +386,8 @@ double segment_seconds(const std::string& cli, const std::vector<std::string>& a
 // The issue's own row: the whole `segment` command (start-up, weights, PNG decoding and label
 // writing included) on 40 real CamVid video frames, as a user runs it.
 void bench_cli(const fs::path& tmp, const std::string& cli, const std::string& mnv2, int nt, bool quick) {
-  const std::string val = std::string(FS_SOURCE_DIR_BENCH) + "/../shared/data/camvid/CamVid/val";
-  if (!cli.empty() && fs::exists(mnv2) && fs::exists(val)) {
-    std::vector<std::string> paths;
-    for (const auto& e : fs::directory_iterator(val))
-      if (e.path().filename().string().rfind("0016E5_", 0) == 0) paths.push_back(e.path().string());
-    std::sort(paths.begin(), paths.end());
-    paths.resize(std::min<std::size_t>(paths.size(), 40));
+  const std::vector<std::string> paths = camvid_frames("val", "0016E5_", 40);
+  if (!cli.empty() && fs::exists(mnv2) && !paths.empty()) {
     const std::string list = (tmp / "camvid40.txt").string();
     {
       std::ofstream l(list);
@@ -423,13 +426,8 @@ void bench_mpi(const fs::path& tmp, const std::string& cli, const std::string& m
     row("MPI rows", "skipped: no mpirun", "scripts/setup.sh installs openmpi-bin");
     return;
   }
-  const std::string camvid = std::string(FS_SOURCE_DIR_BENCH) + "/../shared/data/camvid/CamVid/test";
-  if (!cli.empty() && fs::exists(mnv2) && fs::exists(camvid)) {
-    std::vector<std::string> paths;
-    for (const auto& e : fs::directory_iterator(camvid))
-      if (e.path().extension() == ".png") paths.push_back(e.path().string());
-    std::sort(paths.begin(), paths.end());
-    paths.resize(std::min<std::size_t>(paths.size(), 160));
+  const std::vector<std::string> paths = camvid_frames("test", "", 160);
+  if (!cli.empty() && fs::exists(mnv2) && !paths.empty()) {
     const std::string list = (tmp / "mpi160.txt").string();
     {
       std::ofstream l(list);

@@ -1,6 +1,7 @@
 #include "io/png_direct.hpp"
 
 #include <libdeflate.h>
+#include <png.h>  // png_get_uint_32 only: the decoding here is libpng-free
 
 #if defined(__x86_64__)
 #include <emmintrin.h>
@@ -15,10 +16,6 @@
 namespace frontier_seg {
 
 namespace {
-
-std::uint32_t be32(const std::uint8_t* p) {
-  return static_cast<std::uint32_t>(p[0]) << 24 | static_cast<std::uint32_t>(p[1]) << 16 | static_cast<std::uint32_t>(p[2]) << 8 | p[3];
-}
 
 // Buffers kept by the decoding thread between frames: allocated afresh, each frame's inflate
 // output faulted its pages in again (0.9 of 1.8 ms per CamVid frame). A frame larger than
@@ -132,8 +129,8 @@ bool decode_png_direct(const std::uint8_t* data, std::size_t size, ImageRead mod
   // IHDR first, 13 bytes: 8-bit grey (0), RGB (2) or RGBA (6), deflate, filter method 0, no
   // interlace; within libpng's default user limits (1e6 a side) and imread's (2^30 pixels).
   const std::uint8_t* ih = data + 8;
-  if (be32(ih) != 13 || std::memcmp(ih + 4, "IHDR", 4) != 0) return false;
-  const std::uint32_t w = be32(ih + 8), h = be32(ih + 12);
+  if (png_get_uint_32(ih) != 13 || std::memcmp(ih + 4, "IHDR", 4) != 0) return false;
+  const std::uint32_t w = png_get_uint_32(ih + 8), h = png_get_uint_32(ih + 12);
   const int depth = ih[16], ctype = ih[17];
   if (w == 0 || h == 0 || w > 1000000 || h > 1000000 || static_cast<std::uint64_t>(w) * h > (std::uint64_t{1} << 30)) return false;
   if (depth != 8 || (ctype != 0 && ctype != 2 && ctype != 6) || ih[18] != 0 || ih[19] != 0 || ih[20] != 0) return false;
@@ -155,13 +152,13 @@ bool decode_png_direct(const std::uint8_t* data, std::size_t size, ImageRead mod
   std::size_t z_size = 0, idats = 0, pos = 8;
   bool in_idat = false, idat_done = false, iend = false;
   while (size - pos >= 12) {
-    const std::size_t len = be32(data + pos);
+    const std::size_t len = png_get_uint_32(data + pos);
     const std::uint8_t* type = data + pos + 4;
     if (len > size - pos - 12 || len > 0x7fffffffu) return false;
     for (int c = 0; c < 4; ++c)  // libpng stops at a chunk type that is not four letters
       if (!((type[c] >= 'A' && type[c] <= 'Z') || (type[c] >= 'a' && type[c] <= 'z'))) return false;
     const bool critical = (type[0] & 0x20) == 0;
-    if (critical && libdeflate_crc32(0, type, len + 4) != be32(type + 4 + len)) return false;
+    if (critical && libdeflate_crc32(0, type, len + 4) != png_get_uint_32(type + 4 + len)) return false;
     const bool idat = std::memcmp(type, "IDAT", 4) == 0;
     if (len > (idat ? idat_limit : 8000000)) return false;
     if (idat) {
@@ -207,11 +204,6 @@ bool decode_png_direct(const std::uint8_t* data, std::size_t size, ImageRead mod
     s.trim();
     return false;
   }
-  for (std::size_t y = 0; y < h; ++y)
-    if (s.raw[y * (rowbytes + 1)] > 4) {
-      s.trim();
-      return false;
-    }
 
   const int out_cn = mode == ImageRead::color ? 3 : src_cn;
   cv::Mat img(static_cast<int>(h), static_cast<int>(w), CV_MAKETYPE(CV_8U, out_cn));
@@ -221,7 +213,10 @@ bool decode_png_direct(const std::uint8_t* data, std::size_t size, ImageRead mod
   for (std::size_t y = 0; y < h; ++y) {
     const std::uint8_t* in = s.raw.data() + y * (rowbytes + 1);
     std::uint8_t* dst = img.ptr<std::uint8_t>(static_cast<int>(y));
-    png_unfilter_row(in[0], in + 1, prev, cur, rowbytes, src_cn);
+    if (!png_unfilter_row(in[0], in + 1, prev, cur, rowbytes, src_cn)) {  // a bad filter byte: libpng's error
+      s.trim();
+      return false;
+    }
     // OpenCV's transforms: BGR order, alpha stripped for colour, grey spread to three channels.
     if (src_cn == out_cn && src_cn == 1) {
       std::memcpy(dst, cur, rowbytes);
