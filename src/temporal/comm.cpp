@@ -6,6 +6,13 @@
 
 #include "temporal/comm.hpp"
 
+#if defined(FS_HAVE_MPI) && defined(__linux__)
+#include <dirent.h>
+#include <netinet/in.h>
+#include <netinet/tcp.h>
+#include <sys/socket.h>
+#endif
+
 #ifdef FS_HAVE_MPI
 // The C API only: OpenMPI's deprecated C++ bindings would need libmpi_cxx.
 #define OMPI_SKIP_MPICXX 1
@@ -123,6 +130,42 @@ std::unique_ptr<MpiComm> g_mpi;
 bool g_initialized = false;
 #endif
 
+#if defined(FS_HAVE_MPI) && defined(__linux__)
+bool loopback(const sockaddr_storage& a) {
+  if (a.ss_family == AF_INET) return (ntohl(reinterpret_cast<const sockaddr_in&>(a).sin_addr.s_addr) >> 24) == 127;
+  if (a.ss_family != AF_INET6) return false;
+  const in6_addr& v6 = reinterpret_cast<const sockaddr_in6&>(a).sin6_addr;
+  return IN6_IS_ADDR_LOOPBACK(&v6) || (IN6_IS_ADDR_V4MAPPED(&v6) && v6.s6_addr[12] == 127);
+}
+#endif
+
+// The PMIx client inside MPI talks to its server on this node (mpirun's, orted's, slurmstepd's)
+// over loopback TCP with Nagle's algorithm on: MPI_Finalize sends its last small messages behind
+// one the server has not acknowledged yet, and the server acknowledges only when its delayed-ACK
+// timer fires, 40 ms later. With TCP_NODELAY on that socket MPI_Finalize of 2 ranks here takes
+// 5 ms instead of 46-54 ms (`mpirun -np 2 frontier-seg --version`: 0.18 -> 0.14 s).
+void no_delay_on_loopback_sockets() {
+#if defined(FS_HAVE_MPI) && defined(__linux__)
+  DIR* d = ::opendir("/proc/self/fd");
+  if (!d) return;
+  const int own = ::dirfd(d);
+  while (const dirent* e = ::readdir(d)) {
+    char* end = nullptr;
+    const long fd = std::strtol(e->d_name, &end, 10);
+    if (end == e->d_name || *end || fd == own) continue;
+    int type = 0;
+    socklen_t len = sizeof type;
+    if (::getsockopt(static_cast<int>(fd), SOL_SOCKET, SO_TYPE, &type, &len) != 0 || type != SOCK_STREAM) continue;
+    sockaddr_storage peer{};
+    socklen_t plen = sizeof peer;
+    if (::getpeername(static_cast<int>(fd), reinterpret_cast<sockaddr*>(&peer), &plen) != 0 || !loopback(peer)) continue;
+    const int one = 1;
+    ::setsockopt(static_cast<int>(fd), IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
+  }
+  ::closedir(d);
+#endif
+}
+
 // Started by a launcher: OpenMPI's mpirun, or Slurm/PMIx (srun).
 bool under_launcher() {
   for (const char* v : {"OMPI_COMM_WORLD_SIZE", "PMIX_RANK", "PMI_SIZE", "PMI_RANK"})
@@ -156,6 +199,7 @@ void comm_init(int* argc, char*** argv) {
   int provided = 0;
   MPI_Init_thread(argc, argv, MPI_THREAD_FUNNELED, &provided);
   g_initialized = true;
+  no_delay_on_loopback_sockets();
   int n = 1;
   MPI_Comm_size(MPI_COMM_WORLD, &n);
   if (n > 1) g_mpi = std::make_unique<MpiComm>();
