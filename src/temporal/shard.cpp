@@ -10,17 +10,21 @@ int Shard::producer(std::size_t i) const {
   return 0;
 }
 
-// Measured with one thread on 160 CamVid frames: local k-means 3.5 s against 11.6 s of the frames'
-// own work with MobileNetV2 at window 100 (0.30; 0.31 at window 40); with the colour backbone
-// 0.78 s against 24.0 s (0.03: its texture features cost more, its descriptors are short). A
-// DINOv2 ViT-B frame costs ~16x a MobileNetV2 one and its 768-d descriptors ~1.7x the k-means
-// work: ~0.03. Lloyd with Elkan's bounds then took the local k-means from 2.58 to 1.66 s on those
-// 160 frames (the same labels): 0.19 and 0.02.
-double local_clustering_share(const std::string& backbone) { return backbone == "mobilenetv2" ? 0.19 : 0.02; }
+// Measured with one thread on 160 CamVid frames, a window's local k-means against the frames' own
+// work (decoding, superpixels, features, pooling). MobileNetV2: 1.36-1.74 s against 5.8-6.1 s at
+// windows of 20-160 frames (0.23-0.30, not monotone in the window: the Lloyd iterations depend on
+// the data; 0.25 at the default 100) — 0.19 when the frames cost more (before stop 40's PNG
+// decoder among others), which left rank 0 (the 100-frame window) 0.22 s behind rank 1 at the
+// global stage on 2 ranks, 0.09-0.11 s with 0.25. The colour backbone: 0.47-0.53 s against
+// 3.9 s (0.12-0.14; 0.03 when its texture features cost 6x more). A DINOv2 ViT-B frame costs
+// ~16x a MobileNetV2 one and its 768-d descriptors ~1.7x the k-means work: ~0.02.
+double local_clustering_share(const std::string& backbone) {
+  return backbone == "mobilenetv2" ? 0.25 : backbone == "color" ? 0.13 : 0.02;
+}
 
 // Equal cost rather than equal frames: with 160 frames in windows of 100 on 2 ranks, blocks of 80
 // left rank 1 idle for ~1.2 s while rank 0 clustered the longer window; this split gives rank 0
-// frames 0-73. A frame's features do not depend on the rank that computes it, so the split never
+// frames 0-74. A frame's features do not depend on the rank that computes it, so the split never
 // changes the labels.
 std::vector<std::size_t> balanced_bounds(std::size_t total, std::size_t w, int ranks, double share) {
   // Prefix cost of frames [0, x): x, plus share times the length of the windows starting before x.
