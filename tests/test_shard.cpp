@@ -1,4 +1,4 @@
-// How `mpirun -np N segment` splits a sequence over ranks (temporal/shard).
+// How `mpirun -np N segment` splits a sequence over ranks (temporal/shard), and its MPI set-up (temporal/comm).
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -8,7 +8,15 @@
 #include <thread>
 #include <vector>
 
+#ifdef __linux__
+#include <netinet/in.h>
+#include <netinet/tcp.h>
+#include <sys/socket.h>
+#include <unistd.h>
+#endif
+
 #include "frontier_seg/error.hpp"
+#include "temporal/comm.hpp"
 #include "temporal/shard.hpp"
 #include "temporal/steal.hpp"
 #include "test_util.hpp"
@@ -210,3 +218,44 @@ TEST(Steal, EveryFrameIsClaimedOnceAndPacesRoundTrip) {
   EXPECT_DOUBLE_EQ(p.after, 12.5);
   EXPECT_THROW(StealBoard(t / "missing/folder").claim(0), Error);
 }
+
+#ifdef __linux__
+// comm_init's fix for MPI_Finalize's 40 ms (Nagle behind the PMIx server's delayed ACK): every
+// TCP socket of the process connected to a loopback address gets TCP_NODELAY; others stay as
+// they were.
+TEST(Comm, LoopbackTcpSocketsGetNoDelay) {
+  const int server = ::socket(AF_INET, SOCK_STREAM, 0);
+  ASSERT_GE(server, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ASSERT_EQ(::bind(server, reinterpret_cast<sockaddr*>(&a), sizeof a), 0);
+  ASSERT_EQ(::listen(server, 1), 0);
+  socklen_t len = sizeof a;
+  ASSERT_EQ(::getsockname(server, reinterpret_cast<sockaddr*>(&a), &len), 0);
+  const int client = ::socket(AF_INET, SOCK_STREAM, 0);
+  ASSERT_EQ(::connect(client, reinterpret_cast<sockaddr*>(&a), sizeof a), 0);
+  const int accepted = ::accept(server, nullptr, nullptr);
+  ASSERT_GE(accepted, 0);
+  const int unconnected = ::socket(AF_INET, SOCK_STREAM, 0);
+  int pair[2];
+  ASSERT_EQ(::socketpair(AF_UNIX, SOCK_STREAM, 0, pair), 0);
+  auto nodelay = [](int fd) {
+    int v = -1;
+    socklen_t l = sizeof v;
+    EXPECT_EQ(::getsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &v, &l), 0);
+    return v;
+  };
+  EXPECT_EQ(nodelay(client), 0);  // Linux's default: Nagle on
+  no_delay_on_loopback_sockets();
+  EXPECT_NE(nodelay(client), 0);
+  EXPECT_NE(nodelay(accepted), 0);  // its peer is loopback too
+  EXPECT_EQ(nodelay(unconnected), 0);
+  // The connection still carries bytes both ways.
+  ASSERT_EQ(::write(client, "ping", 4), 4);
+  char buf[4] = {};
+  ASSERT_EQ(::read(accepted, buf, 4), 4);
+  EXPECT_EQ(std::string(buf, 4), "ping");
+  for (int fd : {client, accepted, server, unconnected, pair[0], pair[1]}) ::close(fd);
+}
+#endif

@@ -6,7 +6,7 @@
 
 #include "temporal/comm.hpp"
 
-#if defined(FS_HAVE_MPI) && defined(__linux__)
+#ifdef __linux__
 #include <dirent.h>
 #include <netinet/in.h>
 #include <netinet/tcp.h>
@@ -130,8 +130,25 @@ std::unique_ptr<MpiComm> g_mpi;
 bool g_initialized = false;
 #endif
 
-#if defined(FS_HAVE_MPI) && defined(__linux__)
-bool loopback(const sockaddr_storage& a) {
+// Started by a launcher: OpenMPI's mpirun, or Slurm/PMIx (srun).
+bool under_launcher() {
+  for (const char* v : {"OMPI_COMM_WORLD_SIZE", "PMIX_RANK", "PMI_SIZE", "PMI_RANK"})
+    if (std::getenv(v)) return true;
+  return false;
+}
+
+}  // namespace
+
+bool have_mpi() {
+#ifdef FS_HAVE_MPI
+  return true;
+#else
+  return false;
+#endif
+}
+
+#ifdef __linux__
+static bool loopback(const sockaddr_storage& a) {
   if (a.ss_family == AF_INET) return (ntohl(reinterpret_cast<const sockaddr_in&>(a).sin_addr.s_addr) >> 24) == 127;
   if (a.ss_family != AF_INET6) return false;
   const in6_addr& v6 = reinterpret_cast<const sockaddr_in6&>(a).sin6_addr;
@@ -145,7 +162,7 @@ bool loopback(const sockaddr_storage& a) {
 // timer fires, 40 ms later. With TCP_NODELAY on that socket MPI_Finalize of 2 ranks here takes
 // 5 ms instead of 46-54 ms (`mpirun -np 2 frontier-seg --version`: 0.18 -> 0.14 s).
 void no_delay_on_loopback_sockets() {
-#if defined(FS_HAVE_MPI) && defined(__linux__)
+#ifdef __linux__
   DIR* d = ::opendir("/proc/self/fd");
   if (!d) return;
   const int own = ::dirfd(d);
@@ -163,23 +180,6 @@ void no_delay_on_loopback_sockets() {
     ::setsockopt(static_cast<int>(fd), IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
   }
   ::closedir(d);
-#endif
-}
-
-// Started by a launcher: OpenMPI's mpirun, or Slurm/PMIx (srun).
-bool under_launcher() {
-  for (const char* v : {"OMPI_COMM_WORLD_SIZE", "PMIX_RANK", "PMI_SIZE", "PMI_RANK"})
-    if (std::getenv(v)) return true;
-  return false;
-}
-
-}  // namespace
-
-bool have_mpi() {
-#ifdef FS_HAVE_MPI
-  return true;
-#else
-  return false;
 #endif
 }
 

@@ -41,5 +41,8 @@ void comm_finalize();
 Comm& world();
 /// True when built with MPI support.
 bool have_mpi();
+/// Sets TCP_NODELAY on this process's TCP sockets connected to a loopback address (comm_init
+/// does, after MPI_Init: the PMIx client's link to its server). A no-op off Linux.
+void no_delay_on_loopback_sockets();
 
 }  // namespace frontier_seg
