@@ -59,6 +59,18 @@ class Segmenter {
   /// Global cluster ids of frame i at its original resolution (after finish()). Safe to call
   /// for different frames from several threads at once.
   LabelMap labels(std::size_t i) const;
+  /// What labels(i) paints frame i from (after finish()): its index, original size and
+  /// superpixel -> global cluster table. Sharded runs hand it to another rank, whose
+  /// labels_from() paints the frame from the superpixel map in the shared cache, so that every
+  /// rank paints an equal share of the frames whichever windows it owns.
+  struct PaintTable {
+    std::uint64_t index = 0;
+    int width = 0, height = 0;
+    std::vector<std::uint16_t> lut;
+  };
+  PaintTable paint_table(std::size_t i) const;
+  /// labels(i) from paint_table(i), of this Segmenter or of another one on the same cache folder.
+  LabelMap labels_from(const PaintTable& table) const;
   /// Global clusters in use (after finish()).
   int clusters() const;
   /// Pixels (at working resolution) per global cluster (after finish()).

@@ -16,6 +16,8 @@
 #include <cstdio>
 #include <functional>
 #include <map>
+#include <set>
+#include <cstring>
 #include <filesystem>
 #include <opencv2/imgcodecs.hpp>  // the IMWRITE_ constants only
 #include <opencv2/imgproc.hpp>
@@ -285,8 +287,8 @@ const char* const kInterruptedPainting = "interrupted while writing labels; reru
 // The labels of frames that need no image (no overlay, video or bag) are painted and their PNGs
 // encoded on every thread (~2 ms a frame, the paint and zlib, serial after the global stage).
 // Frames are taken in order; progress and the frame list stay in frame order.
-void paint_in_parallel(const Segmenter& seg, OutputWriter& out, const std::vector<FrameRef>& refs, std::size_t first, int threads,
-                       const std::string& outdir, const Callbacks& cb, nlohmann::json& frames) {
+void paint_in_parallel(const std::function<LabelMap(std::size_t)>& labels_of, OutputWriter& out, const std::vector<FrameRef>& refs,
+                       int threads, const std::string& outdir, const Callbacks& cb, nlohmann::json& frames) {
   const std::size_t n = refs.size();
   std::vector<nlohmann::json> done(n);  // null until its frame is written (a written frame is an object)
   std::atomic<std::size_t> next{0};
@@ -295,7 +297,7 @@ void paint_in_parallel(const Segmenter& seg, OutputWriter& out, const std::vecto
   std::mutex mu;
   auto paint_one = [&](std::size_t i) {
     try {
-      LabelMap lm = seg.labels(first + i);
+      LabelMap lm = labels_of(i);
       nlohmann::json fj = out.write(refs[i], lm, nullptr);
       std::lock_guard<std::mutex> lock(mu);
       done[i] = std::move(fj);
@@ -350,6 +352,107 @@ void paint_in_parallel(const Segmenter& seg, OutputWriter& out, const std::vecto
   if (failure) std::rethrow_exception(failure);
   report();
   for (nlohmann::json& fj : done) frames.push_back(std::move(fj));
+}
+
+// Sharded runs paint equal shares of the frames: a rank paints the frames of the windows it owns,
+// and the windows' frames are not equal shares (160 frames at the default window of 100 on 2
+// ranks: 100 and 60), so after the global stage the rank with fewer waited for the other's
+// painting and PNG encoding, 0.09-0.1 s of a 5 s job. Frame i is painted by the rank whose
+// equal-count part of the frames holds it; its owner sends that rank the frame's reference and
+// paint table (Segmenter::paint_table: ~0.6 kB), the painter reads its superpixel map from the
+// shared cache. Parts are contiguous and in rank order, so run.json's frame list stays in order.
+// Returns the frames this rank paints, in order, with how to paint each; `own` = every rank's
+// (first frame, frame count) in rank order. Without contiguous ownership (not expected) each rank
+// paints its own.
+struct PaintJob {
+  std::vector<FrameRef> refs;
+  std::vector<std::size_t> own_index;              // the rank's frame index, or SIZE_MAX for a received one
+  std::vector<Segmenter::PaintTable> received;     // by position, for the received ones
+};
+PaintJob balance_painting(Comm& comm, const Segmenter& seg, const std::vector<FrameRef>& refs, std::size_t first) {
+  PaintJob job;
+  const int rank = comm.rank(), ranks = comm.size();
+  const std::size_t mine = refs.size();
+  auto keep_own = [&] {
+    job = PaintJob{};
+    job.refs = refs;
+    for (std::size_t i = 0; i < mine; ++i) job.own_index.push_back(first + i);
+    job.received.resize(mine);
+    return job;
+  };
+  const std::vector<std::string> parts = comm.allgather(std::to_string(first) + " " + std::to_string(mine));
+  std::vector<std::size_t> firsts, counts;
+  for (const std::string& p : parts) {
+    unsigned long long f = 0, c = 0;
+    if (std::sscanf(p.c_str(), "%llu %llu", &f, &c) != 2) return keep_own();
+    firsts.push_back(f);
+    counts.push_back(c);
+  }
+  std::size_t total = 0;
+  for (int r = 0; r < ranks; ++r) {
+    const std::size_t u = static_cast<std::size_t>(r);
+    if (counts[u] > 0 && firsts[u] != firsts[0] + total) return keep_own();  // every rank decides alike
+    total += counts[u];
+  }
+  const std::size_t base = firsts[0];
+  auto painter = [&](std::size_t i) {  // frame i's rank: the equal-count part holding it
+    return static_cast<int>(((i - base) * static_cast<std::size_t>(ranks)) / std::max<std::size_t>(total, 1));
+  };
+  // Outgoing per frame: [target rank, frame, width, height, table size, the frame's input position,
+  // table, reference size, reference].
+  std::string out;
+  auto put = [&out](const void* p, std::size_t n) { out.append(static_cast<const char*>(p), n); };
+  for (std::size_t i = 0; i < mine; ++i) {
+    const int to = painter(first + i);
+    if (to == rank) continue;
+    const Segmenter::PaintTable t = seg.paint_table(first + i);
+    const std::string ref = ref_to_json(refs[i]).dump();
+    const std::uint64_t head[6] = {static_cast<std::uint64_t>(to), t.index, static_cast<std::uint64_t>(t.width),
+                                   static_cast<std::uint64_t>(t.height), t.lut.size(), refs[i].index};
+    put(head, sizeof head);
+    put(t.lut.data(), t.lut.size() * sizeof(std::uint16_t));
+    const std::uint64_t n = ref.size();
+    put(&n, sizeof n);
+    put(ref.data(), ref.size());
+  }
+  // What the others send this rank, by frame index; its own kept frames beside them.
+  std::map<std::size_t, std::pair<FrameRef, Segmenter::PaintTable>> in;
+  for (const std::string& blob : comm.allgather(out)) {
+    std::size_t o = 0;
+    auto get = [&](void* p, std::size_t n) {
+      if (o + n > blob.size()) throw std::runtime_error("paint hand-over between ranks cut short (internal error)");
+      std::memcpy(p, blob.data() + o, n);
+      o += n;
+    };
+    while (o < blob.size()) {
+      std::uint64_t head[6], n = 0;
+      get(head, sizeof head);
+      Segmenter::PaintTable t;
+      t.index = head[1];
+      t.width = static_cast<int>(head[2]);
+      t.height = static_cast<int>(head[3]);
+      t.lut.resize(head[4]);
+      get(t.lut.data(), t.lut.size() * sizeof(std::uint16_t));
+      get(&n, sizeof n);
+      std::string ref(n, '\0');
+      get(ref.data(), n);
+      if (static_cast<int>(head[0]) != rank) continue;
+      const std::size_t index = static_cast<std::size_t>(t.index);
+      FrameRef r = ref_from_json(ref, "paint hand-over");
+      r.index = static_cast<std::size_t>(head[5]);
+      in.emplace(index, std::make_pair(std::move(r), std::move(t)));
+    }
+  }
+  for (std::size_t i = 0; i < mine; ++i)
+    if (painter(first + i) == rank) in.emplace(first + i, std::make_pair(refs[i], Segmenter::PaintTable{}));
+  std::set<std::size_t> owned;
+  for (std::size_t i = 0; i < mine; ++i) owned.insert(first + i);
+  for (auto& [index, item] : in) {
+    job.refs.push_back(std::move(item.first));
+    job.own_index.push_back(owned.count(index) ? index : SIZE_MAX);
+    job.received.push_back(std::move(item.second));
+  }
+  return job;
 }
 
 }  // namespace
@@ -443,6 +546,7 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
 
   Segmenter seg(job.params, *backbone, cache_dir, cb);
   std::size_t handed_over = 0, received = 0;  // frames computed here for another rank's window, and the reverse
+  std::size_t painted = 0;                     // frames whose labels this rank wrote
   std::size_t given = 0;                       // frames of this rank's run a neighbour took
   double decode_s = 0;
   cv::Mat bgr;
@@ -681,9 +785,19 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
         for (std::size_t i = 0; i < first && again->skip(r); ++i) {
         }
     }
-    if (!again) {
-      paint_in_parallel(seg, out, refs, first, threads, job.outdir, cb, frames);
+    // Only where every rank takes this path (a collective): a bag's resumed windows, which decide
+    // `again`, are a rank's own.
+    if (!again && ranks > 1 && !out.needs_images() && !bag::is_bag_path(job.input)) {
+      const PaintJob pj = balance_painting(comm, seg, refs, first);
+      painted = pj.refs.size();
+      paint_in_parallel(
+          [&](std::size_t i) { return pj.own_index[i] != SIZE_MAX ? seg.labels(pj.own_index[i]) : seg.labels_from(pj.received[i]); },
+          out, pj.refs, threads, job.outdir, cb, frames);
+    } else if (!again) {
+      painted = refs.size();
+      paint_in_parallel([&](std::size_t i) { return seg.labels(first + i); }, out, refs, threads, job.outdir, cb, frames);
     } else {
+      painted = refs.size();
       // In order, one frame at a time: the input is read again beside the labels.
       for (std::size_t i = 0; i < refs.size(); ++i) {
         if (cb.should_abort && cb.should_abort()) throw Error(ErrorKind::Interrupted, job.outdir, kInterruptedPainting);
@@ -742,7 +856,7 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
     const nlohmann::json mine = {{"rank", rank}, {"frames", frames}, {"skipped", sum.skipped},
                                  {"first_frame", first}, {"frame_count", refs.size()}, {"resumed_windows", sum.resumed_windows},
                                  {"block_first_frame", shard.begin}, {"frames_handed_over", handed_over}, {"frames_received", received},
-                                 {"frames_taken", steal.taken()}, {"frames_given", given},
+                                 {"frames_taken", steal.taken()}, {"frames_given", given}, {"frames_painted", painted},
                                  {"timings_s", run["timings_s"]}, {"peak_rss_mib", peak_rss_mib()},
                                  {"global_bytes_per_iteration", seg.global_bytes_per_iteration()},
                                  {"video", rank_job.video}, {"output_bag", rank_job.output_bag}};

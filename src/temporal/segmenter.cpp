@@ -525,43 +525,58 @@ struct Segmenter::Impl {
     finished = true;
   }
 
-  LabelMap labels(std::size_t i) {
+  const FrameRecord& record(std::size_t i, std::int32_t const** segment_cluster) const {
     if (!finished) throw Error(ErrorKind::InvalidArgument, "", "labels() before finish()");
     if (i < first_frame) throw Error(ErrorKind::InvalidArgument, "", "frame index out of range");
     i -= first_frame;
     if (i >= where.size()) throw Error(ErrorKind::InvalidArgument, "", "frame index out of range");
-    const FrameRecord& rec = windows[where[i].first].frames[where[i].second];
-    return paint(rec, seg_cluster.data() + frame_seg_offset[i]);
+    *segment_cluster = seg_cluster.data() + frame_seg_offset[i];
+    return windows[where[i].first].frames[where[i].second];
   }
+  Segmenter::PaintTable paint_table(std::size_t i) const {
+    const std::int32_t* segment_cluster = nullptr;
+    const FrameRecord& rec = record(i, &segment_cluster);
+    return table_of(rec, segment_cluster);
+  }
+  static Segmenter::PaintTable table_of(const FrameRecord& rec, const std::int32_t* segment_cluster) {
+    Segmenter::PaintTable t;
+    t.index = rec.index;
+    t.width = rec.width;
+    t.height = rec.height;
+    t.lut.resize(rec.sp_segment.size());
+    for (std::size_t s = 0; s < t.lut.size(); ++s)
+      t.lut[s] = static_cast<std::uint16_t>(segment_cluster[static_cast<std::size_t>(rec.sp_segment[s])]);
+    return t;
+  }
+  LabelMap labels(std::size_t i) { return paint(paint_table(i)); }
+  LabelMap paint(const FrameRecord& rec, const std::int32_t* segment_cluster) { return paint(table_of(rec, segment_cluster)); }
 
-  // Labels of one frame at its original resolution: superpixel -> merged segment -> cluster.
-  LabelMap paint(const FrameRecord& rec, const std::int32_t* segment_cluster) {
+  // Labels of one frame at its original resolution: superpixel -> (merged segment ->) cluster.
+  LabelMap paint(const Segmenter::PaintTable& table) {
     auto t0 = Clock::now();
     cv::Mat sp;
     {
       std::lock_guard<std::mutex> lock(paint_mu);  // labels() is const: callers may paint frames on several threads
-      auto mem = sp_mem.find(rec.index);
+      auto mem = sp_mem.find(table.index);
       if (mem != sp_mem.end()) {
         sp = mem->second;
         sp_mem.erase(mem);  // painted once: online frames are final when emitted
       }
     }
-    if (sp.empty()) sp = read_label_png(sp_path(rec.index));
-    std::vector<std::uint16_t> lut(rec.sp_segment.size());
-    for (std::size_t s = 0; s < lut.size(); ++s)
-      lut[s] = static_cast<std::uint16_t>(segment_cluster[static_cast<std::size_t>(rec.sp_segment[s])]);
+    if (sp.empty()) sp = read_label_png(sp_path(table.index));
+    const std::vector<std::uint16_t>& lut = table.lut;
     cv::Mat lab(sp.size(), CV_16U);
     for (int y = 0; y < sp.rows; ++y) {
       const std::uint16_t* a = sp.ptr<std::uint16_t>(y);
       std::uint16_t* b = lab.ptr<std::uint16_t>(y);
       for (int x = 0; x < sp.cols; ++x) {
-        if (a[x] >= lut.size()) throw Error(ErrorKind::Input, sp_path(rec.index), "superpixel cache does not match this run");
+        if (a[x] >= lut.size()) throw Error(ErrorKind::Input, sp_path(table.index), "superpixel cache does not match this run");
         b[x] = lut[a[x]];
       }
     }
     cv::Mat full;
-    if (lab.cols == rec.width && lab.rows == rec.height) full = lab;
-    else cv::resize(lab, full, cv::Size(rec.width, rec.height), 0, 0, cv::INTER_NEAREST_EXACT);
+    if (lab.cols == table.width && lab.rows == table.height) full = lab;
+    else cv::resize(lab, full, cv::Size(table.width, table.height), 0, 0, cv::INTER_NEAREST_EXACT);
     LabelMap out;
     out.width = full.cols;
     out.height = full.rows;
@@ -593,6 +608,8 @@ std::vector<std::pair<std::string, std::string>> Segmenter::resume_window(int w)
 void Segmenter::finish() { impl_->finish(); }
 std::size_t Segmenter::frames() const { return impl_->n_frames + (impl_->deferred ? 1 : 0); }
 LabelMap Segmenter::labels(std::size_t i) const { return impl_->labels(i); }
+Segmenter::PaintTable Segmenter::paint_table(std::size_t i) const { return impl_->paint_table(i); }
+LabelMap Segmenter::labels_from(const PaintTable& table) const { return impl_->paint(table); }
 int Segmenter::clusters() const { return impl_->n_clusters; }
 std::vector<std::uint64_t> Segmenter::cluster_sizes() const { return impl_->sizes; }
 const StageTimes& Segmenter::times() const { return impl_->t; }

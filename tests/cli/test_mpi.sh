@@ -22,8 +22,11 @@ assert all(p['peak_rss_mib']>0 and p['timings_s']['total']>0 and p['first_frame'
 b=[p['block_first_frame'] for p in m['per_rank']]+[30]
 assert b[0]==0 and b==sorted(b) and all(abs(b[r]-30*r//$n)<=4 for r in range($n)), m
 assert [p['first_frame'] for p in m['per_rank']]==[min((b[r]+3)//4*4, b[r+1]) for r in range($n)], m
-assert sum(p['frames_handed_over'] for p in m['per_rank'])==sum(p['frames_received'] for p in m['per_rank'])>0, m" &&
-        pass "np $n: run.json mpi block (ranks, per-rank frames and blocks, hand-over, timings, peak memory)" || fail "np $n: run.json mpi block"
+assert sum(p['frames_handed_over'] for p in m['per_rank'])==sum(p['frames_received'] for p in m['per_rank'])>0, m
+# Each rank paints an equal share of the frames whichever windows it owns; run.json lists them as one process does.
+assert [p['frames_painted'] for p in m['per_rank']]==[30*(q+1)//$n-30*q//$n for q in range($n)], m
+assert r['frames']==json.load(open('$TMP/ref/run.json'))['frames'], r['frames'][:2]" &&
+        pass "np $n: run.json mpi block (ranks, per-rank frames and blocks, hand-over, painting, timings, peak memory)" || fail "np $n: run.json mpi block"
     fi
   else fail "mpirun -np $n"; fi
 done
