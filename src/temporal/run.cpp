@@ -361,13 +361,13 @@ void paint_in_parallel(const std::function<LabelMap(std::size_t)>& labels_of, Ou
 // equal-count part of the frames holds it; its owner sends that rank the frame's reference and
 // paint table (Segmenter::paint_table: ~0.6 kB), the painter reads its superpixel map from the
 // shared cache. Parts are contiguous and in rank order, so run.json's frame list stays in order.
-// Returns the frames this rank paints, in order, with how to paint each; `own` = every rank's
-// (first frame, frame count) in rank order. Without contiguous ownership (not expected) each rank
+// Returns the frames this rank paints, in order, with how to paint each. Collective: every rank
+// calls it. Where the ranks' frames are not contiguous in rank order (not expected) each rank
 // paints its own.
 struct PaintJob {
   std::vector<FrameRef> refs;
-  std::vector<std::size_t> own_index;              // the rank's frame index, or SIZE_MAX for a received one
-  std::vector<Segmenter::PaintTable> received;     // by position, for the received ones
+  std::vector<std::size_t> own_index;           // the rank's frame index, or SIZE_MAX for a received one
+  std::vector<Segmenter::PaintTable> received;  // by position, for the received ones
 };
 PaintJob balance_painting(Comm& comm, const Segmenter& seg, const std::vector<FrameRef>& refs, std::size_t first) {
   PaintJob job;
