@@ -773,6 +773,32 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
     stream_interrupted = true;
   }
 
+  // With --skip-bad, a rank that skipped frames filled its last window from the next rank's block,
+  // whose first frames that rank also decoded as its own: each such frame was labelled and listed
+  // twice (30 run.json entries for 29 good frames, two ranks writing one label file). The earlier
+  // rank keeps it, as one process numbers it; the later one clusters it in its window but paints
+  // and lists it no more. At most the earlier ranks' skipped count of leading frames can overlap.
+  std::size_t paint_first = first;
+  if (ranks > 1 && job.skip_bad && !online) {
+    const std::vector<std::string> tails =
+        comm.allgather(std::to_string(sum.skipped.size()) + " " + (refs.empty() ? std::string() : refs.back().input));
+    std::size_t lead = 0, reach = 0;
+    for (int q = 0; q < rank; ++q) {
+      const std::string& t = tails[static_cast<std::size_t>(q)];
+      const std::size_t sp = t.find(' ');
+      reach += static_cast<std::size_t>(std::strtoull(t.c_str(), nullptr, 10));
+      const std::string last = t.substr(sp + 1);
+      if (last.empty()) continue;
+      for (std::size_t i = lead; i < std::min(refs.size(), reach); ++i)
+        if (refs[i].input == last) {
+          lead = i + 1;
+          break;
+        }
+    }
+    refs.erase(refs.begin(), refs.begin() + static_cast<std::ptrdiff_t>(lead));
+    paint_first += lead;
+  }
+
   if (!online) {
     // Paint: label PNGs at original resolution; overlays and video need the frames again, read lazily.
     std::unique_ptr<FrameSource> again;
@@ -788,27 +814,27 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
     // Only where every rank takes this path (a collective): a bag's resumed windows, which decide
     // `again`, are a rank's own.
     if (!again && ranks > 1 && !out.needs_images() && !bag::is_bag_path(job.input)) {
-      const PaintJob pj = balance_painting(comm, seg, refs, first);
+      const PaintJob pj = balance_painting(comm, seg, refs, paint_first);
       painted = pj.refs.size();
       paint_in_parallel(
           [&](std::size_t i) { return pj.own_index[i] != SIZE_MAX ? seg.labels(pj.own_index[i]) : seg.labels_from(pj.received[i]); },
           out, pj.refs, threads, job.outdir, cb, frames);
     } else if (!again) {
       painted = refs.size();
-      paint_in_parallel([&](std::size_t i) { return seg.labels(first + i); }, out, refs, threads, job.outdir, cb, frames);
+      paint_in_parallel([&](std::size_t i) { return seg.labels(paint_first + i); }, out, refs, threads, job.outdir, cb, frames);
     } else {
       painted = refs.size();
       // In order, one frame at a time: the input is read again beside the labels.
       for (std::size_t i = 0; i < refs.size(); ++i) {
         if (cb.should_abort && cb.should_abort()) throw Error(ErrorKind::Interrupted, job.outdir, kInterruptedPainting);
-        LabelMap lm = seg.labels(first + i);
+        LabelMap lm = seg.labels(paint_first + i);
         cv::Mat img;
         FrameRef r2;
         while (next_frame(*again, img, r2, true, nullptr, cb) && r2.input != refs[i].input) {
         }
         if (r2.input != refs[i].input) img.release();
         else refs[i] = r2;  // the stamps and frame id (resumed windows cache only input and name)
-        refs[i].index = first + i;
+        refs[i].index = paint_first + i;
         frames.push_back(out.write(refs[i], lm, img.empty() ? nullptr : &img));
         if (cb.progress) cb.progress("paint", i + 1, refs.size());
       }

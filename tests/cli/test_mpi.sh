@@ -56,6 +56,23 @@ done
 "$FS" segment "$frames" -o "$TMP/pf_ref" "${P[@]}" --per-frame || fail "per-frame reference"
 "${MPIRUN[@]}" -np 2 "$FS" segment "$frames" -o "$TMP/pf2" "${P[@]}" --per-frame && same_labels "$TMP/pf2" "$TMP/pf_ref" &&
   pass "np 2 --per-frame identical" || fail "np 2 --per-frame"
+# --skip-bad with a bad frame inside a block: the rank that skipped it fills its last window from
+# the next block, whose rank decoded those frames as its own too; each good frame is still
+# labelled and listed once (np 2/3/4, with and without overlays).
+mkdir -p "$TMP/skipin" && cp "$frames"/*.png "$TMP/skipin"/ && head -c 100 "$frames/0011.png" >"$TMP/skipin/0011.png"
+for n in 2 3 4; do
+  for extra in "" "--overlay"; do
+    o="$TMP/skip$n${extra:+ov}"
+    if "${MPIRUN[@]}" -np $n "$FS" segment "$TMP/skipin" -o "$o" "${P[@]}" --skip-bad $extra 2>/dev/null && $PY -c "
+import json, os; r=json.load(open('$o/run.json')); f=r['frames']
+labels=[x['labels'] for x in f]; inputs=[os.path.basename(x['input']) for x in f]
+assert len(f)==29 and len(set(labels))==29 and len(set(inputs))==29 and '0011.png' not in inputs, (len(f), inputs)
+assert sorted(os.listdir('$o/labels'))==sorted(os.path.basename(l) for l in labels)
+assert [os.path.basename(k) for k in r['skipped']]==['0011.png'] and sum(p['frame_count'] for p in r['mpi']['per_rank'])==29"; then
+      pass "np $n --skip-bad${extra:+ $extra}: a bad frame in a block, every good frame labelled and listed once"
+    else fail "np $n --skip-bad${extra:+ $extra}: frames listed twice or missing"; fi
+  done
+done
 "${MPIRUN[@]}" -np 2 "$FS" segment "$frames" -o "$TMP/ov2" "${P[@]}" --overlay --video "$TMP/ov2/v.mp4" &&
   [[ $(ls "$TMP/ov2/overlay" | wc -l) == 30 && -s "$TMP/ov2/v.rank0.mp4" && -s "$TMP/ov2/v.rank1.mp4" ]] &&
   pass "np 2: every overlay, one video per rank" || fail "np 2 overlays/videos"
