@@ -3,6 +3,7 @@
 #include <climits>
 #include <cstdlib>
 #include <cstring>
+#include <stdexcept>
 
 #include "temporal/comm.hpp"
 
@@ -96,6 +97,29 @@ class MpiComm : public Comm {
     if (rank_ == root) sent_bytes += bytes;
   }
   void barrier() override { MPI_Barrier(MPI_COMM_WORLD); }
+  void alltoallv(const void* send, const std::vector<std::size_t>& send_counts, void* recv, const std::vector<std::size_t>& recv_counts,
+                 std::size_t unit) override {
+    std::vector<int> sc, sd, rc, rd;
+    auto ints = [](const std::vector<std::size_t>& c, std::vector<int>& n, std::vector<int>& o) {
+      std::size_t at = 0;
+      for (std::size_t v : c) {
+        if (v > static_cast<std::size_t>(INT_MAX) || at > static_cast<std::size_t>(INT_MAX))
+          throw std::runtime_error("alltoallv: more than INT_MAX units to one rank (internal limit)");
+        n.push_back(static_cast<int>(v));
+        o.push_back(static_cast<int>(at));
+        at += v;
+      }
+    };
+    ints(send_counts, sc, sd);
+    ints(recv_counts, rc, rd);
+    MPI_Datatype t;
+    MPI_Type_contiguous(static_cast<int>(unit), MPI_BYTE, &t);
+    MPI_Type_commit(&t);
+    MPI_Alltoallv(send, sc.data(), sd.data(), t, recv, rc.data(), rd.data(), t, MPI_COMM_WORLD);
+    MPI_Type_free(&t);
+    for (std::size_t q = 0; q < send_counts.size(); ++q)
+      if (static_cast<int>(q) != rank_) sent_bytes += send_counts[q] * unit;
+  }
 
  private:
   // Each rank's bytes and offset as MPI's int counts; false when the whole does not fit an int.
@@ -138,6 +162,12 @@ bool under_launcher() {
 }
 
 }  // namespace
+
+void Comm::alltoallv(const void* send, const std::vector<std::size_t>& send_counts, void* recv, const std::vector<std::size_t>& recv_counts,
+                     std::size_t unit) {
+  (void)recv_counts;
+  if (!send_counts.empty() && send_counts[0] > 0) std::memcpy(recv, send, send_counts[0] * unit);
+}
 
 bool have_mpi() {
 #ifdef FS_HAVE_MPI

@@ -28,6 +28,11 @@ class Comm {
   virtual std::vector<std::string> allgather(const std::string& s) { return {s}; }
   virtual void bcast(void* p, std::size_t bytes, int root) { (void)p, (void)bytes, (void)root; }
   virtual void barrier() {}
+  /// Rank r sends send_counts[q] units of `unit` bytes to each rank q (from `send`, in rank order)
+  /// and receives recv_counts[q] units from each rank q (into `recv`, in rank order). One rank:
+  /// a copy.
+  virtual void alltoallv(const void* send, const std::vector<std::size_t>& send_counts, void* recv,
+                         const std::vector<std::size_t>& recv_counts, std::size_t unit);
   /// Bytes this rank has sent in collectives so far (bench).
   std::uint64_t sent_bytes = 0;
 };

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <random>
 #include <unordered_map>
@@ -145,8 +146,10 @@ void add_fixed_point_sums(std::size_t n, std::size_t d, const float* x, const st
       for (std::size_t q = 0; q < kd; ++q) sums[q] += a[q];
 }
 
-GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const float* x, const std::uint32_t* w,
-                           const KMeansParams& p) {
+namespace {
+
+GlobalKMeans kmeans_over_ranks(Comm& comm, std::size_t n_local, std::size_t d, const float* x, const std::uint32_t* w,
+                               const KMeansParams& p) {
   no_dynamic_teams();
   Shard s{comm, n_local, d, 0, 0, x, w, {}};
   const int ranks = comm.size();
@@ -522,6 +525,129 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
   }
   best.bytes_per_iteration = iterations_total ? (comm.sent_bytes - sent0) / static_cast<std::uint64_t>(iterations_total) : 0;
   return best;
+}
+
+}  // namespace
+
+// Every Lloyd iteration ends in one allreduce, so it lasts as long as the rank with the most
+// segments takes to assign them: the ranks' shares are their windows' merged segments, not equal
+// (160 CamVid frames on 2 ranks: 4384 and 3990 at window 100; at window 40 the rank with fewer
+// waited 0.14 s over 393 iterations). Where the shares differ by more than 1/64 of the mean, the
+// rows move first to equal contiguous shares in the same global order, and their
+// labels come back to their owners after; the result is that of the rows where they were (the
+// clustering depends only on the global order). A rank then holds its segments and its new share,
+// never all of them.
+GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const float* x, const std::uint32_t* w,
+                           const KMeansParams& p) {
+  const std::size_t ranks = static_cast<std::size_t>(comm.size()), me = static_cast<std::size_t>(comm.rank());
+  if (ranks == 1) return kmeans_over_ranks(comm, n_local, d, x, w, p);
+  std::vector<i128> c(ranks + 1, 0);
+  c[me] = static_cast<i128>(n_local);
+  c[ranks] = w ? 1 : 0;
+  comm.sum(c.data(), c.size());
+  std::vector<std::size_t> from(ranks + 1, 0), to(ranks + 1, 0);
+  for (std::size_t r = 0; r < ranks; ++r) from[r + 1] = from[r] + static_cast<std::size_t>(c[r]);
+  const std::size_t n = from[ranks];
+  for (std::size_t r = 0; r <= ranks; ++r) to[r] = static_cast<std::size_t>(static_cast<i128>(n) * static_cast<i128>(r) / static_cast<i128>(ranks));
+  const bool weighted = c[ranks] > 0;
+  std::size_t worst = 0;
+  for (std::size_t r = 0; r < ranks; ++r) {
+    const std::size_t a = from[r + 1] - from[r], b = to[r + 1] - to[r];
+    worst = std::max(worst, a > b ? a - b : b - a);
+  }
+  if (worst * 64 <= n / ranks) return kmeans_over_ranks(comm, n_local, d, x, w, p);
+  if (weighted && !w && n_local > 0)
+    throw Error(ErrorKind::InvalidArgument, "", "global k-means: this rank's segments have no weights, the other ranks' do");
+  // Rows [lo, hi) of the global order that rank a held and rank b takes.
+  auto part = [&](std::size_t a, std::size_t b, std::size_t& lo, std::size_t& hi) {
+    lo = std::max(from[a], to[b]);
+    hi = std::min(from[a + 1], to[b + 1]);
+    if (hi < lo) hi = lo;
+  };
+  const std::size_t row = d + 1;  // the row's floats, then its weight's bits
+  std::vector<std::size_t> send_n(ranks, 0), recv_n(ranks, 0);
+  std::vector<float> out;
+  for (std::size_t q = 0; q < ranks; ++q) {
+    std::size_t lo, hi;
+    part(me, q, lo, hi);
+    if (q != me) send_n[q] = hi - lo;
+    part(q, me, lo, hi);
+    if (q != me) recv_n[q] = hi - lo;
+  }
+  std::size_t n_out = 0, n_in = 0;
+  for (std::size_t q = 0; q < ranks; ++q) n_out += send_n[q], n_in += recv_n[q];
+  out.resize(n_out * row);
+  {
+    float* o = out.data();
+    for (std::size_t q = 0; q < ranks; ++q) {
+      if (q == me || send_n[q] == 0) continue;
+      std::size_t lo, hi;
+      part(me, q, lo, hi);
+      for (std::size_t g = lo; g < hi; ++g, o += row) {
+        const std::size_t li = g - from[me];
+        std::copy(x + li * d, x + li * d + d, o);
+        const std::uint32_t wi = w ? w[li] : 1;
+        std::memcpy(o + d, &wi, sizeof wi);
+      }
+    }
+  }
+  std::vector<float> in(n_in * row);
+  comm.alltoallv(out.data(), send_n, in.data(), recv_n, row * sizeof(float));
+  std::vector<float>().swap(out);
+  // This rank's new share in the global order: from earlier ranks, its own kept rows, from later ones.
+  std::size_t keep_lo, keep_hi;
+  part(me, me, keep_lo, keep_hi);
+  const std::size_t n_new = to[me + 1] - to[me];
+  std::vector<float> nx(n_new * d);
+  std::vector<std::uint32_t> nw(weighted ? n_new : 0);
+  {
+    std::size_t at = 0, src = 0;
+    for (std::size_t q = 0; q < ranks; ++q) {
+      if (q == me) {
+        for (std::size_t g = keep_lo; g < keep_hi; ++g, ++at) {
+          const std::size_t li = g - from[me];
+          std::copy(x + li * d, x + li * d + d, nx.begin() + static_cast<std::ptrdiff_t>(at * d));
+          if (weighted) nw[at] = w[li];
+        }
+        continue;
+      }
+      for (std::size_t t = 0; t < recv_n[q]; ++t, ++at, ++src) {
+        const float* r = in.data() + src * row;
+        std::copy(r, r + d, nx.begin() + static_cast<std::ptrdiff_t>(at * d));
+        if (weighted) std::memcpy(&nw[at], r + d, sizeof(std::uint32_t));
+      }
+    }
+  }
+  std::vector<float>().swap(in);
+  GlobalKMeans g = kmeans_over_ranks(comm, n_new, d, nx.data(), weighted ? nw.data() : nullptr, p);
+  std::vector<float>().swap(nx);
+  // The labels of the rows taken in go back to their owners.
+  std::vector<std::int32_t> back_out(n_in), back_in(n_out);
+  {
+    std::size_t at = 0, o = 0;
+    for (std::size_t q = 0; q < ranks; ++q) {
+      if (q == me) {
+        at += keep_hi - keep_lo;
+        continue;
+      }
+      for (std::size_t t = 0; t < recv_n[q]; ++t) back_out[o++] = g.labels[at++];
+    }
+  }
+  comm.alltoallv(back_out.data(), recv_n, back_in.data(), send_n, sizeof(std::int32_t));
+  std::vector<std::int32_t> labels(n_local);
+  {
+    std::size_t o = 0, src = 0, kept_at = 0;
+    for (std::size_t q = 0; q < me; ++q) kept_at += recv_n[q];
+    for (std::size_t q = 0; q < ranks; ++q) {
+      if (q == me) {
+        for (std::size_t t = 0; t < keep_hi - keep_lo; ++t) labels[o++] = g.labels[kept_at + t];
+        continue;
+      }
+      for (std::size_t t = 0; t < send_n[q]; ++t) labels[o++] = back_in[src++];
+    }
+  }
+  g.labels = std::move(labels);
+  return g;
 }
 
 }  // namespace frontier_seg
