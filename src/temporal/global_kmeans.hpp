@@ -3,7 +3,8 @@
 // Seeding and assignments are kmeans()'s (the same sample, the same k-means++, the same per-point
 // distances); centroid sums, masses and the inertia are exact fixed-point integers summed over
 // ranks, so the result does not depend on how the windows are split over ranks. No rank holds
-// more than its own segments plus the seeding sample and O(K x D).
+// more than its own segments, its equal share of the job's (the rows move to equal shares when
+// the ranks' differ), the seeding sample and O(K x D).
 #include <cstdint>
 #include <vector>
 
