@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstring>
 #include <limits>
 #include <random>
 #include <unordered_map>
@@ -564,88 +563,26 @@ GlobalKMeans global_kmeans(Comm& comm, std::size_t n_local, std::size_t d, const
     hi = std::min(from[a + 1], to[b + 1]);
     if (hi < lo) hi = lo;
   };
-  const std::size_t row = d + 1;  // the row's floats, then its weight's bits
+  // The rows each rank sends (this one's kept rows included) are contiguous and in rank order, in
+  // the global order on both sides: the rows and weights go straight from the caller's arrays into
+  // the new share's, and its labels come back the same way into the own rows' order.
   std::vector<std::size_t> send_n(ranks, 0), recv_n(ranks, 0);
-  std::vector<float> out;
   for (std::size_t q = 0; q < ranks; ++q) {
     std::size_t lo, hi;
     part(me, q, lo, hi);
-    if (q != me) send_n[q] = hi - lo;
+    send_n[q] = hi - lo;
     part(q, me, lo, hi);
-    if (q != me) recv_n[q] = hi - lo;
+    recv_n[q] = hi - lo;
   }
-  std::size_t n_out = 0, n_in = 0;
-  for (std::size_t q = 0; q < ranks; ++q) n_out += send_n[q], n_in += recv_n[q];
-  out.resize(n_out * row);
-  {
-    float* o = out.data();
-    for (std::size_t q = 0; q < ranks; ++q) {
-      if (q == me || send_n[q] == 0) continue;
-      std::size_t lo, hi;
-      part(me, q, lo, hi);
-      for (std::size_t g = lo; g < hi; ++g, o += row) {
-        const std::size_t li = g - from[me];
-        std::copy(x + li * d, x + li * d + d, o);
-        const std::uint32_t wi = w ? w[li] : 1;
-        std::memcpy(o + d, &wi, sizeof wi);
-      }
-    }
-  }
-  std::vector<float> in(n_in * row);
-  comm.alltoallv(out.data(), send_n, in.data(), recv_n, row * sizeof(float));
-  std::vector<float>().swap(out);
-  // This rank's new share in the global order: from earlier ranks, its own kept rows, from later ones.
-  std::size_t keep_lo, keep_hi;
-  part(me, me, keep_lo, keep_hi);
   const std::size_t n_new = to[me + 1] - to[me];
   std::vector<float> nx(n_new * d);
   std::vector<std::uint32_t> nw(weighted ? n_new : 0);
-  {
-    std::size_t at = 0, src = 0;
-    for (std::size_t q = 0; q < ranks; ++q) {
-      if (q == me) {
-        for (std::size_t g = keep_lo; g < keep_hi; ++g, ++at) {
-          const std::size_t li = g - from[me];
-          std::copy(x + li * d, x + li * d + d, nx.begin() + static_cast<std::ptrdiff_t>(at * d));
-          if (weighted) nw[at] = w[li];
-        }
-        continue;
-      }
-      for (std::size_t t = 0; t < recv_n[q]; ++t, ++at, ++src) {
-        const float* r = in.data() + src * row;
-        std::copy(r, r + d, nx.begin() + static_cast<std::ptrdiff_t>(at * d));
-        if (weighted) std::memcpy(&nw[at], r + d, sizeof(std::uint32_t));
-      }
-    }
-  }
-  std::vector<float>().swap(in);
+  comm.alltoallv(x, send_n, nx.data(), recv_n, d * sizeof(float));
+  if (weighted) comm.alltoallv(w, send_n, nw.data(), recv_n, sizeof(std::uint32_t));
   GlobalKMeans g = kmeans_over_ranks(comm, n_new, d, nx.data(), weighted ? nw.data() : nullptr, p);
   std::vector<float>().swap(nx);
-  // The labels of the rows taken in go back to their owners.
-  std::vector<std::int32_t> back_out(n_in), back_in(n_out);
-  {
-    std::size_t at = 0, o = 0;
-    for (std::size_t q = 0; q < ranks; ++q) {
-      if (q == me) {
-        at += keep_hi - keep_lo;
-        continue;
-      }
-      for (std::size_t t = 0; t < recv_n[q]; ++t) back_out[o++] = g.labels[at++];
-    }
-  }
-  comm.alltoallv(back_out.data(), recv_n, back_in.data(), send_n, sizeof(std::int32_t));
   std::vector<std::int32_t> labels(n_local);
-  {
-    std::size_t o = 0, src = 0, kept_at = 0;
-    for (std::size_t q = 0; q < me; ++q) kept_at += recv_n[q];
-    for (std::size_t q = 0; q < ranks; ++q) {
-      if (q == me) {
-        for (std::size_t t = 0; t < keep_hi - keep_lo; ++t) labels[o++] = g.labels[kept_at + t];
-        continue;
-      }
-      for (std::size_t t = 0; t < send_n[q]; ++t) labels[o++] = back_in[src++];
-    }
-  }
+  comm.alltoallv(g.labels.data(), recv_n, labels.data(), send_n, sizeof(std::int32_t));
   g.labels = std::move(labels);
   return g;
 }

@@ -16,7 +16,6 @@
 #include <cstdio>
 #include <functional>
 #include <map>
-#include <set>
 #include <cstring>
 #include <filesystem>
 #include <opencv2/imgcodecs.hpp>  // the IMWRITE_ constants only
@@ -398,58 +397,62 @@ PaintJob balance_painting(Comm& comm, const Segmenter& seg, const std::vector<Fr
   auto painter = [&](std::size_t i) {  // frame i's rank: the equal-count part holding it
     return static_cast<int>(((i - base) * static_cast<std::size_t>(ranks)) / std::max<std::size_t>(total, 1));
   };
-  // Outgoing per frame: [target rank, frame, width, height, table size, the frame's input position,
-  // table, reference size, reference].
-  std::string out;
-  auto put = [&out](const void* p, std::size_t n) { out.append(static_cast<const char*>(p), n); };
+  // Per frame sent: [frame, width, height, table size, the frame's input position], the table,
+  // the reference's size and the reference; to each painter only its own (Comm::alltoallv).
+  const std::size_t R = static_cast<std::size_t>(ranks);
+  std::vector<std::string> to_rank(R);
   for (std::size_t i = 0; i < mine; ++i) {
-    const int to = painter(first + i);
-    if (to == rank) continue;
+    const std::size_t to = static_cast<std::size_t>(painter(first + i));
+    if (static_cast<int>(to) == rank) continue;
     const Segmenter::PaintTable t = seg.paint_table(first + i);
     const std::string ref = ref_to_json(refs[i]).dump();
-    const std::uint64_t head[6] = {static_cast<std::uint64_t>(to), t.index, static_cast<std::uint64_t>(t.width),
-                                   static_cast<std::uint64_t>(t.height), t.lut.size(), refs[i].index};
-    put(head, sizeof head);
-    put(t.lut.data(), t.lut.size() * sizeof(std::uint16_t));
+    const std::uint64_t head[5] = {t.index, static_cast<std::uint64_t>(t.width), static_cast<std::uint64_t>(t.height), t.lut.size(),
+                                   refs[i].index};
+    std::string& o = to_rank[to];
+    o.append(reinterpret_cast<const char*>(head), sizeof head);
+    o.append(reinterpret_cast<const char*>(t.lut.data()), t.lut.size() * sizeof(std::uint16_t));
     const std::uint64_t n = ref.size();
-    put(&n, sizeof n);
-    put(ref.data(), ref.size());
+    o.append(reinterpret_cast<const char*>(&n), sizeof n);
+    o += ref;
   }
+  std::vector<std::size_t> send_bytes(R), recv_bytes(R), one(R, 1);
+  std::string out;
+  for (std::size_t q = 0; q < R; ++q) send_bytes[q] = to_rank[q].size(), out += to_rank[q];
+  comm.alltoallv(send_bytes.data(), one, recv_bytes.data(), one, sizeof(std::size_t));
+  std::size_t total_in = 0;
+  for (std::size_t b : recv_bytes) total_in += b;
+  std::string blob(total_in, '\0');
+  comm.alltoallv(out.data(), send_bytes, blob.data(), recv_bytes, 1);
   // What the others send this rank, by frame index; its own kept frames beside them.
   std::map<std::size_t, std::pair<FrameRef, Segmenter::PaintTable>> in;
-  for (const std::string& blob : comm.allgather(out)) {
-    std::size_t o = 0;
-    auto get = [&](void* p, std::size_t n) {
-      if (o + n > blob.size()) throw std::runtime_error("paint hand-over between ranks cut short (internal error)");
-      std::memcpy(p, blob.data() + o, n);
-      o += n;
-    };
-    while (o < blob.size()) {
-      std::uint64_t head[6], n = 0;
-      get(head, sizeof head);
-      Segmenter::PaintTable t;
-      t.index = head[1];
-      t.width = static_cast<int>(head[2]);
-      t.height = static_cast<int>(head[3]);
-      t.lut.resize(head[4]);
-      get(t.lut.data(), t.lut.size() * sizeof(std::uint16_t));
-      get(&n, sizeof n);
-      std::string ref(n, '\0');
-      get(ref.data(), n);
-      if (static_cast<int>(head[0]) != rank) continue;
-      const std::size_t index = static_cast<std::size_t>(t.index);
-      FrameRef r = ref_from_json(ref, "paint hand-over");
-      r.index = static_cast<std::size_t>(head[5]);
-      in.emplace(index, std::make_pair(std::move(r), std::move(t)));
-    }
+  std::size_t o = 0;
+  auto get = [&](void* p, std::size_t n) {
+    if (o + n > blob.size()) throw std::runtime_error("paint hand-over between ranks cut short (internal error)");
+    std::memcpy(p, blob.data() + o, n);
+    o += n;
+  };
+  while (o < blob.size()) {
+    std::uint64_t head[5], n = 0;
+    get(head, sizeof head);
+    Segmenter::PaintTable t;
+    t.index = head[0];
+    t.width = static_cast<int>(head[1]);
+    t.height = static_cast<int>(head[2]);
+    t.lut.resize(head[3]);
+    get(t.lut.data(), t.lut.size() * sizeof(std::uint16_t));
+    get(&n, sizeof n);
+    std::string ref(n, '\0');
+    get(ref.data(), n);
+    FrameRef r = ref_from_json(ref, "paint hand-over");
+    r.index = static_cast<std::size_t>(head[4]);
+    in.emplace(static_cast<std::size_t>(t.index), std::make_pair(std::move(r), std::move(t)));
   }
   for (std::size_t i = 0; i < mine; ++i)
     if (painter(first + i) == rank) in.emplace(first + i, std::make_pair(refs[i], Segmenter::PaintTable{}));
-  std::set<std::size_t> owned;
-  for (std::size_t i = 0; i < mine; ++i) owned.insert(first + i);
   for (auto& [index, item] : in) {
+    const bool own = index >= first && index < first + mine;
     job.refs.push_back(std::move(item.first));
-    job.own_index.push_back(owned.count(index) ? index : SIZE_MAX);
+    job.own_index.push_back(own ? index : SIZE_MAX);
     job.received.push_back(std::move(item.second));
   }
   return job;
