@@ -95,6 +95,7 @@ add_library(frontier_seg
   src/common/memory.cpp
   src/io/atomic_file.cpp
   src/io/frame_source.cpp
+  src/io/walk.cpp
   src/io/npy.cpp
   src/io/label_io.cpp
   src/io/image_codec.cpp

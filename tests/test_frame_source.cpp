@@ -81,6 +81,31 @@ TEST(FrameSource, FolderOfFrameFoldersTakesTheRgbImages) {
   for (const auto& r : refs) EXPECT_EQ(r.input.find("labels"), std::string::npos) << r.input;
 }
 
+TEST(FrameSource, FolderOfLinkedFrameFoldersFollowsTheLinksOnce) {
+  // A dataset assembled from links into a shared store, with a link back up the tree.
+  fst::TempDir t;
+  for (int i : {3, 0}) {
+    char d[32];
+    std::snprintf(d, sizeof d, "store/iid%06d/", i);
+    write_png(t / (std::string(d) + "rgb.png"), 8, 8, i);
+    write_png(t / (std::string(d) + "labels.png"), 8, 8, 200);
+  }
+  fs::create_directories(t / "in");
+  fs::create_directory_symlink(t / "store/iid000000", t / "in/iid000000");
+  fs::create_directory_symlink(t / "store/iid000003", t / "in/iid000003");
+  fs::create_directory_symlink(t / "in", t / "in/iid000003/again");  // a loop
+  auto src = FrameSource::open(t / "in");
+  const auto refs = drain(*src);
+  ASSERT_EQ(refs.size(), 2u);
+  EXPECT_EQ(refs[0].name, "iid000000_rgb");
+  EXPECT_EQ(refs[1].name, "iid000003_rgb");
+  cv::Mat img;
+  FrameRef r;
+  ASSERT_TRUE(src->seek(1));
+  ASSERT_TRUE(src->next(img, r));
+  EXPECT_EQ(img.at<cv::Vec3b>(0, 0)[0], 3);
+}
+
 TEST(FrameSource, ListFileRelativePathsStrideAndCollidingStems) {
   fst::TempDir t;
   write_png(t / "data/a/rgb.jpg", 8, 8, 1);

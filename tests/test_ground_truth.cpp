@@ -116,6 +116,13 @@ TEST(GroundTruth, GtDirMatchesByStem) {
   EXPECT_EQ(find_ground_truth(GtFormat::Ids, "/any/where/frame_7.jpg", "frame_7", t / "gt"), t / "gt/sub/frame_7.png");
   EXPECT_EQ(find_ground_truth(GtFormat::Ids, "/v.mp4#7", "frame_7", t / "gt"), t / "gt/sub/frame_7.png");
   EXPECT_EQ(find_ground_truth(GtFormat::Ids, "/any/x.jpg", "x", t / "gt"), "");
+  // Label folders linked in from elsewhere are searched too (once, a loop in the links included).
+  fs::create_directories(t / "store");
+  cv::imwrite(t / "store/frame_9.png", cv::Mat(2, 2, CV_8U, cv::Scalar(1)));
+  fs::create_directories(t / "gt2");
+  fs::create_directory_symlink(t / "store", t / "gt2/seq");
+  fs::create_directory_symlink(t / "gt2", t / "store/loop");
+  EXPECT_EQ(find_ground_truth(GtFormat::Ids, "/any/frame_9.jpg", "frame_9", t / "gt2"), t / "gt2/seq/frame_9.png");
 }
 
 namespace {

@@ -18,6 +18,7 @@
 #include "io/modules.hpp"
 #include "io/opencv_module.hpp"
 #include "io/video_source.hpp"
+#include "io/walk.hpp"
 
 namespace fs = std::filesystem;
 
@@ -257,10 +258,9 @@ std::unique_ptr<FrameSource> FrameSource::open(const std::string& input, int str
       // the sub-folders; where a folder holds an `rgb.*` image, only that one (the rest are labels).
       nested = true;
       std::map<std::string, std::vector<std::string>> by_dir;
-      for (fs::recursive_directory_iterator r(input, fs::directory_options::skip_permission_denied, ec), rend; !ec && r != rend;
-           r.increment(ec))
-        if (r->is_regular_file(ec) && is_image_path(r->path().string()))
-          by_dir[r->path().parent_path().string()].push_back(r->path().string());
+      walk_files(input, [&](const std::string& f) {
+        if (is_image_path(f)) by_dir[fs::path(f).parent_path().string()].push_back(f);
+      });
       for (auto& kv : by_dir) {
         std::vector<std::string> rgb;
         for (const auto& f : kv.second)

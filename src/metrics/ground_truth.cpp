@@ -9,6 +9,7 @@
 #include "io/atomic_file.hpp"
 #include "io/image_codec.hpp"
 #include "io/indexed_png.hpp"
+#include "io/walk.hpp"
 #include "viz/palette.hpp"
 
 namespace fs = std::filesystem;
@@ -302,8 +303,7 @@ std::string find_ground_truth(GtFormat format, const std::string& input, const s
     std::lock_guard<std::mutex> lock(mu);
     auto& index = cache[gt_dir];
     if (index.empty()) {
-      for (fs::recursive_directory_iterator it(gt_dir, ec), end; !ec && it != end; it.increment(ec))
-        if (it->is_regular_file(ec)) index.emplace(it->path().stem().string(), it->path().string());
+      walk_files(gt_dir, [&](const std::string& f) { index.emplace(fs::path(f).stem().string(), f); });
     }
     const std::string stem = fs::path(input.substr(0, input.find('#'))).stem().string();
     for (const std::string& key : {stem, name}) {
