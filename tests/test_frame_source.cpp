@@ -81,6 +81,25 @@ TEST(FrameSource, FolderOfFrameFoldersTakesTheRgbImages) {
   for (const auto& r : refs) EXPECT_EQ(r.input.find("labels"), std::string::npos) << r.input;
 }
 
+TEST(FrameSource, DatasetRootLeavesOutItsLabelFolders) {
+  // CamVid's val/ + valannot/, RUGD's images/ + annotations/, RELLIS-3D's camera folder and its
+  // _label_id / _label_color twins, all under one root.
+  fst::TempDir t;
+  write_png(t / "in/val/a_1.png", 8, 8, 1);
+  write_png(t / "in/valannot/a_1.png", 8, 8, 200);
+  write_png(t / "in/rugd/images/b_1.png", 8, 8, 2);
+  write_png(t / "in/rugd/annotations/b_1.png", 8, 8, 200);
+  write_png(t / "in/RUGD_annotations/s/c_1.png", 8, 8, 200);
+  write_png(t / "in/seq/pylon_camera_node/d_1.png", 8, 8, 3);
+  write_png(t / "in/seq/pylon_camera_node_label_id/d_1.png", 8, 8, 200);
+  write_png(t / "in/seq/pylon_camera_node_label_color/d_1.png", 8, 8, 200);
+  const auto refs = drain(*FrameSource::open(t / "in"));
+  ASSERT_EQ(refs.size(), 3u);
+  EXPECT_EQ(fs::path(refs[0].input).parent_path().filename(), "images");
+  EXPECT_EQ(fs::path(refs[1].input).parent_path().filename(), "pylon_camera_node");
+  EXPECT_EQ(fs::path(refs[2].input).parent_path().filename(), "val");
+}
+
 TEST(FrameSource, FolderOfLinkedFrameFoldersFollowsTheLinksOnce) {
   // A dataset assembled from links into a shared store, with a link back up the tree.
   fst::TempDir t;

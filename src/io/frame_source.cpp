@@ -237,6 +237,17 @@ std::vector<std::string> parse_list_file(const std::string& text, const std::str
   return out;
 }
 
+// A dataset's root given as the input (CamVid/, RUGD_sample-data/, a RELLIS-3D sequence) holds its
+// label images beside its frames: the label folders of the layouts `eval` pairs are not frames.
+static bool in_label_folder(const fs::path& rel) {
+  for (auto it = rel.begin(); it != rel.end() && std::next(it) != rel.end(); ++it) {
+    const std::string d = lower(it->string());
+    auto ends = [&](const std::string& s) { return d.size() >= s.size() && d.compare(d.size() - s.size(), s.size(), s) == 0; };
+    if (ends("annot") || ends("annotations") || ends("_label_id") || ends("_label_color")) return true;
+  }
+  return false;
+}
+
 std::unique_ptr<FrameSource> FrameSource::open(const std::string& input, int stride, const std::string& topic) {
   if (stride <= 0) throw Error(ErrorKind::InvalidArgument, "", "--stride must be >= 1");
   std::error_code ec;
@@ -259,7 +270,8 @@ std::unique_ptr<FrameSource> FrameSource::open(const std::string& input, int str
       nested = true;
       std::map<std::string, std::vector<std::string>> by_dir;
       walk_files(input, [&](const std::string& f) {
-        if (is_image_path(f)) by_dir[fs::path(f).parent_path().string()].push_back(f);
+        if (is_image_path(f) && !in_label_folder(fs::path(f).lexically_relative(input)))
+          by_dir[fs::path(f).parent_path().string()].push_back(f);
       });
       for (auto& kv : by_dir) {
         std::vector<std::string> rgb;
