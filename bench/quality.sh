@@ -70,9 +70,12 @@ t, z = m["temporal"], m["zeroshot"]
 n = len(r["frames"])
 # Frames between a frame's capture and its final label: a window online, the whole sequence offline.
 latency = r["online"].get("latency_frames", r["online"]["window"]) if r.get("mode") == "online" else n
+# Labels handed out over the sequence: online can issue more than K (at most K alive at a time), and
+# the majority-vote mapping rewards more labels, so a gain is read next to this count.
+ids = r["online"]["ids_issued"] if r.get("mode") == "online" else sum(1 for c in r.get("cluster_sizes", []) if c > 0)
 print(json.dumps({"variant": v, "dataset": ds, "seed": int(s), "frames": n, "seconds": float(t1) - float(t0),
                   "miou": t["mIoU"], "zs_miou": z["mIoU"], "ose": t["OSE"], "use": t["USE"], "flicker": t["flicker"],
-                  "latency": latency, "rss_mib": r.get("peak_rss_mib", 0)}))
+                  "latency": latency, "ids": ids, "rss_mib": r.get("peak_rss_mib", 0)}))
 PY
       rm -rf "$o/labels" "$o/cache"
     done

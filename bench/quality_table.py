@@ -10,15 +10,17 @@ for r in rows:
 def sd(x):
     return statistics.pstdev(x) if len(x) > 1 else 0.0
 
-print("| variant | dataset | temporal mIoU (mean ± std) | zero-shot mIoU | OSE | USE | label-change rate | frames/s | latency (frames) | peak RSS MiB |")
-print("|---|---|--:|--:|--:|--:|--:|--:|--:|--:|")
+print("| variant | dataset | temporal mIoU (mean ± std) | zero-shot mIoU | OSE | USE | label-change rate | labels used | frames/s | latency (frames) | peak RSS MiB |")
+print("|---|---|--:|--:|--:|--:|--:|--:|--:|--:|--:|")
 summary = collections.OrderedDict()
 for (v, d), rs in by.items():
     mi = [r["miou"] for r in rs]
     fps = sum(r["frames"] for r in rs) / sum(r["seconds"] for r in rs)
     mean = lambda k: statistics.mean(r[k] for r in rs)
+    used = [r["ids"] for r in rs if "ids" in r]  # results from before the count was recorded lack it
+    ids = (f"{min(used)}" if min(used) == max(used) else f"{min(used)}–{max(used)}") if used else "–"
     print(f"| {v} | {d} | {statistics.mean(mi):.1f} ± {sd(mi):.1f} | {mean('zs_miou'):.1f} | {mean('ose'):.3f} | "
-          f"{mean('use'):.3f} | {mean('flicker'):.3f} | {fps:.1f} | {max(r.get('latency', 0) for r in rs)} | "
+          f"{mean('use'):.3f} | {mean('flicker'):.3f} | {ids} | {fps:.1f} | {max(r.get('latency', 0) for r in rs)} | "
           f"{max(r.get('rss_mib', 0) for r in rs):.0f} |")
     if d.endswith("-all"):  # the long streams are summarised apart from the visible sets
         continue
