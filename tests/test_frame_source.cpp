@@ -98,6 +98,14 @@ TEST(FrameSource, DatasetRootLeavesOutItsLabelFolders) {
   EXPECT_EQ(fs::path(refs[0].input).parent_path().filename(), "images");
   EXPECT_EQ(fs::path(refs[1].input).parent_path().filename(), "pylon_camera_node");
   EXPECT_EQ(fs::path(refs[2].input).parent_path().filename(), "val");
+  // Only label folders: the error says why nothing was taken.
+  write_png(t / "only/valannot/a_1.png", 8, 8, 200);
+  try {
+    FrameSource::open(t / "only");
+    FAIL() << "no frames, no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("1 in label folders"), std::string::npos) << e.what();
+  }
 }
 
 TEST(FrameSource, FolderOfLinkedFrameFoldersFollowsTheLinksOnce) {

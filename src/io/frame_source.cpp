@@ -264,13 +264,17 @@ std::unique_ptr<FrameSource> FrameSource::open(const std::string& input, int str
       if (it->is_regular_file(ec) && is_image_path(it->path().string())) paths.push_back(it->path().string());
     }
     bool nested = false;
+    std::size_t label_images = 0;
     if (paths.empty()) {
       // One folder per frame (YCOR: iidNNNNNN/{rgb.jpg,labels.png}): the frames are the images of
       // the sub-folders; where a folder holds an `rgb.*` image, only that one (the rest are labels).
       nested = true;
       std::map<std::string, std::vector<std::string>> by_dir;
       walk_files(input, [&](const std::string& f) {
-        if (is_image_path(f) && !in_label_folder(fs::path(f).lexically_relative(input)))
+        if (!is_image_path(f)) return;
+        if (in_label_folder(fs::path(f).lexically_relative(input)))
+          ++label_images;
+        else
           by_dir[fs::path(f).parent_path().string()].push_back(f);
       });
       for (auto& kv : by_dir) {
@@ -284,7 +288,11 @@ std::unique_ptr<FrameSource> FrameSource::open(const std::string& input, int str
     if (paths.empty()) {
       std::string exts;
       for (const char* e : kImageExtensions) exts += (exts.empty() ? "" : ", ") + std::string(e);
-      throw Error(ErrorKind::Input, input, "folder holds no images (" + exts + "), nor do its sub-folders");
+      throw Error(ErrorKind::Input, input,
+                  "folder holds no images (" + exts + "), nor do its sub-folders" +
+                      (label_images ? " other than " + std::to_string(label_images) +
+                                          " in label folders (*annot, *annotations, *_label_id, *_label_color), which are not frames"
+                                    : std::string()));
     }
     const fs::path base(input);
     std::sort(paths.begin(), paths.end(), [&](const std::string& a, const std::string& b) {

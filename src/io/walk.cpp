@@ -1,26 +1,39 @@
 #include "io/walk.hpp"
 
+#include <algorithm>
 #include <filesystem>
 #include <set>
+#include <vector>
 
 namespace fs = std::filesystem;
 
 namespace frontier_seg {
 
-void walk_files(const std::string& dir, const std::function<void(const std::string& path)>& visit) {
+namespace {
+// Entries in name order, so that which path reaches a folder linked twice (and which file wins where
+// a caller keeps the first of equal names) does not depend on the file system's listing order.
+void walk(const fs::path& dir, std::set<fs::path>& entered, const std::function<void(const std::string&)>& visit) {
   std::error_code ec;
-  std::set<fs::path> entered;
-  entered.insert(fs::canonical(dir, ec));
-  const auto opts = fs::directory_options::skip_permission_denied | fs::directory_options::follow_directory_symlink;
-  for (fs::recursive_directory_iterator it(dir, opts, ec), end; !ec && it != end; it.increment(ec)) {
+  std::vector<fs::path> entries;
+  for (fs::directory_iterator it(dir, fs::directory_options::skip_permission_denied, ec), end; !ec && it != end; it.increment(ec))
+    entries.push_back(it->path());
+  std::sort(entries.begin(), entries.end());
+  for (const fs::path& p : entries) {
     std::error_code e2;
-    if (it->is_directory(e2)) {
-      // A folder reached a second time (through a link) is not descended again.
-      if (!entered.insert(fs::canonical(it->path(), e2)).second || e2) it.disable_recursion_pending();
-    } else if (it->is_regular_file(e2)) {
-      visit(it->path().string());
+    if (fs::is_directory(p, e2)) {  // follows links: a linked folder is walked like a real one
+      const fs::path real = fs::canonical(p, e2);
+      if (!e2 && entered.insert(real).second) walk(p, entered, visit);  // a folder reached again is not
+    } else if (fs::is_regular_file(p, e2)) {
+      visit(p.string());
     }
   }
+}
+}  // namespace
+
+void walk_files(const std::string& dir, const std::function<void(const std::string& path)>& visit) {
+  std::error_code ec;
+  std::set<fs::path> entered{fs::canonical(dir, ec)};
+  walk(dir, entered, visit);
 }
 
 }  // namespace frontier_seg
