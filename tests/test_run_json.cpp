@@ -157,3 +157,28 @@ TEST(RunJson, RemovePreviousRunTakesItsFilesAndLeavesTheRest) {
   EXPECT_TRUE(fs::exists(out / "labels/mine.png"));
   EXPECT_TRUE(fs::exists(out / "run.json"));
 }
+
+// Frame inputs recorded relative to the folder segment ran in are found from any other folder
+// (eval and report read them); absolute ones, missing files and a video frame's "#N" are kept.
+TEST(RunJson, RelativeFrameInputsResolveAgainstTheRunsFolder) {
+  fst::TempDir t;
+  fs::create_directories(t / "data/seq");
+  std::ofstream(t / "data/seq/a.png") << "x";
+  std::ofstream(t / "data/v.mp4") << "x";
+  nlohmann::json run = a_run();
+  run["cwd"] = std::string(t / "data");
+  run["frames"] = {{{"index", 0}, {"input", "seq/a.png"}, {"labels", "labels/a.png"}},
+                   {{"index", 1}, {"input", "v.mp4#7"}, {"labels", "labels/v_7.png"}},
+                   {{"index", 2}, {"input", "seq/gone.png"}, {"labels", "labels/gone.png"}},
+                   {{"index", 3}, {"input", "/abs/b.png"}, {"labels", "labels/b.png"}},
+                   {{"index", 4}, {"input", "v.mp4#/cam/image#3"}, {"labels", "labels/m_3.png"}}};
+  const auto f = parse_run_frames(run.dump(), t / "out", t / "out/run.json");
+  ASSERT_EQ(f.size(), 5u);
+  EXPECT_EQ(f[4].input, std::string(t / "data/v.mp4") + "#/cam/image#3");  // a bag message
+  EXPECT_EQ(f[0].input, std::string(t / "data/seq/a.png"));
+  EXPECT_EQ(f[1].input, std::string(t / "data/v.mp4") + "#7");
+  EXPECT_EQ(f[2].input, "seq/gone.png");
+  EXPECT_EQ(f[3].input, "/abs/b.png");
+  run.erase("cwd");  // a run.json from before the folder was recorded: inputs as written
+  EXPECT_EQ(parse_run_frames(run.dump(), t / "out", t / "out/run.json")[0].input, "seq/a.png");
+}

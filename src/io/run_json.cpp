@@ -45,6 +45,19 @@ std::vector<RunFrame> parse_run_frames(const std::string& text, const std::strin
   if (j.is_discarded() || !j.is_object()) throw Error(ErrorKind::Input, path, "not a JSON object");
   auto it = j.find("frames");
   if (it == j.end() || !it->is_array()) throw Error(ErrorKind::Input, path, "no \"frames\" array");
+  // The folder segment ran in: a relative frame input is relative to it, where the file is there (a
+  // video frame's "#N" and a bag message's "#TOPIC#N" kept: the longest prefix that exists).
+  fs::path cwd;
+  if (auto c = j.find("cwd"); c != j.end() && c->is_string()) cwd = c->get<std::string>();
+  auto resolve = [&](const std::string& input) {
+    if (cwd.empty() || input.empty() || !fs::path(input).is_relative()) return input;
+    for (std::size_t end = input.size(); end != std::string::npos && end > 0; end = input.rfind('#', end - 1)) {
+      std::error_code ec;
+      const fs::path there = cwd / input.substr(0, end);
+      if (fs::exists(there, ec)) return there.lexically_normal().string() + input.substr(end);
+    }
+    return input;
+  };
   std::vector<RunFrame> out;
   for (const auto& f : *it) {
     if (!f.is_object() || !f.contains("index") || !f.contains("input") || !f.contains("labels") ||
@@ -52,7 +65,7 @@ std::vector<RunFrame> parse_run_frames(const std::string& text, const std::strin
       throw Error(ErrorKind::Input, path, "frame entry " + std::to_string(out.size()) + " lacks index/input/labels");
     RunFrame r;
     r.index = f["index"].get<std::size_t>();
-    r.input = f["input"].get<std::string>();
+    r.input = resolve(f["input"].get<std::string>());
     r.labels = (fs::path(outdir) / f["labels"].get<std::string>()).string();
     out.push_back(std::move(r));
   }

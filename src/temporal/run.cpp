@@ -851,6 +851,13 @@ SegmentSummary run_segment(const SegmentJob& job, const Callbacks& cb) {
   run["version"] = FS_VERSION;
   run["command_line"] = job.command_line;
   run["input"] = job.input;
+  {
+    // Frame inputs are recorded as given; where they are relative, eval and report run from another
+    // folder resolve them against this one.
+    std::error_code cwd_ec;
+    const fs::path cwd = fs::current_path(cwd_ec);
+    if (!cwd_ec) run["cwd"] = cwd.string();
+  }
   if (!job.topic.empty() || bag::is_bag_path(job.input))
     run["topic"] = online ? (streamed ? stream_topic : job.topic) : refs.empty() ? job.topic : refs[0].topic;
   run["stride"] = job.stride;
