@@ -398,9 +398,12 @@ PaintJob balance_painting(Comm& comm, const Segmenter& seg, const std::vector<Fr
     return static_cast<int>(((i - base) * static_cast<std::size_t>(ranks)) / std::max<std::size_t>(total, 1));
   };
   // Per frame sent: [frame, width, height, table size, the frame's input position], the table,
-  // the reference's size and the reference; to each painter only its own (Comm::alltoallv).
+  // the reference's size and the reference; to each painter only its own (Comm::alltoallv). The
+  // painters' parts are contiguous in rank order, so frames in index order are already grouped by
+  // their painter: one buffer, each rank's byte count beside it.
   const std::size_t R = static_cast<std::size_t>(ranks);
-  std::vector<std::string> to_rank(R);
+  std::string out;
+  std::vector<std::size_t> send_bytes(R, 0), recv_bytes(R), one(R, 1);
   for (std::size_t i = 0; i < mine; ++i) {
     const std::size_t to = static_cast<std::size_t>(painter(first + i));
     if (static_cast<int>(to) == rank) continue;
@@ -408,16 +411,14 @@ PaintJob balance_painting(Comm& comm, const Segmenter& seg, const std::vector<Fr
     const std::string ref = ref_to_json(refs[i]).dump();
     const std::uint64_t head[5] = {t.index, static_cast<std::uint64_t>(t.width), static_cast<std::uint64_t>(t.height), t.lut.size(),
                                    refs[i].index};
-    std::string& o = to_rank[to];
-    o.append(reinterpret_cast<const char*>(head), sizeof head);
-    o.append(reinterpret_cast<const char*>(t.lut.data()), t.lut.size() * sizeof(std::uint16_t));
+    const std::size_t before = out.size();
+    out.append(reinterpret_cast<const char*>(head), sizeof head);
+    out.append(reinterpret_cast<const char*>(t.lut.data()), t.lut.size() * sizeof(std::uint16_t));
     const std::uint64_t n = ref.size();
-    o.append(reinterpret_cast<const char*>(&n), sizeof n);
-    o += ref;
+    out.append(reinterpret_cast<const char*>(&n), sizeof n);
+    out += ref;
+    send_bytes[to] += out.size() - before;
   }
-  std::vector<std::size_t> send_bytes(R), recv_bytes(R), one(R, 1);
-  std::string out;
-  for (std::size_t q = 0; q < R; ++q) send_bytes[q] = to_rank[q].size(), out += to_rank[q];
   comm.alltoallv(send_bytes.data(), one, recv_bytes.data(), one, sizeof(std::size_t));
   std::size_t total_in = 0;
   for (std::size_t b : recv_bytes) total_in += b;
